@@ -1,0 +1,1 @@
+"""Everything that produces a model bundle: datasets, torch modules, training, evaluation, export."""

@@ -1,0 +1,56 @@
+"""Settings, from the environment, in one place. Every variable is documented in the README."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def _env(name: str, default: str) -> str:
+    return os.environ.get(name, default)
+
+
+@dataclass(frozen=True)
+class Settings:
+    # Where the Anny body model cache lives (built once on first start, ~50 MB kept).
+    cache_dir: Path = field(
+        default_factory=lambda: Path(_env("IMOS_CACHE_DIR", str(Path.home() / ".cache" / "imos")))
+    )
+    # The model bundle the service serves.
+    model_dir: Path = field(
+        default_factory=lambda: Path(_env("IMOS_MODEL_DIR", str(PACKAGE_DIR / "models" / "default")))
+    )
+    # Intra-op threads: 1 by default, since 2 OpenMP threads ran 10-20x slower on small VMs.
+    torch_threads: int = field(default_factory=lambda: int(_env("IMOS_TORCH_THREADS", "1")))
+    ort_threads: int = field(default_factory=lambda: int(_env("IMOS_ORT_THREADS", "1")))
+    # Optional SMPL-X model file (.npz); the service never needs it, Anny is the default body.
+    smplx_model_path: Path | None = field(
+        default_factory=lambda: Path(p) if (p := os.environ.get("IMOS_SMPLX_MODEL")) else None
+    )
+    body_backend: str = field(default_factory=lambda: _env("IMOS_BODY_BACKEND", "anny"))
+    # Motion store: where generated motions are kept, and its bounds.
+    store_dir: Path = field(
+        default_factory=lambda: Path(_env("IMOS_STORE_DIR", str(Path.home() / ".cache" / "imos" / "motions")))
+    )
+    store_max_items: int = field(default_factory=lambda: int(_env("IMOS_STORE_MAX_ITEMS", "512")))
+    store_max_age_s: float = field(default_factory=lambda: float(_env("IMOS_STORE_MAX_AGE_S", "86400")))
+
+    @property
+    def anny_cache_dir(self) -> Path:
+        return self.cache_dir / "anny"
+
+
+def get_settings() -> Settings:
+    return Settings()
+
+
+def apply_thread_settings(settings: Settings | None = None) -> None:
+    """Pin torch's intra-op threads (call once at process start)."""
+    import torch
+
+    settings = settings or get_settings()
+    if torch.get_num_threads() != settings.torch_threads:
+        torch.set_num_threads(settings.torch_threads)
