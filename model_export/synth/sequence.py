@@ -1,0 +1,334 @@
+"""One synthetic take: from the grasp, through the intent's beats, to a full-body motion.
+
+Order of construction (all batched over frames): trunk posture (lean from the grasp's reach
+back to upright, knees, weight shift) -> head look-at -> body anchors (mouth, eyes, ears, chest)
+-> the object's path (beats on minimum-jerk profiles + wiggles) -> the holding hand(s) follow
+the object rigidly (arm IK) -> the idle arm hangs and sways -> fingers (grasp closure, relaxed
+curl) -> the object pose is re-derived from the achieved hand, so it is rigid in the hand.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import roma
+import torch
+
+from model_export.synth.choreography import Beat, Take
+from service.body.landmarks import Landmarks
+from service.body.model import BodyModel, RestBody
+from service.body.skeleton import FINGER_NAMES, JOINT_INDEX, SIDES
+from service.grasp import (
+    LATERAL, SIDE_SUFFIX, GraspInitialiser, GraspPose, Placement, elbow_pole, hand_constants,
+    hand_rotation_for_site, pose_trunk, relax_arm,
+)
+from service.ik import PoseBuilder, axis_rotation, unit
+
+FULL_FPS = 30.0
+KEY_FPS = 8.0
+KEYFRAMES = 15
+DURATION = (KEYFRAMES - 1) / KEY_FPS  # 1.75 s from the grasp
+X, Y, Z = torch.eye(3)
+
+
+@dataclass
+class Style:
+    """Per-subject style, constant within a subject."""
+
+    speed: float = 1.0  # >1 reaches the beats earlier
+    amplitude: float = 1.0
+    sway: float = 0.01  # idle-hand sway (m)
+    elbow_out: float = 0.6
+
+
+def min_jerk(s: torch.Tensor) -> torch.Tensor:
+    s = s.clamp(0, 1)
+    return s**3 * (10 - 15 * s + 6 * s**2)
+
+
+def beat_weights(beats: list[Beat], t: torch.Tensor, style: Style) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """For each time: index of the beat before, after, and the min-jerk blend between them."""
+    times = torch.tensor([min(1.0, b.at / style.speed) if i else 0.0 for i, b in enumerate(beats)]) * DURATION
+    after = torch.searchsorted(times, t, right=True).clamp(1, len(beats) - 1)
+    before = after - 1
+    span = (times[after] - times[before]).clamp_min(1e-6)
+    s = min_jerk((t - times[before]) / span)
+    return before, after, s
+
+
+def envelope(t: torch.Tensor, start: float, end: float, fade: float = 0.12) -> torch.Tensor:
+    return ((t - start) / fade).clamp(0, 1) * ((end - t) / fade).clamp(0, 1)
+
+
+class TakeBuilder:
+    def __init__(self, body: BodyModel, landmarks: Landmarks, grasp: GraspInitialiser) -> None:
+        self.body, self.landmarks, self.grasp = body, landmarks, grasp
+
+    def build(self, rest: RestBody, obj, take: Take, placement: Placement, style: Style,
+              rng: np.random.Generator, times: torch.Tensor) -> dict[str, torch.Tensor]:
+        """times (F,) seconds from the grasp -> per-frame arrays (rotations, root, object, contact)."""
+        giver = take.hands[0]
+        grasp_hands = take.hands if take.switch is None else (giver,)
+        g = self.grasp(rest, obj, placement, hands=grasp_hands)
+        f = len(times)
+        pb = PoseBuilder(self.body, rest, f)
+        self._trunk(pb, g, take, times, rng)
+        obj_rot0 = g.object_pose[:3, :3]
+        use = torch.as_tensor(obj.points["use"], dtype=torch.float32)
+        centre = torch.as_tensor(obj.mesh.bounds.mean(0), dtype=torch.float32)
+        # Pass 1 with the head looking ahead, then look at the object and recompute the path.
+        anchors = self._anchors(pb, g)
+        path = self._object_path(take, anchors, g, obj_rot0, use, centre, times, style)
+        self._head(pb, take, path, centre, times, style)
+        anchors = self._anchors(pb, g)
+        path = self._object_path(take, anchors, g, obj_rot0, use, centre, times, style)
+
+        holding = torch.zeros(f, 2, dtype=torch.bool)
+        fingers = {}
+        if take.switch is None:
+            for side in take.hands:
+                self._follow(pb, side, path, g.hands[side].hand_in_object, style)
+                holding[:, SIDES.index(side)] = True
+                fingers[side] = g.hands[side].finger_rotations
+            for side in SIDES:
+                if side not in take.hands:
+                    self._idle(pb, side, path, times, style, take.assisting, centre)
+        else:
+            fingers = self._offhand(pb, rest, obj, g, take, path, times, style, holding)
+        rotations = pb.local_rotations()
+        for side in SIDES:
+            ids = finger_ids(side)
+            if side in fingers:
+                held = holding[:, SIDES.index(side)]
+                rotations[:, ids] = torch.where(held[:, None, None, None], fingers[side], relaxed_fingers(self.body, rest, side))
+            else:
+                rotations[:, ids] = relaxed_fingers(self.body, rest, side)
+        world = self.body.forward_kinematics(rest, rotations[None], pb.root[None])[0]
+        obj_pose = self._object_from_hands(world, g, take, holding, path)
+        return {"rotations": rotations, "root": pb.root.clone(), "object_pose": obj_pose,
+                "contact": holding.float(), "world": world, "grasp": g, "path": path}
+
+    # ---- trunk and head -------------------------------------------------------------------
+    def _trunk(self, pb: PoseBuilder, g: GraspPose, take: Take, t: torch.Tensor, rng) -> None:
+        rise = min_jerk(t / (0.35 * DURATION))
+        peak = math.radians(take.trunk_lean) * min_jerk((t - 0.2 * DURATION) / (0.35 * DURATION))
+        lean = g.lean * (1 - rise) + peak + math.radians(3.0)
+        drop = g.knee_drop * (1 - rise)
+        shift_side = LATERAL[take.hands[0]] * 0.015 * min_jerk(t / DURATION)
+        # Weight shifts a little toward the working side; the feet stay planted.
+        pose_trunk(pb, lean=lean, drop=drop, hip_back=0.12 * torch.sin(lean), lateral=shift_side)
+
+    def _head(self, pb: PoseBuilder, take: Take, path, centre, t, style: Style) -> None:
+        """Neck and head turn to what the hands do; explicit head pitch from the beats."""
+        pos = pb.positions()
+        head = pos[:, JOINT_INDEX["head"]]
+        target = path["translation"] + (path["rotation"] @ centre)
+        before, after, s = beat_weights(take.beats, t, style)
+        modes = [b.look for b in take.beats]
+        look_obj = torch.tensor([1.0 if m == "object" else 0.0 for m in modes])
+        w_obj = look_obj[before] * (1 - s) + look_obj[after] * s
+        receiver = head + torch.tensor([0.0, -0.1, 1.0])
+        look_rec = torch.tensor([1.0 if m == "receiver" else 0.0 for m in modes])
+        w_rec = look_rec[before] * (1 - s) + look_rec[after] * s
+        d = unit(target - head) * w_obj[:, None] + unit(receiver - head) * w_rec[:, None]
+        d = d + Z * (1 - w_obj - w_rec)[:, None]
+        d = unit(d)
+        yaw = torch.atan2(d[:, 0], d[:, 2]).clamp(-1.0, 1.0)
+        pitch = torch.asin(-d[:, 1]).clamp(-0.5, 0.7)  # + looks down
+        bp = torch.tensor([b.head_pitch for b in take.beats])
+        pitch = pitch - torch.deg2rad(bp[before] * (1 - s) + bp[after] * s)
+        for name, share in (("neck_01", 0.4), ("head", 0.6)):
+            r = axis_rotation(Y.expand(pb.frames, 3), yaw * share) @ axis_rotation(X.expand(pb.frames, 3), pitch * share)
+            pb.rotate_subtree(JOINT_INDEX[name], r)
+
+    def _anchors(self, pb: PoseBuilder, g: GraspPose) -> dict[str, torch.Tensor]:
+        world = pb.world()[None]
+        names = ["mouth", "eye_l", "eye_r", "ear_l", "ear_r", "chest"]
+        p = self.landmarks.skin_points(self.body, pb.rest, world, names)[0]  # (F, 6, 3)
+        eyes = 0.5 * (p[:, 1] + p[:, 2])
+        grasp = g.object_pose[:3, 3].expand(pb.frames, 3)
+        return {"mouth": p[:, 0], "eyes": eyes, "ear_l": p[:, 3], "ear_r": p[:, 4], "chest": p[:, 5],
+                "grasp": grasp, "aside": grasp, "meet": p[:, 5] + torch.tensor([0.0, -0.1, 0.0]),
+                "overhead": eyes + torch.tensor([0.0, 0.15, 0.0]),
+                "wrist_other": p[:, 5] + torch.tensor([0.0, -0.15, 0.0])}
+
+    # ---- the object's path ----------------------------------------------------------------
+    def _object_path(self, take: Take, anchors, g: GraspPose, rot0, use, centre, t, style: Style):
+        keys_p, keys_r = [], []
+        for i, b in enumerate(take.beats):
+            k = int(torch.argmin((t - min(1.0, b.at / style.speed) * DURATION).abs()))
+            rot = rot0
+            if b.face:
+                rot = face_body(rot0, use)
+            if b.tilt is not None:
+                axis, deg = b.tilt
+                rot = axis_rotation(torch.tensor(axis, dtype=torch.float32), torch.tensor(math.radians(deg))) @ rot
+            if b.anchor in ("grasp", "aside"):
+                pos = anchors["grasp"][k] + torch.tensor(b.offset)
+                if i == 0:
+                    rot, pos = rot0, g.object_pose[:3, 3]
+            else:
+                name = b.anchor
+                if name == "ear":
+                    name = "ear_l" if b.offset[0] > 0 else "ear_r"
+                pos = anchors[name][k] + torch.tensor(b.offset) - rot @ use
+            keys_p.append(pos)
+            keys_r.append(rot)
+        keys_p, keys_r = torch.stack(keys_p), torch.stack(keys_r)
+        before, after, s = beat_weights(take.beats, t, style)
+        pos = keys_p[before] * (1 - s[:, None]) + keys_p[after] * s[:, None]
+        q = roma.rotmat_to_unitquat(keys_r)
+        rot = roma.unitquat_to_rotmat(_slerp(q[before], q[after], s))
+        for w in take.wiggles:
+            env = envelope(t, w.start * DURATION, w.end * DURATION) * style.amplitude
+            phase = torch.sin(2 * math.pi * w.hz * (t - w.start * DURATION))
+            axis = unit(torch.tensor(w.axis, dtype=torch.float32))
+            if w.kind == "translate":
+                pos = pos + (env * phase * w.amplitude)[:, None] * axis
+            else:
+                r = axis_rotation(axis.expand(len(t), 3), env * phase * math.radians(w.amplitude))
+                c = pos + rot @ centre  # rotate about the object's centre
+                rot = r @ rot
+                pos = c - rot @ centre
+        return {"translation": pos, "rotation": rot}
+
+    # ---- arms -----------------------------------------------------------------------------
+    def _follow(self, pb: PoseBuilder, side: str, path, hand_in_obj: torch.Tensor, style: Style,
+                weight: torch.Tensor | None = None) -> None:
+        w_hand = world_hand(path, hand_in_obj)
+        pole = elbow_pole(side).expand(pb.frames, 3)
+        pb.solve_arm(side, w_hand[:, :3, 3], w_hand[:, :3, :3], pole)
+
+    def _idle(self, pb: PoseBuilder, side: str, path, t, style: Style, assisting: bool, centre) -> None:
+        sway = style.sway * torch.stack([torch.sin(1.3 * t), 0.3 * torch.sin(0.9 * t + 1), torch.sin(0.7 * t + 2)], 1)
+        if not assisting:
+            relax_arm(pb, side, sway)
+            return
+        # The free hand works on the object: palm toward it, a few centimetres off its side.
+        relax_arm(pb, side, sway)
+        rest_wrist = pb.positions()[:, JOINT_INDEX[f"hand_{SIDE_SUFFIX[side]}"]].clone()
+        c = path["translation"] + path["rotation"] @ centre
+        near = c + torch.tensor([LATERAL[side] * 0.07, 0.0, -0.02])
+        w = min_jerk((t - 0.15 * DURATION) / (0.3 * DURATION))[:, None]
+        wrist = rest_wrist * (1 - w) + near * w
+        consts = hand_constants(self.body, pb.rest, self.landmarks, side)
+        n = unit(c - wrist)
+        h_rot = hand_rotation_for_site(consts, n, Y.expand_as(n))
+        pb.solve_arm(side, wrist, h_rot, elbow_pole(side).expand(pb.frames, 3))
+
+    def _offhand(self, pb, rest, obj, g: GraspPose, take: Take, path, t, style, holding):
+        giver, taker = take.hands
+        both_from, release = (x * DURATION for x in take.switch)
+        gi_site = g.hands[giver].site
+        taker_site = other_site(obj, gi_site, taker)
+        taker_in_obj = hand_in_object_for_site(self.body, rest, self.landmarks, taker, taker_site)
+        w_g = world_hand(path, g.hands[giver].hand_in_object)
+        w_t = world_hand(path, taker_in_obj)
+        # Taker: idle, then reaches in before both_from; giver: holds, then withdraws after release.
+        relax_arm(pb, taker)
+        relax_arm(pb, giver)
+        idle_t = pb.world()[:, JOINT_INDEX[f"hand_{SIDE_SUFFIX[taker]}"]]
+        idle_g = pb.world()[:, JOINT_INDEX[f"hand_{SIDE_SUFFIX[giver]}"]]
+        a_t = min_jerk((t - (both_from - 0.35)) / 0.35)
+        a_g = 1 - min_jerk((t - release) / 0.35)
+        for side, held_w, idle_w, a in ((taker, w_t, idle_t, a_t), (giver, w_g, idle_g, a_g)):
+            wrist = idle_w[:, :3, 3] * (1 - a[:, None]) + held_w[:, :3, 3] * a[:, None]
+            qi, qh = roma.rotmat_to_unitquat(idle_w[:, :3, :3]), roma.rotmat_to_unitquat(held_w[:, :3, :3])
+            rot = roma.unitquat_to_rotmat(_slerp(qi, qh, a))
+            pb.solve_arm(side, wrist, rot, elbow_pole(side).expand(pb.frames, 3))
+        holding[:, SIDES.index(giver)] = t < release
+        holding[:, SIDES.index(taker)] = t >= both_from
+        # Close the taker's fingers where its hand meets the object (at the handover).
+        k = int(torch.argmin((t - both_from).abs()))
+        world = pb.world()[k:k + 1]
+        t_obj = torch.eye(4)
+        t_obj[:3, :3], t_obj[:3, 3] = path["rotation"][k], path["translation"][k]
+        fingers_t, _ = self.grasp.close_fingers(rest, world, taker, obj, t_obj)
+        g.hands[taker] = type(g.hands[giver])(taker, taker_site, taker_in_obj, fingers_t, finger_ids(taker))
+        return {giver: g.hands[giver].finger_rotations, taker: fingers_t}
+
+    def _object_from_hands(self, world, g: GraspPose, take: Take, holding, path) -> torch.Tensor:
+        """The object rigid in the achieved holding hand (the primary one when both hold)."""
+        f = world.shape[0]
+        out = torch.eye(4).expand(f, 4, 4).clone()
+        primary = take.hands[0] if take.switch is None else None
+        for k in range(f):
+            if primary is not None:
+                side = primary
+            else:  # offhand: the giver until it releases, then the taker
+                side = take.hands[0] if holding[k, SIDES.index(take.hands[0])] else take.hands[1]
+            hand = world[k, JOINT_INDEX[f"hand_{SIDE_SUFFIX[side]}"]]
+            out[k] = hand @ torch.linalg.inv(g.hands[side].hand_in_object)
+        return out
+
+
+def _slerp(q0: torch.Tensor, q1: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    from service.body.rotations import slerp_quat
+
+    return slerp_quat(q0, q1, s)
+
+
+def world_hand(path, hand_in_obj: torch.Tensor) -> torch.Tensor:
+    f = path["translation"].shape[0]
+    t = torch.eye(4).expand(f, 4, 4).clone()
+    t[:, :3, :3], t[:, :3, 3] = path["rotation"], path["translation"]
+    return t @ hand_in_obj
+
+
+def face_body(rot0: torch.Tensor, use: torch.Tensor) -> torch.Tensor:
+    """Turn the object about +Y so that its use point faces the body (-Z, toward the person)."""
+    u = rot0 @ use
+    yaw_now = math.atan2(float(u[0]), float(u[2]))
+    if abs(float(u[0])) + abs(float(u[2])) < 1e-4:
+        return rot0
+    turn = math.pi - yaw_now
+    turn = math.atan2(math.sin(turn), math.cos(turn))
+    turn = max(-math.pi / 2, min(math.pi / 2, turn))  # the wrist turns at most a quarter turn
+    return axis_rotation(Y, torch.tensor(turn)) @ rot0
+
+
+def finger_ids(side: str) -> list[int]:
+    s = SIDE_SUFFIX[side]
+    return [JOINT_INDEX[f"{f}_{i:02d}_{s}"] for f in FINGER_NAMES for i in (1, 2, 3)]
+
+
+def relaxed_fingers(body: BodyModel, rest: RestBody, side: str, curl_deg: float = 18.0) -> torch.Tensor:
+    """A relaxed hand: each finger curled a little toward the palm (15, 3, 3)."""
+    from service.body.landmarks import hand_frame
+
+    world = rest.bone_poses[0]
+    normal = hand_frame(rest.bone_poses, side)["normal"][0]
+    out = []
+    for j in finger_ids(side):
+        child = j + 1 if j + 1 < len(body.parents) and body.parents[j + 1] == j else None
+        seg = world[child, :3, 3] - world[j, :3, 3] if child is not None else world[j, :3, 3] - world[body.parents[j], :3, 3]
+        axis = world[j, :3, :3].T @ unit(torch.linalg.cross(seg, normal))
+        out.append(axis_rotation(axis, torch.tensor(math.radians(curl_deg))))
+    return torch.stack(out)
+
+
+def other_site(obj, site, side: str):
+    """A site for the receiving hand: another site of the object, else the mirrored one."""
+    others = [s for s in obj.sites if s is not site and s.hand in (side, "any")]
+    if others:
+        return others[0]
+    from dataclasses import replace
+
+    flip = np.array([-1.0, 1.0, -1.0])
+    return replace(site, name=site.name + "_mirrored", hand=side,
+                   position=np.asarray(site.position) * flip, palm_normal=np.asarray(site.palm_normal) * flip,
+                   thumb_dir=np.asarray(site.thumb_dir) * flip)
+
+
+def hand_in_object_for_site(body, rest, landmarks, side: str, site) -> torch.Tensor:
+    """The hand joint's transform in the object frame when its palm sits on the site."""
+    consts = hand_constants(body, rest, landmarks, side)
+    n = torch.as_tensor(site.palm_normal, dtype=torch.float32)
+    th = torch.as_tensor(site.thumb_dir, dtype=torch.float32)
+    rot = hand_rotation_for_site(consts, n, th)
+    pos = torch.as_tensor(site.position, dtype=torch.float32) - rot @ consts["palm"]
+    out = torch.eye(4)
+    out[:3, :3], out[:3, 3] = rot, pos
+    return out

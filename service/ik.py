@@ -1,0 +1,148 @@
+"""Analytic inverse kinematics on the body model, batched over frames.
+
+A pose is held as world *offset* rotations G_c (one per joint): the joint's world rotation is
+W_c = G_c P_c, P_c being its rest world rotation. Then the local rotation relative to rest is
+D_c = P_c^T (G_parent^T G_c) P_c, so setting a joint's world orientation never needs its
+parent's local frame. Arms and legs are two-bone chains solved in closed form with a pole
+vector; the hand's twist is shared between forearm and wrist.
+"""
+
+from __future__ import annotations
+
+import roma
+import torch
+
+from service.body.model import BodyModel, RestBody
+from service.body.skeleton import JOINT_INDEX
+
+SIDE_SUFFIX = {"left": "l", "right": "r"}
+
+
+def unit(v: torch.Tensor) -> torch.Tensor:
+    return v / v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+
+
+def frame_from_two(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Rotation whose columns are a, the part of b orthogonal to a, and their cross: (..., 3, 3)."""
+    a = unit(a)
+    b = unit(b - (a * b).sum(-1, keepdim=True) * a)
+    return torch.stack([a, b, torch.linalg.cross(a, b)], -1)
+
+
+def align(a_from: torch.Tensor, b_from: torch.Tensor, a_to: torch.Tensor, b_to: torch.Tensor) -> torch.Tensor:
+    """The rotation taking the pair (a_from, b_from) onto (a_to, b_to): (..., 3, 3)."""
+    return frame_from_two(a_to, b_to) @ frame_from_two(a_from, b_from).transpose(-1, -2)
+
+
+def axis_rotation(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    """axis (..., 3) or (3,), angle (...,) -> (..., 3, 3)."""
+    return roma.rotvec_to_rotmat(unit(axis) * angle[..., None])
+
+
+class PoseBuilder:
+    """Builds a pose sequence of F frames for one body (one shape)."""
+
+    def __init__(self, body: BodyModel, rest: RestBody, frames: int) -> None:
+        self.body, self.rest, self.frames = body, rest, frames
+        self.P = rest.bone_poses[0, :, :3, :3]  # (J, 3, 3) rest world rotations
+        self.rest_pos = rest.bone_poses[0, :, :3, 3]  # (J, 3)
+        self.local_t = rest.local[0, :, :3, 3]  # (J, 3) rest offset of each joint in its parent
+        j = body.num_joints
+        self.G = torch.eye(3).expand(frames, j, 3, 3).clone()  # (F, J, 3, 3)
+        self.root = torch.zeros(frames, 3)  # (F, 3) Root joint world position
+
+    # ---- bookkeeping --------------------------------------------------------------------
+    def world_rotation(self, joint: int) -> torch.Tensor:  # (F, 3, 3)
+        return self.G[:, joint] @ self.P[joint]
+
+    def set_world_rotation(self, joint: int, rot: torch.Tensor) -> None:
+        self.G[:, joint] = rot @ self.P[joint].T
+
+    def rotate_subtree(self, joint: int, rot: torch.Tensor) -> None:
+        """Rotate a joint and everything below it by a world rotation (F, 3, 3) about the joint."""
+        for c in self.descendants(joint):
+            self.G[:, c] = rot @ self.G[:, c]
+
+    def descendants(self, joint: int) -> list[int]:
+        out, parents = [joint], self.body.parents
+        for c in range(joint + 1, len(parents)):
+            if parents[c] in out:
+                out.append(c)
+        return out
+
+    def positions(self) -> torch.Tensor:
+        """World joint positions (F, J, 3) of the current pose."""
+        parents = self.body.parents
+        pos = [self.root]
+        for c in range(1, len(parents)):
+            p = parents[c]
+            pos.append(pos[p] + (self.world_rotation(p) @ self.local_t[c]))
+        return torch.stack(pos, 1)
+
+    def local_rotations(self) -> torch.Tensor:
+        """D (F, J, 3, 3) relative to rest."""
+        parents = torch.tensor([max(p, 0) for p in self.body.parents])
+        rel = self.G[:, parents].transpose(-1, -2) @ self.G
+        rel[:, 0] = self.G[:, 0]
+        return self.P.transpose(-1, -2) @ rel @ self.P
+
+    def world(self) -> torch.Tensor:
+        """World joint transforms (F, J, 4, 4) through the body's own FK."""
+        return self.body.forward_kinematics(self.rest, self.local_rotations()[None], self.root[None])[0]
+
+    # ---- limbs --------------------------------------------------------------------------
+    def solve_two_bone(
+        self, upper: int, lower: int, end: int, target: torch.Tensor, pole: torch.Tensor
+    ) -> torch.Tensor:
+        """Place `end` at target (F, 3) by rotating upper and lower; returns the reach error (F,)."""
+        pos = self.positions()
+        s = pos[:, upper]
+        e0, w0, s0 = self.rest_pos[lower], self.rest_pos[end], self.rest_pos[upper]
+        l1, l2 = (e0 - s0).norm(), (w0 - e0).norm()
+        to = target - s
+        d = to.norm(dim=-1).clamp(min=(l1 - l2).abs() + 1e-3, max=0.995 * (l1 + l2))
+        u = unit(to)
+        a = (l1**2 - l2**2 + d**2) / (2 * d)
+        r = (l1**2 - a**2).clamp_min(1e-8).sqrt()
+        perp = unit(pole - (pole * u).sum(-1, keepdim=True) * u)
+        elbow = s + a[:, None] * u + r[:, None] * perp
+        wrist = s + d[:, None] * u
+        # Upper bone: rest (bone direction, bend normal) onto the new ones.
+        n0 = unit(torch.linalg.cross(e0 - s0, w0 - e0))
+        n = unit(torch.linalg.cross(elbow - s, wrist - elbow))
+        g_up = align(e0 - s0, n0, elbow - s, n)  # world offset of the upper bone (F, 3, 3)
+        self.rotate_subtree(upper, g_up @ self.G[:, upper].transpose(-1, -2))
+        g_lo = align(w0 - e0, n0, wrist - elbow, n)
+        self.rotate_subtree(lower, g_lo @ self.G[:, lower].transpose(-1, -2))
+        return (wrist - target).norm(dim=-1)
+
+    def solve_arm(
+        self, side: str, wrist_target: torch.Tensor, hand_rot: torch.Tensor, pole: torch.Tensor,
+        forearm_twist_share: float = 0.6,
+    ) -> torch.Tensor:
+        """Wrist to wrist_target (F, 3), hand world rotation hand_rot (F, 3, 3)."""
+        s = SIDE_SUFFIX[side]
+        up, lo, hand = (JOINT_INDEX[f"{n}_{s}"] for n in ("upperarm", "lowerarm", "hand"))
+        err = self.solve_two_bone(up, lo, hand, wrist_target, pole)
+        # Share the twist about the forearm axis between forearm and wrist.
+        pos = self.positions()
+        axis = unit(pos[:, hand] - pos[:, lo])
+        rel = hand_rot @ self.world_rotation(hand).transpose(-1, -2)  # world rotation still needed
+        twist = _twist_angle(rel, axis)
+        self.rotate_subtree(lo, axis_rotation(axis, forearm_twist_share * twist))
+        self.rotate_subtree(hand, hand_rot @ self.world_rotation(hand).transpose(-1, -2))
+        return err
+
+    def solve_leg(self, side: str, ankle_target: torch.Tensor, foot_rot: torch.Tensor, pole: torch.Tensor) -> torch.Tensor:
+        s = SIDE_SUFFIX[side]
+        th, ca, ft = (JOINT_INDEX[f"{n}_{s}"] for n in ("thigh", "calf", "foot"))
+        err = self.solve_two_bone(th, ca, ft, ankle_target, pole)
+        self.rotate_subtree(ft, foot_rot @ self.world_rotation(ft).transpose(-1, -2))
+        return err
+
+
+def _twist_angle(rot: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:
+    """Angle of the twist of rot (..., 3, 3) about axis (..., 3) (swing-twist decomposition)."""
+    q = roma.rotmat_to_unitquat(rot)  # xyzw
+    proj = (q[..., :3] * axis).sum(-1)
+    return 2 * torch.atan2(proj, q[..., 3])
