@@ -1,0 +1,280 @@
+"""glTF 2.0 export of synthesised motions: a skinned body, the joint hierarchy, the object, and
+one animation per sample. Binary (.glb) or JSON (.gltf with the buffer as a data URI).
+
+Layout of the file (node indices are stable; consumers and tests rely on them):
+    nodes[0 .. J-1]  the joints, node j = body joint j, named by joint name; TRS = the bind pose
+                     (rest local transform of the joint in its parent; the Root's is its rest
+                     world transform). Node 0 (Root) is a scene root.
+    nodes[J]         "body": the skinned body mesh (no transform, a scene root, as glTF asks);
+                     absent with include_mesh=False (then there is no skin either).
+    next node        the object ("object:<name>"), not skinned, a scene root.
+    skins[0]         joints 0 .. J-1, skeleton = Root, inverse bind matrices = inverse rest
+                     world transforms P^-1 (the root at the origin).
+    animations[i]    "sample_i": a rotation channel per joint (node-local rotation
+                     q_bind * q_rel, as in the JSON output), a translation channel on the Root
+                     (its world position, since Root has no parent), the object's translation
+                     and rotation; LINEAR, keyframe times frame / fps. extras: fps, num_frames,
+                     holding (per frame), flags.
+
+Skin weights: Anny has up to 6 influences per vertex, so the body carries two sets,
+JOINTS_0/WEIGHTS_0 and JOINTS_1/WEIGHTS_1 (as many sets of 4 as the body needs), influences
+sorted by weight, largest first, weights summing to 1 across the sets. Viewers that read all
+sets (Blender, Babylon.js, the glTF spec) reproduce `BodyModel.skin` exactly; three.js reads
+only set 0 and renormalises it, i.e. it shows the top 4 influences (visually indistinguishable
+at the joints we tried).
+
+Materials: simple PBR colours, materials[0] "object" OBJECT_COLOUR, materials[1] "body"
+BODY_COLOUR (linear RGBA; no body material without the mesh).
+Everything is float32 (joint indices uint8/uint16, vertex indices uint16/uint32), buffer views
+4-byte aligned.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from collections.abc import Sequence
+
+import numpy as np
+import pygltflib as G
+
+from service import __version__
+from service.body.frame import CONVENTION
+from service.export.motion_json import (
+    bind_local,
+    check_motions,
+    node_local_rotations,
+    quat_continuity,
+    resample_motion,
+)
+from service.motion import HOLD_NAMES, Motion
+
+GENERATOR = f"imos-service {__version__} (pygltflib {G.__version__})"
+BODY_COLOUR = (0.80, 0.52, 0.40, 1.0)  # linear RGBA, a skin tone
+OBJECT_COLOUR = (0.15, 0.35, 0.85, 1.0)  # linear RGBA, blue
+
+_FLOAT, _UBYTE, _USHORT, _UINT = 5126, 5121, 5123, 5125
+_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+_COMPONENT = {np.dtype(np.float32): _FLOAT, np.dtype(np.uint8): _UBYTE,
+              np.dtype(np.uint16): _USHORT, np.dtype(np.uint32): _UINT}
+_TYPE = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
+
+
+class _Buffer:
+    """One binary buffer, its buffer views (each 4-byte aligned) and accessors."""
+
+    def __init__(self) -> None:
+        self.data = bytearray()
+        self.views: list[G.BufferView] = []
+        self.accessors: list[G.Accessor] = []
+
+    def _view(self, raw: bytes, target: int | None) -> int:
+        self.data += b"\0" * (-len(self.data) % 4)
+        self.views.append(G.BufferView(buffer=0, byteOffset=len(self.data), byteLength=len(raw), target=target))
+        self.data += raw
+        return len(self.views) - 1
+
+    def _accessor(self, view: int, offset: int, a: np.ndarray, minmax: bool) -> int:
+        width = int(np.prod(a.shape[1:])) if a.ndim > 1 else 1
+        acc = G.Accessor(bufferView=view, byteOffset=offset, componentType=_COMPONENT[a.dtype],
+                         count=int(a.shape[0]), type=_TYPE[width])
+        if minmax:
+            flat = a.reshape(a.shape[0], width)
+            acc.min = [v.item() for v in flat.min(0)]
+            acc.max = [v.item() for v in flat.max(0)]
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+    def add(self, a: np.ndarray, *, target: int | None = None, minmax: bool = False) -> int:
+        a = np.ascontiguousarray(a)
+        return self._accessor(self._view(a.tobytes(), target), 0, a, minmax)
+
+    def add_many(self, arrays: Sequence[np.ndarray], *, minmax: bool = False) -> list[int]:
+        """Several accessors of one shape and type packed in one (non-vertex) buffer view."""
+        arrays = [np.ascontiguousarray(a) for a in arrays]
+        view = self._view(b"".join(a.tobytes() for a in arrays), None)
+        out, offset = [], 0
+        for a in arrays:
+            out.append(self._accessor(view, offset, a, minmax))
+            offset += a.nbytes
+        return out
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals (V, 3) float32; +Y for vertices on no face."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # 2 * area * unit normal
+    n = np.stack([np.bincount(f.ravel(), np.repeat(fn[:, k], 3), minlength=len(v)) for k in range(3)], -1)
+    length = np.linalg.norm(n, axis=-1, keepdims=True)
+    n = np.where(length > 1e-20, n / np.maximum(length, 1e-30), np.array([0.0, 1.0, 0.0]))
+    return n.astype(np.float32)
+
+
+def skin_influences(weights: np.ndarray, max_sets: int = 2) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Dense (V, J) skin weights -> sets of 4 (joints uint8/uint16 (V, 4), weights float32 (V, 4)),
+    influences sorted by weight (largest first), as many sets as the densest vertex needs (at
+    most `max_sets`; extra influences are dropped and the rest renormalised); zero-weight slots
+    point at joint 0; the weights of a vertex sum to 1 across the sets."""
+    w = np.asarray(weights, dtype=np.float64)
+    w = np.where(w > 0, w, 0.0)
+    n_sets = min(max(1, -(-int((w > 0).sum(1).max()) // 4)), max_sets)
+    k = 4 * n_sets
+    idx = np.argsort(-w, axis=1, kind="stable")[:, :k]
+    top = np.take_along_axis(w, idx, 1)
+    top /= top.sum(1, keepdims=True)
+    top32 = top.astype(np.float32)
+    # Put the float32 rounding residue on the largest weight so each row sums to 1 in float32.
+    top32[:, 0] += (1.0 - top32.astype(np.float64).sum(1)).astype(np.float32)
+    idx = np.where(top32 > 0, idx, 0).astype(np.uint8 if w.shape[1] <= 256 else np.uint16)
+    return [idx[:, 4 * s:4 * s + 4] for s in range(n_sets)], [top32[:, 4 * s:4 * s + 4] for s in range(n_sets)]
+
+
+def _material(name: str, colour) -> G.Material:
+    return G.Material(name=name, pbrMetallicRoughness=G.PbrMetallicRoughness(
+        baseColorFactor=[float(c) for c in colour], metallicFactor=0.0, roughnessFactor=0.8))
+
+
+def _object_mesh(name: str, object_mesh):
+    if object_mesh is not None:
+        return object_mesh
+    from service.objects import get_object  # the object library (lazy: optional at import time)
+
+    return get_object(name).mesh
+
+
+def motion_to_gltf(
+    motions: Sequence[Motion],
+    body,
+    rest,
+    *,
+    include_mesh: bool = True,
+    object_mesh=None,
+    binary: bool = True,
+    fps: float | None = None,
+) -> bytes:
+    """Motions (the samples of one request: one body shape, one object) -> glTF 2.0 bytes.
+
+    body: the `BodyModel`; rest: `body.rest(shape)` for the samples' shape (batch of 1).
+    include_mesh: the skinned body mesh (else the joint hierarchy only, no skin).
+    object_mesh: a trimesh.Trimesh in the object frame (+Y up, origin at the base centre);
+        None looks it up with `service.objects.get_object(motions[0].object_name).mesh`.
+    binary: .glb bytes; else .gltf JSON (UTF-8) with the buffer embedded as a data URI.
+    fps: output frame rate (None: the motions' own; otherwise each motion is resampled).
+    """
+    check_motions(motions, body.num_joints)
+    if fps is not None:
+        motions = [resample_motion(m, fps) for m in motions]
+    names = {m.object_name for m in motions}
+    if len(names) != 1:
+        raise ValueError(f"all samples must handle one object; got {sorted(names)}")
+    object_name = motions[0].object_name
+    shape = rest.shape[0].detach().double().numpy()
+    for m in motions:
+        if np.asarray(m.shape).shape != shape.shape or not np.allclose(m.shape, shape, atol=1e-5):
+            raise ValueError("all samples must have the body shape `rest` was built for")
+
+    joints = list(body.joint_names)
+    nj = len(joints)
+    bind_t, bind_q = bind_local(rest)
+    buf = _Buffer()
+
+    # ---- nodes: the joint hierarchy in the bind pose ----------------------------------------
+    nodes = []
+    for j, name in enumerate(joints):
+        children = [c for c, p in enumerate(body.parents) if p == j]
+        nodes.append(G.Node(name=name, children=children or None,
+                            translation=[float(v) for v in bind_t[j]],
+                            rotation=[float(v) for v in bind_q[j]]))
+    roots = [j for j, p in enumerate(body.parents) if p < 0]
+    scene_nodes = list(roots)
+    materials = [_material("object", OBJECT_COLOUR)] + ([_material("body", BODY_COLOUR)] if include_mesh else [])
+    meshes, skins = [], []
+
+    # ---- the skinned body ------------------------------------------------------------------
+    if include_mesh:
+        verts = rest.vertices[0].detach().float().numpy().astype(np.float32)
+        faces = np.asarray(body.faces)
+        attrs = {
+            "POSITION": buf.add(verts, target=_ARRAY_BUFFER, minmax=True),
+            "NORMAL": buf.add(vertex_normals(verts, faces), target=_ARRAY_BUFFER),
+        }
+        joint_sets, weight_sets = skin_influences(body.skin_weights.detach().numpy())
+        for s, (js, ws) in enumerate(zip(joint_sets, weight_sets)):
+            attrs[f"JOINTS_{s}"] = buf.add(js, target=_ARRAY_BUFFER)
+            attrs[f"WEIGHTS_{s}"] = buf.add(ws, target=_ARRAY_BUFFER)
+        index_type = np.uint16 if len(verts) < 65535 else np.uint32
+        indices = buf.add(faces.astype(index_type).reshape(-1), target=_ELEMENT_ARRAY_BUFFER)
+        meshes.append(G.Mesh(name="body", primitives=[
+            G.Primitive(attributes=G.Attributes(**attrs), indices=indices, material=1)]))
+        poses = rest.bone_poses[0].detach().double().numpy()
+        inv = np.zeros_like(poses)
+        rt = poses[:, :3, :3].transpose(0, 2, 1)
+        inv[:, :3, :3] = rt
+        inv[:, :3, 3] = -(rt @ poses[:, :3, 3:4])[..., 0]
+        inv[:, 3, 3] = 1.0
+        ibm = buf.add(inv.transpose(0, 2, 1).reshape(nj, 16).astype(np.float32))  # column-major
+        skins.append(G.Skin(name="body", joints=list(range(nj)), skeleton=roots[0], inverseBindMatrices=ibm))
+        nodes.append(G.Node(name="body", mesh=0, skin=0))
+        scene_nodes.append(len(nodes) - 1)
+
+    # ---- the object --------------------------------------------------------------------------
+    omesh = _object_mesh(object_name, object_mesh)
+    over = np.asarray(omesh.vertices, dtype=np.float32)
+    oface = np.asarray(omesh.faces)
+    o_attrs = {"POSITION": buf.add(over, target=_ARRAY_BUFFER, minmax=True),
+               "NORMAL": buf.add(vertex_normals(over, oface), target=_ARRAY_BUFFER)}
+    o_index = buf.add(oface.astype(np.uint16 if len(over) < 65535 else np.uint32).reshape(-1),
+                      target=_ELEMENT_ARRAY_BUFFER)
+    meshes.append(G.Mesh(name=object_name, primitives=[
+        G.Primitive(attributes=G.Attributes(**o_attrs), indices=o_index, material=0)]))
+    m0 = motions[0]
+    object_node = len(nodes)
+    nodes.append(G.Node(name=f"object:{object_name}", mesh=len(meshes) - 1,
+                        translation=[float(v) for v in np.asarray(m0.object_translation[0], np.float32)],
+                        rotation=[float(v) for v in quat_continuity(m0.object_rotation[:1])[0].astype(np.float32)]))
+    scene_nodes.append(object_node)
+
+    # ---- one animation per sample ----------------------------------------------------------
+    animations = []
+    times: dict[tuple[int, float], int] = {}  # one time accessor per distinct (frames, fps)
+    for i, m in enumerate(motions):
+        key = (m.num_frames, float(m.fps))
+        if key not in times:
+            times[key] = buf.add((np.arange(m.num_frames) / float(m.fps)).astype(np.float32), minmax=True)
+        t_in = times[key]
+        rot = node_local_rotations(m, bind_q).astype(np.float32)  # (F, J, 4)
+        rot_out = buf.add_many([rot[:, j] for j in range(nj)])
+        root_out = buf.add(np.asarray(m.root_translation, dtype=np.float32))
+        obj_t = buf.add(np.asarray(m.object_translation, dtype=np.float32))
+        obj_r = buf.add(quat_continuity(m.object_rotation).astype(np.float32))
+        samplers, channels = [], []
+
+        def channel(node: int, path: str, output: int) -> None:
+            samplers.append(G.AnimationSampler(input=t_in, output=output, interpolation="LINEAR"))
+            channels.append(G.AnimationChannel(sampler=len(samplers) - 1,
+                                               target=G.AnimationChannelTarget(node=node, path=path)))
+
+        for j in range(nj):
+            channel(j, "rotation", rot_out[j])
+        channel(roots[0], "translation", root_out)
+        channel(object_node, "translation", obj_t)
+        channel(object_node, "rotation", obj_r)
+        animations.append(G.Animation(name=f"sample_{i}", samplers=samplers, channels=channels, extras={
+            "fps": float(m.fps), "num_frames": m.num_frames,
+            "holding": [HOLD_NAMES[int(h)] for h in np.asarray(m.holding)], "flags": list(m.flags)}))
+
+    blob = bytes(buf.data) + b"\0" * (-len(buf.data) % 4)
+    gltf = G.GLTF2(
+        asset=G.Asset(version="2.0", generator=GENERATOR),
+        scene=0,
+        scenes=[G.Scene(name="motion", nodes=scene_nodes, extras={"convention": dict(CONVENTION)})],
+        nodes=nodes, meshes=meshes, skins=skins, materials=materials, animations=animations,
+        accessors=buf.accessors, bufferViews=buf.views,
+        buffers=[G.Buffer(byteLength=len(blob))],
+    )
+    if binary:
+        gltf.set_binary_blob(blob)
+        return b"".join(gltf.save_to_bytes())
+    gltf.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(blob).decode("ascii")
+    return json.dumps(json.loads(gltf.to_json()), separators=(",", ":")).encode("utf-8")
