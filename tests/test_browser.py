@@ -129,7 +129,7 @@ def rendered(page_dir):
 def test_three_js_loads_and_plays_the_motion(rendered):
     status, _, probes = rendered
     assert status.get("ok"), status.get("error")
-    assert status["revision"] == "187"
+    assert status["revision"] == "187" and status["orbitControls"]
     assert [c["name"] for c in status["clips"]] == ["sample_0", "sample_1"]
     for clip in status["clips"]:
         assert clip["tracks"] == NUM_JOINTS + 3  # joint rotations, root translation, object T and R
