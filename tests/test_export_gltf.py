@@ -164,6 +164,28 @@ def test_khronos_validator_reports_no_errors(body, rest, motions, glb, tmp_path)
         assert r["warnings"] == 0, r["messages"]
 
 
+def test_library_objects_export_and_validate(body, rest, shape, tmp_path):
+    """object_mesh=None takes the mesh from the object library (service.objects)."""
+    objects = pytest.importorskip("service.objects")
+    names = ("mug", "teapot", "stanfordbunny", "toruslarge")
+    for name in names:
+        m = make_motion(4, shape)
+        m.object_name = name
+        data = motion_to_gltf([m], body, rest, include_mesh=False)
+        g, blob = load(data)
+        obj = g.nodes[-1]
+        assert obj.name == f"object:{name}"
+        pos = accessor(g, blob, g.meshes[obj.mesh].primitives[0].attributes.POSITION)
+        assert np.abs(pos - np.asarray(objects.get_object(name).mesh.vertices)).max() < 1e-6
+        (tmp_path / f"{name}.glb").write_bytes(data)
+    for r in validate(*(tmp_path / f"{n}.glb" for n in names)):
+        assert r["errors"] == 0 and r["warnings"] == 0, r["messages"]
+    with pytest.raises(KeyError):
+        bad = make_motion(4, shape)
+        bad.object_name = "no_such_object"
+        motion_to_gltf([bad], body, rest, include_mesh=False)
+
+
 def test_validator_harness_sees_errors(glb, tmp_path):
     """The harness really validates: a file with a wrong POSITION min must be reported."""
     g, blob = load(glb)
