@@ -39,6 +39,40 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _data_synth(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from model_export.synth.generator import synth
+
+    meta = synth(Path(args.out), seed=args.seed, limit=args.limit, workers=args.workers)
+    print(json.dumps({"counts": meta["counts"], "generation_seconds": meta["generation_seconds"]}))
+    return 0
+
+
+def _data_check(args: argparse.Namespace) -> int:
+    from model_export.synth.check import check_dataset
+
+    report = check_dataset(args.dir, frame_step=args.frame_step)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        for k, v in report.items():
+            if k != "per_intent":
+                print(f"{k}: {v}")
+    return 0
+
+
+def _data_render(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from model_export.synth.sheets import render_dataset
+
+    paths = render_dataset(Path(args.dir), Path(args.out), per_intent=args.per_intent, limit=args.limit,
+                           split=args.split)
+    print("\n".join(str(p) for p in paths))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imos", description="IMoS intent-driven motion synthesis")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -47,6 +81,26 @@ def build_parser() -> argparse.ArgumentParser:
     info = body.add_parser("info", help="joints, groups, vertices, shape parameters")
     info.add_argument("--json", action="store_true")
     info.set_defaults(func=_body_info)
+
+    data = sub.add_parser("data", help="the open synthetic dataset").add_subparsers(dest="data_cmd", required=True)
+    synth = data.add_parser("synth", help="generate the dataset")
+    synth.add_argument("--out", required=True)
+    synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--limit", type=int, default=None, help="the first N sequences of the full order")
+    synth.add_argument("--workers", type=int, default=None, help="processes (default: 2)")
+    synth.set_defaults(func=_data_synth)
+    check = data.add_parser("check", help="physical and semantic checks")
+    check.add_argument("dir")
+    check.add_argument("--json", action="store_true")
+    check.add_argument("--frame-step", type=int, default=2, help="check every n-th full-rate frame")
+    check.set_defaults(func=_data_check)
+    render = data.add_parser("render", help="contact-sheet PNGs")
+    render.add_argument("dir")
+    render.add_argument("--out", required=True)
+    render.add_argument("--split", default="train")
+    render.add_argument("--per-intent", type=int, default=1, help="sheets per intent")
+    render.add_argument("--limit", type=int, default=None, help="at most this many sheets")
+    render.set_defaults(func=_data_render)
 
     serve = sub.add_parser("serve", help="run the REST service")
     serve.add_argument("--host", default="127.0.0.1")

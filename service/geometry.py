@@ -69,3 +69,104 @@ def closest_point(p: torch.Tensor, verts: torch.Tensor, faces: torch.Tensor) -> 
     closest = closest_points_on_triangles(p, verts[faces])
     idx = (closest - p[..., :, None, :]).norm(dim=-1).argmin(-1)
     return torch.gather(closest, -2, idx[..., None, None].expand(*idx.shape, 1, 3))[..., 0, :]
+
+
+class MeshQuery:
+    """Exact signed distance to one closed mesh for many points, much faster than brute force.
+
+    A KD-tree over face centroids (of the mesh with long triangles split) gives an upper bound
+    (the distance to the nearest centroid's face); only faces whose centroid lies within that
+    bound plus the largest face radius can be closer, and those are tested exactly.
+    The sign comes from the normals of the face(s) the closest point lies on (faces tied at the
+    minimum, averaged) rather than a winding number. Not differentiable; used for grasp closing
+    and the checks. `signed_distance` is the reference it is tested against.
+    """
+
+    def __init__(self, verts: torch.Tensor, faces: torch.Tensor, k: int = 24, max_edge: float = 0.006) -> None:
+        import trimesh.remesh
+        from scipy.spatial import cKDTree
+
+        # Split long triangles (midpoint subdivision keeps the surface exactly) so that the
+        # centroid bound is tight.
+        v, f = trimesh.remesh.subdivide_to_size(verts.double().numpy(), faces.numpy(), max_edge=max_edge)
+        self.verts, self.faces = torch.as_tensor(v).float(), torch.as_tensor(f).long()
+        self.tri = self.verts[self.faces]  # (F, 3, 3)
+        n = torch.linalg.cross(self.tri[:, 1] - self.tri[:, 0], self.tri[:, 2] - self.tri[:, 0])
+        self.normals = n / n.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+        centroids = self.tri.mean(1)
+        self.max_radius = float((self.tri - centroids[:, None]).norm(dim=-1).max())
+        self.k = min(k, len(self.faces))
+        self.tree = cKDTree(centroids.numpy())
+
+    @torch.no_grad()
+    def signed_distance(self, p: torch.Tensor, max_distance: float | None = None) -> torch.Tensor:
+        """p (..., 3) -> (...,), negative inside. With `max_distance`, points proven farther than
+        that from the surface stop early: their value is only guaranteed beyond max_distance in
+        magnitude (sign from their nearest face)."""
+        shape = p.shape[:-1]
+        q = p.reshape(-1, 3).float()
+        # An upper bound from the face of the nearest centroid, then every face that could beat it.
+        _, nearest = self.tree.query(q.numpy(), k=1)
+        nearest = torch.as_tensor(nearest, dtype=torch.long).reshape(-1, 1)
+        sd, d_up = self._signed(q, nearest)
+        todo = torch.arange(len(q))
+        if max_distance is not None:
+            centroid_d = (self.tri[nearest[:, 0]].mean(1) - q).norm(dim=-1)
+            far = centroid_d - self.max_radius > max_distance
+            sd[far] = torch.sign(sd[far]) * (centroid_d[far] - self.max_radius)
+            todo = todo[~far]
+        if len(todo):
+            balls = self.tree.query_ball_point(q[todo].numpy(), (d_up[todo] + self.max_radius).numpy() + 1e-9)
+            sizes = torch.tensor([len(b) for b in balls])
+            for group in torch.split(torch.argsort(sizes), 256):
+                k = int(sizes[group].max())
+                idx = torch.zeros(len(group), k, dtype=torch.long)
+                for row, g in enumerate(group.tolist()):
+                    cand = balls[g]
+                    idx[row, :len(cand)] = torch.as_tensor(cand)
+                    idx[row, len(cand):] = cand[0]  # pad with a repeat (does not change the minimum)
+                sd[todo[group]] = self._signed(q[todo[group]], idx)[0]
+        return sd.reshape(shape)
+
+    def _signed(self, q: torch.Tensor, idx: torch.Tensor, chunk: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
+        """Signed distance of q (N, 3) over each point's candidate faces idx (N, K)."""
+        sds, dmins = [], []
+        for s in range(0, len(q), chunk):
+            x, ids = q[s:s + chunk], idx[s:s + chunk]
+            tri = self.tri[ids]  # (n, K, 3, 3)
+            n, k = ids.shape
+            closest = _closest_pairwise(x[:, None].expand(n, k, 3).reshape(-1, 3),
+                                        *tri.reshape(-1, 3, 3).unbind(1)).reshape(n, k, 3)
+            d = (closest - x[:, None]).norm(dim=-1)  # (n, K)
+            dmin, best = d.min(-1)
+            tied = (d - dmin[:, None]) < 1e-7 + 1e-4 * dmin[:, None]
+            normal = (self.normals[ids] * tied[..., None]).sum(1)
+            c = closest[torch.arange(n), best]
+            inside = ((x - c) * normal).sum(-1) < 0
+            sds.append(torch.where(inside, -dmin, dmin))
+            dmins.append(dmin)
+        return torch.cat(sds), torch.cat(dmins)
+
+
+def _closest_pairwise(p, a, b, c):
+    """Closest points on triangles (a, b, c), one per point p: all (N, 3)."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
+    bp = p - b
+    d3, d4 = (ab * bp).sum(-1), (ac * bp).sum(-1)
+    cp = p - c
+    d5, d6 = (ab * cp).sum(-1), (ac * cp).sum(-1)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    eps = 1e-12
+    denom = (va + vb + vc).clamp_min(eps)
+    out = a + ab * (vb / denom)[:, None] + ac * (vc / denom)[:, None]
+    t_bc = ((d4 - d3) / ((d4 - d3) + (d5 - d6)).clamp_min(eps)).clamp(0, 1)
+    out = torch.where(((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0))[:, None], b + (c - b) * t_bc[:, None], out)
+    t_ac = (d2 / (d2 - d6).clamp_min(eps)).clamp(0, 1)
+    out = torch.where(((vb <= 0) & (d2 >= 0) & (d6 <= 0))[:, None], a + ac * t_ac[:, None], out)
+    t_ab = (d1 / (d1 - d3).clamp_min(eps)).clamp(0, 1)
+    out = torch.where(((vc <= 0) & (d1 >= 0) & (d3 <= 0))[:, None], a + ab * t_ab[:, None], out)
+    out = torch.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
+    out = torch.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
+    out = torch.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
+    return out

@@ -17,7 +17,7 @@ import torch
 from service.body.landmarks import Landmarks, hand_frame
 from service.body.model import BodyModel, RestBody
 from service.body.skeleton import FINGER_NAMES, JOINT_INDEX, SIDES
-from service.geometry import signed_distance
+from service.geometry import MeshQuery
 from service.ik import PoseBuilder, align, axis_rotation, unit
 
 SIDE_SUFFIX = {"left": "l", "right": "r"}
@@ -121,6 +121,17 @@ def elbow_pole(side: str) -> torch.Tensor:
 class GraspInitialiser:
     def __init__(self, body: BodyModel, landmarks: Landmarks) -> None:
         self.body, self.landmarks = body, landmarks
+        self._queries: dict[str, MeshQuery] = {}
+        # Per (shape, object, sites): the palm back-off and the closed fingers (placement-free).
+        self._backoff: dict[tuple, dict[str, float]] = {}
+        self._fingers: dict[tuple, tuple[torch.Tensor, list[int]]] = {}
+
+    def mesh_query(self, obj) -> MeshQuery:
+        """Signed-distance queries in the object's own frame, built once per object."""
+        if obj.name not in self._queries:
+            self._queries[obj.name] = MeshQuery(torch.as_tensor(obj.mesh.vertices, dtype=torch.float32),
+                                                torch.as_tensor(obj.mesh.faces, dtype=torch.long))
+        return self._queries[obj.name]
 
     def __call__(self, rest: RestBody, obj, placement: Placement | None = None,
                  hands: tuple[str, ...] = ("right",), yaw: float | None = None) -> GraspPose:
@@ -128,25 +139,34 @@ class GraspInitialiser:
         sites = choose_sites(obj, hands)
         shoulder = rest.bone_poses[0, JOINT_INDEX[f"upperarm_{SIDE_SUFFIX[hands[0]]}"], :3, 3]
         if yaw is None:
-            yaw = face_site_yaw(sites[hands[0]], hands[0], placement.position, shoulder)
+            yaw = self.choose_yaw(rest, sites, placement,
+                                  face_site_yaw(sites[hands[0]], hands[0], placement.position, shoulder))
         placement = Placement(placement.position, yaw)
         t_obj = object_pose(placement)
-        # Hand targets from the sites (world).
-        targets = {}
-        for side, site in sites.items():
-            consts = hand_constants(self.body, rest, self.landmarks, side)
-            r_obj = t_obj[:3, :3]
-            n_w = r_obj @ torch.as_tensor(site.palm_normal, dtype=torch.float32)
-            t_w = r_obj @ torch.as_tensor(site.thumb_dir, dtype=torch.float32)
-            palm_w = t_obj[:3, 3] + r_obj @ torch.as_tensor(site.position, dtype=torch.float32)
-            h_rot = hand_rotation_for_site(consts, n_w, t_w)
-            targets[side] = (palm_w - h_rot @ consts["palm"], h_rot)
-        pb, lean, drop, err = self._reach(rest, targets)
+        targets = self.hand_targets(rest, sites, t_obj)
+        # Back the palm off along its normal until the open hand does not penetrate the object.
+        # The hand-object relation depends only on shape, object and site: cache the back-off.
+        key = (tuple(round(v, 6) for v in rest.shape[0].tolist()), obj.name,
+               tuple((side, site.name) for side, site in sites.items()))
+        backoff = self._backoff.get(key, {side: 0.0 for side in sites})
+        for attempt in range(4):
+            shifted = {side: (w - n * backoff[side], r) for side, (w, r, n) in targets.items()}
+            pb, lean, drop, err = self._reach(rest, shifted)
+            if key in self._backoff:
+                break
+            pen = self.open_hand_penetration(rest, pb.world(), obj, t_obj, list(targets))
+            if all(p < 1e-3 for p in pen.values()) or attempt == 3:
+                self._backoff[key] = backoff
+                break
+            backoff = {side: backoff[side] + (pen[side] + 5e-4 if pen[side] >= 1e-3 else 0.0) for side in sites}
         rotations = pb.local_rotations()[0]
         hand_grasps = {}
         world = pb.world()  # (1, J, 4, 4)
         for side, site in sites.items():
-            fingers, joints = self.close_fingers(rest, world, side, obj, t_obj)
+            fkey = key + (side,)
+            if fkey not in self._fingers:
+                self._fingers[fkey] = self.close_fingers(rest, world, side, obj, t_obj)
+            fingers, joints = self._fingers[fkey]
             rotations[joints] = fingers
             hand = JOINT_INDEX[f"hand_{SIDE_SUFFIX[side]}"]
             hand_in_obj = torch.linalg.inv(t_obj) @ world[0, hand]
@@ -156,13 +176,51 @@ class GraspInitialiser:
         g.metrics = self.contact_metrics(rest, g, obj)
         return g
 
+    def hand_targets(self, rest: RestBody, sites: dict, t_obj: torch.Tensor) -> dict:
+        """Per side: wrist target, hand world rotation and palm normal, from the sites;
+        t_obj (..., 4, 4) may carry a batch of candidate object poses."""
+        targets = {}
+        for side, site in sites.items():
+            consts = hand_constants(self.body, rest, self.landmarks, side)
+            r_obj = t_obj[..., :3, :3]
+            n_w = r_obj @ torch.as_tensor(site.palm_normal, dtype=torch.float32)
+            t_w = r_obj @ torch.as_tensor(site.thumb_dir, dtype=torch.float32)
+            palm_w = t_obj[..., :3, 3] + r_obj @ torch.as_tensor(site.position, dtype=torch.float32)
+            h_rot = hand_rotation_for_site(consts, n_w, t_w)
+            targets[side] = (palm_w - h_rot @ consts["palm"], h_rot, n_w)
+        return targets
+
+    def choose_yaw(self, rest: RestBody, sites: dict, placement: Placement, yaw0: float) -> float:
+        """Turn the object so the grasp is comfortable: among yaws around `yaw0`, the one whose
+        reach needs the least trunk lean and forearm / wrist rotation."""
+        yaws = yaw0 + torch.linspace(-math.radians(100), math.radians(100), 9)
+        leans = torch.linspace(0.0, math.radians(50), 11)
+        yy, ll = torch.meshgrid(yaws, leans, indexing="ij")
+        yy, ll = yy.reshape(-1), ll.reshape(-1)
+        t_obj = torch.stack([object_pose(Placement(placement.position, float(y))) for y in yaws])
+        targets = self.hand_targets(rest, sites, t_obj.repeat_interleave(len(leans), 0))
+        lowest = min(float(t[0][:, 1].min()) for t in targets.values())
+        pb = self.trunk_builder(rest, ll, self._knee_drop(rest, lowest))
+        cost = 0.5 * ll
+        for side, (wrist, h_rot, _) in targets.items():
+            err = pb.solve_arm(side, wrist, h_rot, elbow_pole(side).expand(len(ll), 3))
+            cost = cost + 10.0 * (err > 2e-3) + 50.0 * err
+        local = pb.local_rotations()
+        for side in targets:
+            for name in ("lowerarm", "hand"):
+                d = local[:, JOINT_INDEX[f"{name}_{SIDE_SUFFIX[side]}"]]
+                cost = cost + torch.arccos(((d.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1))
+        return float(yy[int(torch.argmin(cost))])
+
+    def _knee_drop(self, rest: RestBody, lowest_wrist: float) -> float:
+        hip_y = float(rest.bone_poses[0, JOINT_INDEX["pelvis"], 1, 3])
+        return min(0.15, max(0.0, (hip_y - 0.05 - lowest_wrist) * 0.5))
+
     # ---- trunk + arm ----------------------------------------------------------------------
     def _reach(self, rest: RestBody, targets: dict) -> tuple[PoseBuilder, float, float, float]:
         """Try trunk leans (and knee bends for low targets) together; keep the least that reaches."""
         leans = torch.linspace(0.0, math.radians(50), 21)
-        lowest = min(float(t[0][1]) for t in targets.values())
-        hip_y = float(rest.bone_poses[0, JOINT_INDEX["pelvis"], 1, 3])
-        drop = min(0.15, max(0.0, (hip_y - 0.05 - lowest) * 0.5))
+        drop = self._knee_drop(rest, min(float(t[0][1]) for t in targets.values()))
         pb = self.trunk_builder(rest, leans, drop)
         err = torch.zeros(len(leans))
         for side, (wrist, h_rot) in targets.items():
@@ -187,25 +245,44 @@ class GraspInitialiser:
         for side in sides:
             relax_arm(pb, side)
 
+    def open_hand_penetration(self, rest, world, obj, t_obj, sides) -> dict[str, float]:
+        """Deepest penetration (m) of each open hand's vertices into the object."""
+        to_obj = torch.linalg.inv(t_obj)
+        out = {}
+        for side in sides:
+            v = self.body.skin(rest, world, self.palm_vertices(side))[0]
+            sd = self.mesh_query(obj).signed_distance(v @ to_obj[:3, :3].T + to_obj[:3, 3], max_distance=0.005)
+            out[side] = float((-sd).clamp_min(0).max())
+        return out
+
+    def palm_vertices(self, side: str) -> torch.Tensor:
+        """The sparse hand vertices on the palm and the thumb's base (not the curling fingers)."""
+        s = SIDE_SUFFIX[side]
+        ids = self.landmarks.hand_vertices_sparse[side]
+        dominant = self.body.skin_weights[ids].argmax(1)
+        keep = torch.isin(dominant, torch.tensor([JOINT_INDEX[f"hand_{s}"], JOINT_INDEX[f"thumb_01_{s}"]]))
+        return ids[keep]
+
     # ---- fingers --------------------------------------------------------------------------
     def close_fingers(self, rest: RestBody, world: torch.Tensor, side: str, obj, t_obj: torch.Tensor,
                       steps: int = 12) -> tuple[torch.Tensor, list[int]]:
         """Flex each finger until it touches the object: (15, 3, 3) local rotations, joint ids."""
         s = SIDE_SUFFIX[side]
-        verts = torch.as_tensor(obj.mesh.vertices, dtype=torch.float32) @ t_obj[:3, :3].T + t_obj[:3, 3]
-        faces = torch.as_tensor(obj.mesh.faces, dtype=torch.long)
+        query = self.mesh_query(obj)
+        to_obj = torch.linalg.inv(t_obj)
         joints, rotations = [], []
         frame = {k: v[0] for k, v in hand_frame(world, side).items()}
-        dominant = self.body.skin_weights.argmax(1)
+        sparse = self.landmarks.hand_vertices_sparse[side]
+        dominant = self.body.skin_weights[sparse].argmax(1)
         for f in FINGER_NAMES:
             ids = [JOINT_INDEX[f"{f}_{i:02d}_{s}"] for i in (1, 2, 3)]
             axes = [self.flex_axis(world[0], j, c, frame["normal"]) for j, c in zip(ids, ids[1:] + [None])]
-            vert_ids = torch.nonzero(torch.isin(dominant, torch.tensor(ids)))[:, 0]
+            vert_ids = sparse[torch.isin(dominant, torch.tensor(ids))]  # this finger's share of the ~300
             theta_max = THUMB_FLEX_MAX if f == "thumb" else FLEX_MAX
             # Candidate flexions at once (frames = candidates), keep the largest that does not penetrate.
             thetas = torch.linspace(0.0, theta_max, steps)
             rots = torch.stack([axis_rotation(a.expand(steps, 3), thetas * k) for a, k in zip(axes, FLEX_SHARE)], 1)
-            pen = self._finger_penetration(rest, world, ids, rots, vert_ids, verts, faces)
+            pen = self._finger_penetration(rest, world, ids, rots, vert_ids, query, to_obj)
             free = pen > -1e-3
             last = int(torch.nonzero(free)[-1, 0]) if free[0] else 0
             # Stop at the first penetrating candidate (the finger cannot pass through the object).
@@ -216,7 +293,7 @@ class GraspInitialiser:
             lo, hi = float(thetas[last]), float(thetas[min(last + 1, steps - 1)])
             fine = torch.linspace(lo, hi, 8)
             rots_f = torch.stack([axis_rotation(a.expand(8, 3), fine * k) for a, k in zip(axes, FLEX_SHARE)], 1)
-            pen_f = self._finger_penetration(rest, world, ids, rots_f, vert_ids, verts, faces)
+            pen_f = self._finger_penetration(rest, world, ids, rots_f, vert_ids, query, to_obj)
             ok = torch.nonzero(pen_f > -1e-3)
             k = int(ok[-1, 0]) if len(ok) else 0
             joints += ids
@@ -232,7 +309,7 @@ class GraspInitialiser:
         k = unit(torch.linalg.cross(seg, palm_normal))
         return world[joint, :3, :3].T @ k
 
-    def _finger_penetration(self, rest, world, ids, rots, vert_ids, verts, faces) -> torch.Tensor:
+    def _finger_penetration(self, rest, world, ids, rots, vert_ids, query: MeshQuery, to_obj) -> torch.Tensor:
         """Most negative signed distance of the finger's vertices per candidate (C,)."""
         c = rots.shape[0]
         d = torch.eye(3).expand(c, self.body.num_joints, 3, 3).clone()
@@ -242,17 +319,17 @@ class GraspInitialiser:
         d[:, ids] = rots
         w = self.body.forward_kinematics(rest, d[None], world[0, 0, :3, 3].expand(1, c, 3))
         v = self.body.skin(rest, w, vert_ids)[0]  # (C, n, 3)
-        return signed_distance(v, verts, faces).min(-1).values
+        v = v @ to_obj[:3, :3].T + to_obj[:3, 3]
+        return query.signed_distance(v, max_distance=0.005).min(-1).values
 
     # ---- quality --------------------------------------------------------------------------
     def contact_metrics(self, rest: RestBody, g: GraspPose, obj) -> dict[str, float]:
         world = self.body.forward_kinematics(rest, g.rotations[None], g.root[None])
-        verts = torch.as_tensor(obj.mesh.vertices, dtype=torch.float32) @ g.object_pose[:3, :3].T + g.object_pose[:3, 3]
-        faces = torch.as_tensor(obj.mesh.faces, dtype=torch.long)
+        to_obj = torch.linalg.inv(g.object_pose)
         out = {"reach_error_mm": 1000 * g.reach_error}
         for side in g.hands:
             v = self.body.skin(rest, world, self.landmarks.hand_vertices_sparse[side])[0]
-            sd = signed_distance(v, verts, faces)
+            sd = self.mesh_query(obj).signed_distance(v @ to_obj[:3, :3].T + to_obj[:3, 3], max_distance=0.01)
             out[f"{side}_contact_mm"] = 1000 * float(sd.abs().min())
             out[f"{side}_penetration_mm"] = 1000 * float((-sd).clamp_min(0).max())
             out[f"{side}_touching_vertices"] = int((sd.abs() < 0.005).sum())

@@ -1,0 +1,185 @@
+"""`imos data check DIR --json`: is the dataset physically sound and does each take do its intent?
+
+Measured on the full-rate motions. Also used by the evaluation on generated motions
+(`measure_sequences`), so that both speak of the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+import numpy as np
+import torch
+
+from service.body.rotations import rot6d_to_matrix
+from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, SIDES
+
+# Largest rotation from rest (degrees) per joint kind; beyond is a violation.
+JOINT_LIMITS_DEG = {
+    "pelvis": 60, "spine": 40, "neck_01": 50, "head": 50, "clavicle": 35, "upperarm": 160,
+    "lowerarm": 160, "hand": 100, "thigh": 100, "calf": 130, "foot": 45, "ball": 40,
+    "thumb": 110, "index": 110, "middle": 110, "ring": 110, "pinky": 110, "Root": 0.5,
+}
+FACE_TARGETS = {"drink": ("mouth", 0.12), "eat": ("mouth", 0.12), "brush": ("mouth", 0.12),
+                "see": ("eyes", 0.15), "takepicture": ("eyes", 0.15), "call": ("ear", 0.12)}
+
+
+def joint_limit(name: str) -> float:
+    key = name.split("_")[0] if not name.startswith(("neck", "Root")) else name
+    return JOINT_LIMITS_DEG.get(key, JOINT_LIMITS_DEG.get(name, 180))
+
+
+LIMITS_RAD = torch.tensor([math.radians(joint_limit(n)) for n in JOINT_NAMES])
+
+
+class SequenceMeasurer:
+    def __init__(self, body, landmarks) -> None:
+        from service.grasp import GraspInitialiser
+
+        self.body, self.landmarks = body, landmarks
+        self.queries = GraspInitialiser(body, landmarks)  # its per-object mesh queries
+
+    def measure(self, rot6d, root, obj_t, obj_r6, contact, shape, obj, intent: str, frame_step: int = 2) -> dict:
+        """One sequence (arrays over frames) -> per-sequence measures."""
+        rot = rot6d_to_matrix(torch.as_tensor(rot6d))[::frame_step]  # (F, J, 3, 3)
+        root = torch.as_tensor(root)[::frame_step]
+        f = rot.shape[0]
+        rest = self.body.rest(torch.as_tensor(shape))
+        world = self.body.forward_kinematics(rest, rot[None], root[None])  # (1, F, J, 4, 4)
+        obj_rot = rot6d_to_matrix(torch.as_tensor(obj_r6))[::frame_step]
+        obj_t = torch.as_tensor(obj_t)[::frame_step]
+        held = torch.as_tensor(contact)[::frame_step] > 0.5  # (F, 2)
+        query = self.queries.mesh_query(obj)
+        out: dict = {"contact_frames": 0, "contact_ok": 0, "penetration_mm": []}
+        for i, side in enumerate(SIDES):
+            frames = torch.nonzero(held[:, i])[:, 0]
+            if len(frames) == 0:
+                continue
+            v = self.body.skin(rest, world[:, frames], self.landmarks.hand_vertices_sparse[side])[0]
+            local = (v - obj_t[frames, None]) @ obj_rot[frames]  # world -> object frame
+            sd = signed_distance_dedup(query, local)  # (n, V)
+            out["contact_frames"] += len(frames)
+            out["contact_ok"] += int((sd.abs().min(-1).values < 0.01).sum())
+            out["penetration_mm"] += (1000 * (-sd).clamp_min(0).max(-1).values).tolist()
+        # Feet: horizontal drift of each sole point from the first frame while it is on the floor.
+        names = ["sole_heel_l", "sole_toe_l", "sole_heel_r", "sole_toe_r", "mouth", "eye_l", "eye_r", "ear_l", "ear_r", "chest"]
+        pts = self.landmarks.skin_points(self.body, rest, world, names)[0]  # (F, 10, 3)
+        feet = pts[:, :4]
+        low = feet[..., 1] < 0.05
+        drift = (feet[..., [0, 2]] - feet[:1, :, [0, 2]]).norm(dim=-1)
+        out["foot_slide_cm"] = float(100 * (drift * low).max())
+        # Joint limits: the angle of each local rotation from rest.
+        angle = torch.arccos(((rot.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1))
+        out["joint_limit_violations"] = int((angle > LIMITS_RAD).sum())
+        out["semantic_ok"] = bool(semantic_ok(intent, obj, pts[:, 4:], world[0], obj_t, obj_rot, held))
+        return out
+
+
+def signed_distance_dedup(query, local: torch.Tensor, tol: float = 2e-5) -> torch.Tensor:
+    """Signed distances of hand vertices (n, V, 3) in the object frame, computed once per distinct
+    hand-object configuration: a hand holding an object rigidly repeats the same one frame after
+    frame, so consecutive frames within `tol` metres share the result (same numbers, less work)."""
+    reps, which = [], []
+    for frame in local:
+        if reps and (frame - reps[-1]).abs().max() < tol:
+            which.append(len(reps) - 1)
+        else:
+            reps.append(frame)
+            which.append(len(reps) - 1)
+    sd = query.signed_distance(torch.stack(reps), max_distance=0.012)
+    return sd[torch.tensor(which)]
+
+
+def semantic_ok(intent, obj, face, world, obj_t, obj_rot, held) -> bool:
+    """Did the take do what its intent says (per-intent target reached)?"""
+    use = obj_t + (obj_rot @ torch.as_tensor(obj.points["use"], dtype=torch.float32))
+    mouth, eyes, chest = face[:, 0], 0.5 * (face[:, 1] + face[:, 2]), face[:, 5]
+    ears = face[:, 3:5]
+    rise = obj_t[:, 1] - obj_t[0, 1]
+    if intent in FACE_TARGETS:
+        anchor, dist = FACE_TARGETS[intent]
+        if anchor == "ear":
+            d = (use[:, None] - ears).norm(dim=-1).min(-1).values
+        else:
+            d = (use - (mouth if anchor == "mouth" else eyes)).norm(dim=-1)
+        return bool(d.min() < dist)
+    if intent == "pass":
+        wrists = world[:, [JOINT_INDEX["hand_l"], JOINT_INDEX["hand_r"]], :3, 3]
+        ahead = (wrists[..., 2] - chest[:, None, 2]) * held
+        return bool(ahead.max() > 0.4)
+    if intent == "offhand":
+        first = held[0]
+        return bool(((held[-1] != first) & held[-1]).any())
+    if intent == "inspect":
+        d = (use - eyes).norm(dim=-1)
+        return bool(((d < 0.45) & (use[:, 2] > eyes[:, 2] + 0.1)).any())
+    if intent == "lift":
+        return bool(rise.max() > 0.1)
+    if intent == "pour":
+        up = obj_rot[:, :, 1]  # the object's +Y in the world
+        return bool((torch.rad2deg(torch.arccos(up[:, 1].clamp(-1, 1)))).max() > 30)
+    if intent == "toast":
+        return bool((use[:, 1] > chest[:, 1]).any())
+    if intent == "screw":
+        return bool((use[:, 1] > eyes[:, 1]).any())
+    if intent == "wear":
+        if obj.name == "watch":
+            return bool(rise.max() > 0.1)
+        return bool((use - eyes).norm(dim=-1).min() < 0.2)
+    # Everything else: the object leaves its place on the table (lifted or moved).
+    moved = (obj_t - obj_t[0]).norm(dim=-1)
+    return bool(moved.max() > 0.08)
+
+
+def check_dataset(folder, frame_step: int = 2) -> dict:
+    from model_export.dataset import SPLITS, load_meta, load_split
+    from service.body import load_body_model
+    from service.body.landmarks import compute_landmarks
+    from service.objects import get_object
+
+    meta = load_meta(folder)
+    body = load_body_model(progress=False)
+    m = SequenceMeasurer(body, compute_landmarks(body))
+    intents, objects = meta["intents"], meta["objects"]
+    per_intent = defaultdict(lambda: defaultdict(list))
+    agg = defaultdict(list)
+    report: dict = {"sequences": 0, "pairs": {}, "subjects": {}}
+    seen_i, seen_o = set(), set()
+    for split in SPLITS:
+        try:
+            key, full = load_split(folder, split), load_split(folder, split, full=True)
+        except FileNotFoundError:
+            continue
+        n = len(key["intent"])
+        report["sequences"] += n
+        pairs = {(intents[i], objects[o]) for i, o in zip(key["intent"], key["object"])}
+        report["pairs"][split] = len(pairs)
+        report["subjects"][split] = sorted({int(s) for s in key["subject"]})
+        for j in range(n):
+            intent, obj_name = intents[key["intent"][j]], objects[key["object"][j]]
+            seen_i.add(intent), seen_o.add(obj_name)
+            r = m.measure(full["rot6d"][j], full["root_transl"][j], full["obj_transl"][j], full["obj_rot6d"][j],
+                          full["contact"][j], key["shape"][j], get_object(obj_name), intent, frame_step)
+            for k, v in r.items():
+                (agg[k].extend if isinstance(v, list) else agg[k].append)(v)
+                if k != "penetration_mm":
+                    per_intent[intent][k].append(v)
+    report["intents"], report["objects"] = len(seen_i), len(seen_o)
+    report.update(summarise(agg))
+    report["per_intent"] = {i: {"sequences": len(d["semantic_ok"]), "semantic_ok_frac": float(np.mean(d["semantic_ok"])),
+                                "contact_ok_frac": float(np.sum(d["contact_ok"]) / max(1, np.sum(d["contact_frames"])))}
+                            for i, d in sorted(per_intent.items())}
+    report["heldout_pairs"] = meta.get("heldout_pairs")
+    return report
+
+
+def summarise(agg) -> dict:
+    pen = np.asarray(agg["penetration_mm"] or [0.0])
+    return {
+        "contact_ok_frac": float(np.sum(agg["contact_ok"]) / max(1, np.sum(agg["contact_frames"]))),
+        "penetration_p95_mm": float(np.percentile(pen, 95)),
+        "foot_slide_p95_cm": float(np.percentile(np.asarray(agg["foot_slide_cm"] or [0.0]), 95)),
+        "joint_limit_violations": int(np.sum(agg["joint_limit_violations"])),
+        "semantic_ok_frac": float(np.mean(agg["semantic_ok"])) if agg["semantic_ok"] else 0.0,
+    }

@@ -1,0 +1,190 @@
+"""`imos data synth`: the open synthetic intent-object dataset.
+
+Every intent-object pair of the vocabulary, performed once by each of 10 subjects with that
+subject's style and a fresh take (timing, amplitude, hand, table height, placement). Split by
+subject as the paper: s1 validation, s10 test, s2-s9 train; a few pairs appear only in s10.
+Sequences are generated in a fixed order, each from its own seed, so `--limit N` gives the first
+N sequences of the full run and the same seed gives identical arrays.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from model_export.dataset import SPLITS, save_meta, save_split
+from model_export.synth.choreography import make_take
+from model_export.synth.sequence import DURATION, FULL_FPS, KEY_FPS, KEYFRAMES, Style, TakeBuilder
+from service.body.rotations import matrix_to_rot6d
+from service.body.shape import PHENOTYPES
+from service.vocabulary import INTENTS, OBJECTS, PAIRS
+
+GENERATOR_VERSION = "1.0"
+# (gender, age, muscle, weight, height, proportions): a spread of adults.
+SUBJECT_SHAPES = {
+    1: (0.15, 0.45, 0.45, 0.40, 0.35, 0.50), 2: (0.85, 0.50, 0.60, 0.55, 0.70, 0.50),
+    3: (0.30, 0.70, 0.40, 0.65, 0.30, 0.40), 4: (0.95, 0.40, 0.75, 0.45, 0.85, 0.60),
+    5: (0.05, 0.35, 0.50, 0.30, 0.55, 0.70), 6: (0.70, 0.85, 0.35, 0.70, 0.45, 0.40),
+    7: (0.50, 0.55, 0.50, 0.50, 0.50, 0.50), 8: (0.20, 0.60, 0.55, 0.80, 0.65, 0.45),
+    9: (0.90, 0.65, 0.45, 0.35, 0.95, 0.55), 10: (0.40, 0.45, 0.60, 0.60, 0.20, 0.60),
+}
+LEFT_HANDED = {4, 8}
+SPLIT_OF = {1: "val", 10: "test", **{s: "train" for s in range(2, 10)}}
+# Intent-object pairs only the test subject performs (the paper's unseen test pairs).
+HELDOUT_PAIRS = (("offhand", "waterbottle"), ("pass", "mug"), ("lift", "teapot"), ("inspect", "duck"),
+                 ("drink", "wineglass"), ("pour", "bowl"), ("offhand", "cubemedium"), ("lift", "hammer"))
+
+
+def subject_style(subject: int, seed: int) -> Style:
+    rng = np.random.default_rng([seed, 7919, subject])
+    return Style(speed=float(rng.uniform(0.9, 1.1)), amplitude=float(rng.uniform(0.85, 1.15)),
+                 sway=float(rng.uniform(0.005, 0.015)), elbow_out=float(rng.uniform(0.4, 0.8)))
+
+
+def plan(seed: int) -> list[dict]:
+    """The deterministic list of sequences: (pair, subject) in a fixed order."""
+    items = []
+    for subject in range(1, 11):
+        for intent, obj in PAIRS:
+            if (intent, obj) in HELDOUT_PAIRS and subject != 10:
+                continue
+            items.append({"index": len(items), "intent": intent, "object": obj, "subject": subject,
+                          "split": SPLIT_OF[subject]})
+    # Interleave so that any prefix (--limit) covers many pairs and subjects: round r holds
+    # every pair once, performed by subject (pair + r) mod 10.
+    by_intent: dict[str, list[str]] = {}
+    for intent, obj in PAIRS:
+        by_intent.setdefault(intent, []).append(obj)
+    # Within a round, pairs alternate between intents: the k-th object of every intent, then the next.
+    pair_rank = {(i, o): (k, INTENTS.index(i)) for i, objs in by_intent.items() for k, o in enumerate(objs)}
+    pair_order = {p: n for n, p in enumerate(sorted(PAIRS, key=pair_rank.__getitem__))}
+
+    def rank(it: dict) -> tuple[int, int]:
+        p = pair_order[(it["intent"], it["object"])]
+        return ((it["subject"] - 1 - p) % 10, p)
+
+    order = sorted(items, key=rank)
+    for i, it in enumerate(order):
+        it["index"] = i
+        it["seed"] = int(np.random.default_rng([seed, i]).integers(2**31))
+    return order
+
+
+_WORKER: dict = {}
+
+
+def _init_worker() -> None:
+    torch.set_num_threads(1)
+    from service.body import load_body_model
+    from service.body.landmarks import compute_landmarks
+    from service.grasp import GraspInitialiser
+
+    body = load_body_model(progress=False)
+    landmarks = compute_landmarks(body)
+    _WORKER.update(body=body, landmarks=landmarks, builder=TakeBuilder(body, landmarks, GraspInitialiser(body, landmarks)))
+
+
+def generate_one(item: dict, base_seed: int) -> dict:
+    """One sequence: keyframes (15 at KEY_FPS) and the full-rate motion (FULL_FPS)."""
+    if not _WORKER:
+        _init_worker()
+    from service.grasp import LATERAL, Placement
+    from service.objects import get_object
+
+    body, builder = _WORKER["body"], _WORKER["builder"]
+    rng = np.random.default_rng(item["seed"])
+    subject = item["subject"]
+    style = subject_style(subject, base_seed)
+    obj = get_object(item["object"])
+    dominant = "left" if subject in LEFT_HANDED else "right"
+    hand = dominant if obj.two_handed or rng.random() < 0.75 else ("right" if dominant == "left" else "left")
+    take = make_take(item["intent"], item["object"], rng, style.amplitude, hand, obj.two_handed)
+    shape = torch.tensor(SUBJECT_SHAPES[subject], dtype=torch.float32)
+    rest = body.rest(shape)
+    pelvis = rest.bone_poses[0, 1, :3, 3]
+    lateral = 0.0 if len(take.hands) == 2 and take.switch is None else LATERAL[take.hands[0]] * rng.uniform(0.05, 0.16)
+    height = float(rest.bone_poses[0, 1, 1, 3])  # the table scales a little with the subject
+    placement = Placement(torch.tensor([float(pelvis[0]) + lateral, rng.uniform(0.72, 0.88) * height / 0.93,
+                                        float(pelvis[2]) + rng.uniform(0.3, 0.4)], dtype=torch.float32))
+    t_full = torch.arange(0, DURATION + 1e-6, 1 / FULL_FPS)
+    t_key = torch.arange(KEYFRAMES) / KEY_FPS
+    times = torch.cat([t_key, t_full])
+    out = builder.build(rest, obj, take, placement, style, rng, times)
+    k = KEYFRAMES
+
+    def arrays(sl: slice) -> dict[str, np.ndarray]:
+        pose = out["object_pose"][sl]
+        return {
+            "rot6d": matrix_to_rot6d(out["rotations"][sl]).numpy().astype(np.float32),
+            "root_transl": out["root"][sl].numpy().astype(np.float32),
+            "obj_transl": pose[:, :3, 3].numpy().astype(np.float32),
+            "obj_rot6d": matrix_to_rot6d(pose[:, :3, :3]).numpy().astype(np.float32),
+            "contact": out["contact"][sl].numpy().astype(np.float32),
+        }
+
+    return {"item": item, "key": arrays(slice(0, k)), "full": arrays(slice(k, None)),
+            "shape": shape.numpy(), "hands": np.array([s in take.hands for s in ("left", "right")], np.float32),
+            "grasp_metrics": out["grasp"].metrics}
+
+
+def synth(out_dir: Path, seed: int = 0, limit: int | None = None, workers: int | None = None) -> dict:
+    t0 = time.perf_counter()
+    items = plan(seed)
+    if limit is not None:
+        items = items[:limit]
+    workers = workers or min(2, os.cpu_count() or 1)
+    from tqdm import tqdm
+
+    results = []
+    if workers > 1:
+        with ProcessPoolExecutor(workers, initializer=_init_worker) as pool:
+            futures = [pool.submit(generate_one, it, seed) for it in items]
+            for fut in tqdm(futures, desc="synth", unit="seq"):
+                results.append(fut.result())
+    else:
+        for it in tqdm(items, desc="synth", unit="seq"):
+            results.append(generate_one(it, seed))
+    counts = {}
+    for split in SPLITS:
+        rs = [r for r in results if r["item"]["split"] == split]
+        counts[split] = len(rs)
+        if not rs:
+            continue
+        key = {name: np.stack([r["key"][name] for r in rs]) for name in rs[0]["key"]}
+        key.update(
+            shape=np.stack([r["shape"] for r in rs]),
+            intent=np.array([INTENTS.index(r["item"]["intent"]) for r in rs], np.int64),
+            object=np.array([OBJECTS.index(r["item"]["object"]) for r in rs], np.int64),
+            subject=np.array([r["item"]["subject"] for r in rs], np.int64),
+            fps=np.full(len(rs), KEY_FPS, np.float32),
+            hands=np.stack([r["hands"] for r in rs]),
+            index=np.array([r["item"]["index"] for r in rs], np.int64),
+        )
+        save_split(out_dir, split, key)
+        full = {name: np.stack([r["full"][name] for r in rs]) for name in rs[0]["full"]}
+        full.update(length=np.full(len(rs), full["rot6d"].shape[1], np.int64),
+                    fps=np.full(len(rs), FULL_FPS, np.float32), index=key["index"])
+        save_split(out_dir, split, full, full=True)
+    from service.body.skeleton import JOINT_NAMES
+
+    meta = {
+        "source": "synthetic", "generator_version": GENERATOR_VERSION, "seed": seed, "limit": limit,
+        "body_model": "anny", "rig": "game_engine", "joint_names": list(JOINT_NAMES),
+        "shape_params": list(PHENOTYPES), "intents": list(INTENTS), "objects": list(OBJECTS),
+        "keyframes": KEYFRAMES, "keyframe_fps": KEY_FPS, "full_fps": FULL_FPS,
+        "splits": {"train": [2, 3, 4, 5, 6, 7, 8, 9], "val": [1], "test": [10]},
+        "counts": counts, "heldout_pairs": [list(p) for p in HELDOUT_PAIRS],
+        "subjects": {str(k): dict(zip(PHENOTYPES, v)) for k, v in SUBJECT_SHAPES.items()},
+        "styles": {str(k): asdict(subject_style(k, seed)) for k in SUBJECT_SHAPES},
+        "generation_seconds": round(time.perf_counter() - t0, 1),
+    }
+    save_meta(out_dir, meta)
+    return meta
