@@ -35,7 +35,7 @@ from model_export.model import ABLATIONS, PRESETS, IMoS, ModelConfig, build_mode
 from service.body.skeleton import ARM_IDX, BODY_IDX, JOINT_NAMES
 from service.vocabulary import INTENTS, OBJECTS
 
-DEFAULT_EPOCHS = 120
+DEFAULT_EPOCHS = 100
 TEXT_DIMS = {"minilm": 384, "clip": 512}
 CANONICAL_FRAME = ("translations relative to the grasp frame's root on the floor plane: "
                    "root x, z at frame 0 subtracted from root and object translations; y absolute")
@@ -50,10 +50,10 @@ class TrainConfig:
     size: str = "default"
     ablation: str = "none"
     text_encoder: str = "minilm"
-    ss_start: float = 0.15  # fraction of the epochs with pure teacher forcing
-    ss_end: float = 0.5  # fraction of the epochs by which the past is all the model's own
+    ss_start: float = 0.1  # fraction of the epochs with pure teacher forcing
+    ss_end: float = 0.4  # fraction of the epochs by which the past is all the model's own
     grad_clip: float = 1.0
-    plateau_patience: int = 8
+    plateau_patience: int = 10  # epochs without a better rollout loss, once the ramp is over
     plateau_factor: float = 0.5
     weights: LossWeights = field(default_factory=LossWeights)
     model_overrides: dict = field(default_factory=dict)
@@ -336,7 +336,8 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
                 sums[name] = sums.get(name, 0.0) + v
             n_batches += 1
         val = evaluate(model, val_d, table, cfg.weights, joints)
-        sched.step(val["loss"])
+        if p_own >= 1.0:  # the rollout loss rises while the past turns into the model's own: wait for it
+            sched.step(val["loss"])
         state["train_seconds"] = time.perf_counter() - t_start
         row = {"epoch": epoch, "p_own": round(p_own, 4), "lr": opt.param_groups[0]["lr"],
                **{f"train_{n}": v / n_batches for n, v in sums.items()}, **{f"val_{n}": v for n, v in val.items()},
