@@ -65,7 +65,7 @@ PRESETS: dict[str, dict] = {
                  body_latent=6, body_blocks=1, att_dim=8, att_heads=2),
     "small": dict(phi_dim=128, cond_hidden=128, arm_hidden=128, body_hidden=128, att_dim=16),
     "default": {},
-    "paper": dict(cond_hidden=512, arm_hidden=512, body_hidden=1024, att_dim=64, arm_blocks=3, body_blocks=3),
+    "large": dict(cond_hidden=512, arm_hidden=512, body_hidden=1024, att_dim=64, arm_blocks=3, body_blocks=3),
 }
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 
 from service.body.landmarks import Landmarks, hand_frame
@@ -102,7 +103,7 @@ def choose_sites(obj, hands: tuple[str, ...]) -> dict[str, object]:
 
 def face_site_yaw(site, side: str, placement_pos: torch.Tensor, shoulder: torch.Tensor) -> float:
     """Turn the object so the site's palm normal points the way the hand approaches."""
-    n = torch.as_tensor(site.palm_normal, dtype=torch.float32)
+    n = torch.as_tensor(np.asarray(site.palm_normal, dtype=np.float32))
     if abs(float(n[1])) > 0.8:  # a top grasp: point the thumb toward the body's midline-forward
         ref = torch.as_tensor(site.thumb_dir, dtype=torch.float32)
         want = unit(torch.tensor([-LATERAL[side] * 0.6, 0.0, 0.8]))

@@ -118,7 +118,7 @@ class PoseBuilder:
 
     def solve_arm(
         self, side: str, wrist_target: torch.Tensor, hand_rot: torch.Tensor, pole: torch.Tensor,
-        forearm_twist_share: float = 0.6,
+        forearm_twist_share: float = 0.75,
     ) -> torch.Tensor:
         """Wrist to wrist_target (F, 3), hand world rotation hand_rot (F, 3, 3)."""
         s = SIDE_SUFFIX[side]

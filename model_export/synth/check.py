@@ -163,12 +163,13 @@ def check_dataset(folder, frame_step: int = 2) -> dict:
                           full["contact"][j], key["shape"][j], get_object(obj_name), intent, frame_step)
             for k, v in r.items():
                 (agg[k].extend if isinstance(v, list) else agg[k].append)(v)
-                if k != "penetration_mm":
-                    per_intent[intent][k].append(v)
+                (per_intent[intent][k].extend if isinstance(v, list) else per_intent[intent][k].append)(v)
     report["intents"], report["objects"] = len(seen_i), len(seen_o)
     report.update(summarise(agg))
     report["per_intent"] = {i: {"sequences": len(d["semantic_ok"]), "semantic_ok_frac": float(np.mean(d["semantic_ok"])),
-                                "contact_ok_frac": float(np.sum(d["contact_ok"]) / max(1, np.sum(d["contact_frames"])))}
+                                "contact_ok_frac": float(np.sum(d["contact_ok"]) / max(1, np.sum(d["contact_frames"]))),
+                                "penetration_p95_mm": float(np.percentile(d["penetration_mm"] or [0.0], 95)),
+                                "joint_limit_violations": int(np.sum(d["joint_limit_violations"]))}
                             for i, d in sorted(per_intent.items())}
     report["heldout_pairs"] = meta.get("heldout_pairs")
     return report

@@ -68,17 +68,18 @@ def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand:
         beats += [Beat(_u(rng, 0.35, 0.45), "grasp", (0, rise, 0)), Beat(0.7, "grasp", (0, rise, 0)),
                   Beat(1.0, "grasp", (0, rise * 0.3, 0))]
     elif intent == "inspect":
-        turn = _u(rng, 45, 150) * a
+        # Turn it back and forth (1-2 turns of 45-180 degrees in all), mostly with the forearm.
         axis = (0.0, 1.0, 0.0) if rng.random() < 0.6 else (0.0, 0.0, 1.0)
         dist = _u(rng, 0.3, 0.4)
         beats += [Beat(0.4, "eyes", (0, -0.08, dist), look="object"),
-                  Beat(0.7, "eyes", (0, -0.06, dist), tilt=(axis, turn)),
-                  Beat(1.0, "eyes", (0, -0.12, dist), tilt=(axis, turn * 1.2))]
+                  Beat(1.0, "eyes", (0, -0.12, dist))]
+        turn = _u(rng, 25, 45) * a * (0.5 if two else 1.0)  # two hands turn a big object less
+        wig.append(Wiggle(0.4, 1.0, "rotate", axis, turn, _u(rng, 0.8, 1.4)))
     elif intent == "pass":
-        reach = _u(rng, 0.5, 0.65)
-        beats += [Beat(_u(rng, 0.45, 0.55), "chest", (side * 0.05, -0.05, reach), look="receiver"),
-                  Beat(1.0, "chest", (side * 0.05, -0.05, reach), look="receiver")]
-        t.trunk_lean = _u(rng, 5, 15)
+        reach = _u(rng, 0.58, 0.68)  # the object held out 0.5-0.7 m before the sternum
+        beats += [Beat(_u(rng, 0.45, 0.55), "chest", (side * 0.08, -0.05, reach), look="receiver"),
+                  Beat(1.0, "chest", (side * 0.08, -0.05, reach), look="receiver")]
+        t.trunk_lean = _u(rng, 10, 18)
     elif intent == "offhand":
         other = "right" if hand == "left" else "left"
         t.hands = (hand,)
@@ -115,7 +116,7 @@ def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand:
                   Beat(1.0, "chest", (side * 0.02, -0.04, 0.3), face=intent == "browse")]
         wig.append(Wiggle(0.45, 0.95, "rotate", (0, 1, 0) if intent == "open" else (1, 0, 0), 8.0, 1.5))
     elif intent in ("see", "takepicture"):
-        far = 0.05 if obj in ("binoculars", "camera") else _u(rng, 0.3, 0.4)
+        far = 0.05 if obj in ("binoculars", "camera") else _u(rng, 0.09, 0.12)  # reading the clock face
         beats += [Beat(0.4, "eyes", (0, 0, far), face=True, look="forward"),
                   Beat(0.8, "eyes", (0, 0, far), face=True, look="forward"),
                   Beat(1.0, "eyes", (0, -0.15, far + 0.1), face=True)]
@@ -162,12 +163,12 @@ def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand:
         wig.append(Wiggle(0.38, 1.0, "translate", (0, 1, 0), _u(rng, 0.03, 0.05), _u(rng, 3, 4.5)))
     elif intent == "use":  # scissors, mouse, piggybank, doorknob
         if obj == "mouse":
-            beats += [Beat(0.5, "grasp", (side * 0.06, 0, 0.05)), Beat(1.0, "grasp", (-side * 0.04, 0, 0.0))]
+            beats += [Beat(0.5, "grasp", (side * 0.1, 0, 0.06)), Beat(1.0, "grasp", (-side * 0.06, 0, 0.0))]
         elif obj == "piggybank":
             beats += [Beat(0.45, "ear", (-side * 0.0 + side * 0.12, -0.05, 0.1), look="forward"), Beat(1.0, "ear", (side * 0.12, -0.05, 0.1), look="forward")]
             wig.append(Wiggle(0.5, 1.0, "translate", (0, 1, 0), 0.03, 3.0))
         elif obj == "doorknob":
-            beats += [Beat(0.3, "grasp", (0, 0.05, 0)), Beat(1.0, "grasp", (0, 0.05, 0))]
+            beats += [Beat(0.3, "grasp", (0, 0.1, 0.02)), Beat(1.0, "grasp", (0, 0.1, 0.02))]
             wig.append(Wiggle(0.35, 1.0, "rotate", (0, 0, 1), 40.0, 1.2))
         else:  # scissors
             beats += [Beat(0.4, "chest", (side * 0.05, -0.05, 0.35)), Beat(1.0, "chest", (side * 0.05, -0.05, 0.35))]

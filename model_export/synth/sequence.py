@@ -73,6 +73,7 @@ class TakeBuilder:
         grasp_hands = take.hands if take.switch is None else (giver,)
         g = self.grasp(rest, obj, placement, hands=grasp_hands)
         f = len(times)
+        self._rest_height = float(rest.vertices[0, :, 1].max())
         pb = PoseBuilder(self.body, rest, f)
         self._trunk(pb, g, take, times, rng)
         obj_rot0 = g.object_pose[:3, :3]
@@ -156,6 +157,8 @@ class TakeBuilder:
 
     # ---- the object's path ----------------------------------------------------------------
     def _object_path(self, take: Take, anchors, g: GraspPose, rot0, use, centre, t, style: Style):
+        # Offsets were written for a 1.62 m adult: scale them with the subject's stature.
+        scale = float(self._stature(g)) / 1.62
         keys_p, keys_r = [], []
         for i, b in enumerate(take.beats):
             k = int(torch.argmin((t - min(1.0, b.at / style.speed) * DURATION).abs()))
@@ -165,15 +168,16 @@ class TakeBuilder:
             if b.tilt is not None:
                 axis, deg = b.tilt
                 rot = axis_rotation(torch.tensor(axis, dtype=torch.float32), torch.tensor(math.radians(deg))) @ rot
+            offset = torch.tensor(b.offset) * scale
             if b.anchor in ("grasp", "aside"):
-                pos = anchors["grasp"][k] + torch.tensor(b.offset)
+                pos = anchors["grasp"][k] + offset
                 if i == 0:
                     rot, pos = rot0, g.object_pose[:3, 3]
             else:
                 name = b.anchor
                 if name == "ear":
                     name = "ear_l" if b.offset[0] > 0 else "ear_r"
-                pos = anchors[name][k] + torch.tensor(b.offset) - rot @ use
+                pos = anchors[name][k] + offset - rot @ use
             keys_p.append(pos)
             keys_r.append(rot)
         keys_p, keys_r = torch.stack(keys_p), torch.stack(keys_r)
@@ -193,6 +197,9 @@ class TakeBuilder:
                 rot = r @ rot
                 pos = c - rot @ centre
         return {"translation": pos, "rotation": rot}
+
+    def _stature(self, g: GraspPose) -> float:
+        return float(self._rest_height)
 
     # ---- arms -----------------------------------------------------------------------------
     def _follow(self, pb: PoseBuilder, side: str, path, hand_in_obj: torch.Tensor, style: Style,
@@ -222,7 +229,8 @@ class TakeBuilder:
         giver, taker = take.hands
         both_from, release = (x * DURATION for x in take.switch)
         gi_site = g.hands[giver].site
-        taker_site = other_site(obj, gi_site, taker)
+        k_meet = int(torch.argmin((t - both_from).abs()))
+        taker_site = self._taker_site(pb, obj, gi_site, taker, path, k_meet)
         taker_in_obj = hand_in_object_for_site(self.body, rest, self.landmarks, taker, taker_site)
         w_g = world_hand(path, g.hands[giver].hand_in_object)
         w_t = world_hand(path, taker_in_obj)
@@ -248,6 +256,24 @@ class TakeBuilder:
         fingers_t, _ = self.grasp.close_fingers(rest, world, taker, obj, t_obj)
         g.hands[taker] = type(g.hands[giver])(taker, taker_site, taker_in_obj, fingers_t, finger_ids(taker))
         return {giver: g.hands[giver].finger_rotations, taker: fingers_t}
+
+    def _taker_site(self, pb: PoseBuilder, obj, giver_site, taker: str, path, k: int):
+        """The receiving hand's site: among the object's other sites and the giver's site turned
+        about the vertical axis, the one its arm reaches with the least forearm and wrist turn."""
+        cands = candidate_sites(obj, giver_site, taker)
+        c = len(cands)
+        trial = PoseBuilder(self.body, pb.rest, c)
+        trial.G, trial.root = pb.G[k:k + 1].repeat(c, 1, 1, 1), pb.root[k:k + 1].repeat(c, 1)
+        t_obj = torch.eye(4)
+        t_obj[:3, :3], t_obj[:3, 3] = path["rotation"][k], path["translation"][k]
+        hands = torch.stack([t_obj @ hand_in_object_for_site(self.body, pb.rest, self.landmarks, taker, s) for s in cands])
+        err = trial.solve_arm(taker, hands[:, :3, 3], hands[:, :3, :3], elbow_pole(taker).expand(c, 3))
+        local = trial.local_rotations()
+        cost = 50.0 * err
+        for name in ("lowerarm", "hand"):
+            d = local[:, JOINT_INDEX[f"{name}_{SIDE_SUFFIX[taker]}"]]
+            cost = cost + torch.arccos(((d.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1))
+        return cands[int(torch.argmin(cost))]
 
     def _object_from_hands(self, world, g: GraspPose, take: Take, holding, path) -> torch.Tensor:
         """The object rigid in the achieved holding hand (the primary one when both hold)."""
@@ -307,6 +333,20 @@ def relaxed_fingers(body: BodyModel, rest: RestBody, side: str, curl_deg: float 
         axis = world[j, :3, :3].T @ unit(torch.linalg.cross(seg, normal))
         out.append(axis_rotation(axis, torch.tensor(math.radians(curl_deg))))
     return torch.stack(out)
+
+
+def candidate_sites(obj, giver_site, side: str) -> list:
+    """Sites the receiving hand may take: the object's other sites for that hand, and the giver's
+    site turned about the object's vertical axis by a quarter, half and three-quarter turn."""
+    from dataclasses import replace
+
+    out = [s for s in obj.sites if s is not giver_site and s.hand in (side, "any")]
+    for deg in (90, 180, 270):
+        r = axis_rotation(Y, torch.tensor(math.radians(deg))).numpy()
+        out.append(replace(giver_site, name=f"{giver_site.name}_turned{deg}", hand=side,
+                           position=r @ np.asarray(giver_site.position), palm_normal=r @ np.asarray(giver_site.palm_normal),
+                           thumb_dir=r @ np.asarray(giver_site.thumb_dir)))
+    return out
 
 
 def other_site(obj, site, side: str):
