@@ -37,6 +37,17 @@ class Settings:
     )
     store_max_items: int = field(default_factory=lambda: int(_env("IMOS_STORE_MAX_ITEMS", "512")))
     store_max_age_s: float = field(default_factory=lambda: float(_env("IMOS_STORE_MAX_AGE_S", "86400")))
+    # Total bytes of stored motions; `disk` (default) or `memory` (per process, lost on restart).
+    store_max_bytes: int = field(default_factory=lambda: int(_env("IMOS_STORE_MAX_BYTES", str(256 * 2**20))))
+    store_backend: str = field(default_factory=lambda: _env("IMOS_STORE_BACKEND", "disk"))
+    # HTTP API limits and behaviour.
+    max_body_bytes: int = field(default_factory=lambda: int(_env("IMOS_MAX_BODY_BYTES", "16384")))
+    max_concurrent: int = field(default_factory=lambda: int(_env("IMOS_MAX_CONCURRENT", "1")))
+    queue_timeout_s: float = field(default_factory=lambda: float(_env("IMOS_QUEUE_TIMEOUT_S", "30")))
+    cache_max_age_s: int = field(default_factory=lambda: int(_env("IMOS_CACHE_MAX_AGE_S", "3600")))
+    cors_origins: str = field(default_factory=lambda: _env("IMOS_CORS_ORIGINS", "*"))
+    # Load the model (and warm it) at start-up; readiness (/readyz) turns true after that.
+    warmup: bool = field(default_factory=lambda: _env("IMOS_WARMUP", "1").strip().lower() not in ("0", "false", "no"))
 
     @property
     def anny_cache_dir(self) -> Path:

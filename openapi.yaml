@@ -1,0 +1,2118 @@
+openapi: 3.1.0
+info:
+  title: IMoS motion synthesis
+  description: 'Synthesises full-body human motion handling a hand-held object, driven by an intent
+
+    ("drink" + "mug"), after IMoS (Ghosh et al., Eurographics 2023), on CPU with open assets
+
+    (the Anny body model). Output: JSON (joint rotations, root and object trajectories) or glTF
+
+    (skinned body, one animation per sample, the animated object).
+
+
+    **Conventions.** glTF''s frame: right-handed, +Y up, metres, the character facing +Z, its left at
+
+    +X. Rotations are unit quaternions `[x, y, z, w]`, local to the parent joint (node-local rotation
+
+    = bind rotation composed with the motion''s rotation, exactly what the glTF animates).
+
+
+    **Limits.** keyframes 2-60, fps 1-120, num_samples 1-16, num_samples x keyframes <= 240,
+
+    request bodies <= IMOS_MAX_BODY_BYTES (16 KiB by default; 413 above).
+
+
+    **Errors** are JSON (`ErrorResponse`): what was wrong and what is accepted, with the nearest
+
+    valid names for an unknown intent or object.
+
+    '
+  version: 0.1.0
+paths:
+  /v1/motions:
+    post:
+      tags:
+      - motions
+      summary: Synthesise a motion (JSON or glTF)
+      description: 'Synthesise full-body motion handling `object` with `intent`, for the body `shape`.
+
+
+        The format is `format` when given, else the best match of the Accept header
+
+        (`application/json`, `model/gltf-binary`, `model/gltf+json`), else JSON. The same request,
+
+        seed and model always give the same motion and the same `id`; fetch it again with
+
+        `GET /v1/motions/{id}` (JSON) or `GET /v1/motions/{id}.glb`.'
+      operationId: create_motion_v1_motions_post
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/MotionCreate'
+        required: true
+      responses:
+        '200':
+          description: the motion; headers X-Motion-Id and X-Motion-Seed name it (also for glTF), Server-Timing
+            gives the stages
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/MotionResponse'
+            model/gltf-binary:
+              schema:
+                type: string
+                format: binary
+              description: 'glb: skinned body (or skeleton), one animation per sample, the object'
+            model/gltf+json:
+              schema:
+                type: object
+              description: glTF JSON with the buffer embedded
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: the model is not loaded yet (or failed to load), or busy
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions.glb:
+    get:
+      tags:
+      - motions
+      summary: The motion for a query, as glb (a plain cacheable URL with ETag)
+      description: Same parameters as POST /v1/motions, in the query string (shape by phenotype name,
+        object_position as x,y,z); seed defaults to 0 so the URL names one motion. Sends ETag and Cache-Control;
+        If-None-Match gives 304.
+      operationId: get_motion_by_query_glb_v1_motions_glb_get
+      parameters:
+      - name: intent
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 64
+          description: an intent word
+          examples:
+          - drink
+          title: Intent
+        description: an intent word
+      - name: object
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 64
+          description: an object name
+          examples:
+          - mug
+          title: Object
+        description: an object name
+      - name: seed
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 0
+          description: random seed (0 when left out, so the URL is cacheable)
+          default: 0
+          title: Seed
+        description: random seed (0 when left out, so the URL is cacheable)
+      - name: num_samples
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 16
+          minimum: 1
+          description: independent samples (animations)
+          default: 1
+          title: Num Samples
+        description: independent samples (animations)
+      - name: keyframes
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 60
+          minimum: 2
+          default: 15
+          title: Keyframes
+      - name: fps
+        in: query
+        required: false
+        schema:
+          type: number
+          maximum: 120.0
+          minimum: 1.0
+          default: 30.0
+          title: Fps
+      - name: hands
+        in: query
+        required: false
+        schema:
+          enum:
+          - auto
+          - left
+          - right
+          - both
+          type: string
+          default: auto
+          title: Hands
+      - name: in_place
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: remove the root's horizontal translation
+          default: false
+          title: In Place
+        description: remove the root's horizontal translation
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glTF: the skinned body mesh (false: skeleton only)'
+          default: true
+          title: Include Mesh
+        description: 'glTF: the skinned body mesh (false: skeleton only)'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      - name: object_position
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 100
+          - type: 'null'
+          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+          title: Object Position
+        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+      - name: gender
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 female .. 1 male
+          title: Gender
+        description: 0 female .. 1 male
+      - name: age
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 child .. 0.5 adult (25) .. 1 old (90)
+          title: Age
+        description: 0 child .. 0.5 adult (25) .. 1 old (90)
+      - name: muscle
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 .. 1
+          title: Muscle
+        description: 0 .. 1
+      - name: weight
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 thin .. 1 heavy
+          title: Weight
+        description: 0 thin .. 1 heavy
+      - name: height
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 short .. 1 tall
+          title: Height
+        description: 0 short .. 1 tall
+      - name: proportions
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 .. 1 (idealised proportions)
+          title: Proportions
+        description: 0 .. 1 (idealised proportions)
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            model/gltf-binary:
+              schema:
+                type: string
+                format: binary
+              description: 'glb: skinned body (or skeleton), one animation per sample, the object'
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: the model is not loaded yet (or failed to load), or busy
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions.gltf:
+    get:
+      tags:
+      - motions
+      summary: The motion for a query, as gltf (a plain cacheable URL with ETag)
+      description: Same parameters as POST /v1/motions, in the query string (shape by phenotype name,
+        object_position as x,y,z); seed defaults to 0 so the URL names one motion. Sends ETag and Cache-Control;
+        If-None-Match gives 304.
+      operationId: get_motion_by_query_gltf_v1_motions_gltf_get
+      parameters:
+      - name: intent
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 64
+          description: an intent word
+          examples:
+          - drink
+          title: Intent
+        description: an intent word
+      - name: object
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 64
+          description: an object name
+          examples:
+          - mug
+          title: Object
+        description: an object name
+      - name: seed
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 0
+          description: random seed (0 when left out, so the URL is cacheable)
+          default: 0
+          title: Seed
+        description: random seed (0 when left out, so the URL is cacheable)
+      - name: num_samples
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 16
+          minimum: 1
+          description: independent samples (animations)
+          default: 1
+          title: Num Samples
+        description: independent samples (animations)
+      - name: keyframes
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 60
+          minimum: 2
+          default: 15
+          title: Keyframes
+      - name: fps
+        in: query
+        required: false
+        schema:
+          type: number
+          maximum: 120.0
+          minimum: 1.0
+          default: 30.0
+          title: Fps
+      - name: hands
+        in: query
+        required: false
+        schema:
+          enum:
+          - auto
+          - left
+          - right
+          - both
+          type: string
+          default: auto
+          title: Hands
+      - name: in_place
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: remove the root's horizontal translation
+          default: false
+          title: In Place
+        description: remove the root's horizontal translation
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glTF: the skinned body mesh (false: skeleton only)'
+          default: true
+          title: Include Mesh
+        description: 'glTF: the skinned body mesh (false: skeleton only)'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      - name: object_position
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 100
+          - type: 'null'
+          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+          title: Object Position
+        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+      - name: gender
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 female .. 1 male
+          title: Gender
+        description: 0 female .. 1 male
+      - name: age
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 child .. 0.5 adult (25) .. 1 old (90)
+          title: Age
+        description: 0 child .. 0.5 adult (25) .. 1 old (90)
+      - name: muscle
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 .. 1
+          title: Muscle
+        description: 0 .. 1
+      - name: weight
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 thin .. 1 heavy
+          title: Weight
+        description: 0 thin .. 1 heavy
+      - name: height
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 short .. 1 tall
+          title: Height
+        description: 0 short .. 1 tall
+      - name: proportions
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 .. 1 (idealised proportions)
+          title: Proportions
+        description: 0 .. 1 (idealised proportions)
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            model/gltf+json:
+              schema:
+                type: object
+              description: glTF JSON with the buffer embedded
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: the model is not loaded yet (or failed to load), or busy
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions.json:
+    get:
+      tags:
+      - motions
+      summary: The motion for a query, as json (a plain cacheable URL with ETag)
+      description: Same parameters as POST /v1/motions, in the query string (shape by phenotype name,
+        object_position as x,y,z); seed defaults to 0 so the URL names one motion. Sends ETag and Cache-Control;
+        If-None-Match gives 304.
+      operationId: get_motion_by_query_json_v1_motions_json_get
+      parameters:
+      - name: intent
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 64
+          description: an intent word
+          examples:
+          - drink
+          title: Intent
+        description: an intent word
+      - name: object
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 64
+          description: an object name
+          examples:
+          - mug
+          title: Object
+        description: an object name
+      - name: seed
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 0
+          description: random seed (0 when left out, so the URL is cacheable)
+          default: 0
+          title: Seed
+        description: random seed (0 when left out, so the URL is cacheable)
+      - name: num_samples
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 16
+          minimum: 1
+          description: independent samples (animations)
+          default: 1
+          title: Num Samples
+        description: independent samples (animations)
+      - name: keyframes
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 60
+          minimum: 2
+          default: 15
+          title: Keyframes
+      - name: fps
+        in: query
+        required: false
+        schema:
+          type: number
+          maximum: 120.0
+          minimum: 1.0
+          default: 30.0
+          title: Fps
+      - name: hands
+        in: query
+        required: false
+        schema:
+          enum:
+          - auto
+          - left
+          - right
+          - both
+          type: string
+          default: auto
+          title: Hands
+      - name: in_place
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: remove the root's horizontal translation
+          default: false
+          title: In Place
+        description: remove the root's horizontal translation
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glTF: the skinned body mesh (false: skeleton only)'
+          default: true
+          title: Include Mesh
+        description: 'glTF: the skinned body mesh (false: skeleton only)'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      - name: object_position
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 100
+          - type: 'null'
+          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+          title: Object Position
+        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+      - name: gender
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 female .. 1 male
+          title: Gender
+        description: 0 female .. 1 male
+      - name: age
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 child .. 0.5 adult (25) .. 1 old (90)
+          title: Age
+        description: 0 child .. 0.5 adult (25) .. 1 old (90)
+      - name: muscle
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 .. 1
+          title: Muscle
+        description: 0 .. 1
+      - name: weight
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 thin .. 1 heavy
+          title: Weight
+        description: 0 thin .. 1 heavy
+      - name: height
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 short .. 1 tall
+          title: Height
+        description: 0 short .. 1 tall
+      - name: proportions
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 .. 1 (idealised proportions)
+          title: Proportions
+        description: 0 .. 1 (idealised proportions)
+      responses:
+        '200':
+          description: Successful Response
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: the model is not loaded yet (or failed to load), or busy
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions/{motion_id}.glb:
+    get:
+      tags:
+      - motions
+      summary: A generated motion by id, as glb (regenerated if it left the store)
+      operationId: get_motion_glb_v1_motions__motion_id__glb_get
+      parameters:
+      - name: motion_id
+        in: path
+        required: true
+        schema:
+          type: string
+          description: a motion id (32 hex digits) from POST /v1/motions
+          examples:
+          - '00000000000000000000000000000000'
+          title: Motion Id
+        description: a motion id (32 hex digits) from POST /v1/motions
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glTF: the skinned body mesh'
+          default: true
+          title: Include Mesh
+        description: 'glTF: the skinned body mesh'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            model/gltf-binary:
+              schema:
+                type: string
+                format: binary
+              description: 'glb: skinned body (or skeleton), one animation per sample, the object'
+        '404':
+          description: unknown motion id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '410':
+          description: made by another model and no longer stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: the model is not loaded yet (or failed to load), or busy
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions/{motion_id}.gltf:
+    get:
+      tags:
+      - motions
+      summary: A generated motion by id, as gltf (regenerated if it left the store)
+      operationId: get_motion_gltf_v1_motions__motion_id__gltf_get
+      parameters:
+      - name: motion_id
+        in: path
+        required: true
+        schema:
+          type: string
+          description: a motion id (32 hex digits) from POST /v1/motions
+          examples:
+          - '00000000000000000000000000000000'
+          title: Motion Id
+        description: a motion id (32 hex digits) from POST /v1/motions
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glTF: the skinned body mesh'
+          default: true
+          title: Include Mesh
+        description: 'glTF: the skinned body mesh'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            model/gltf+json:
+              schema:
+                type: object
+              description: glTF JSON with the buffer embedded
+        '404':
+          description: unknown motion id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '410':
+          description: made by another model and no longer stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: the model is not loaded yet (or failed to load), or busy
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions/{motion_id}.json:
+    get:
+      tags:
+      - motions
+      summary: A generated motion by id, as json (regenerated if it left the store)
+      operationId: get_motion_json_v1_motions__motion_id__json_get
+      parameters:
+      - name: motion_id
+        in: path
+        required: true
+        schema:
+          type: string
+          description: a motion id (32 hex digits) from POST /v1/motions
+          examples:
+          - '00000000000000000000000000000000'
+          title: Motion Id
+        description: a motion id (32 hex digits) from POST /v1/motions
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glTF: the skinned body mesh'
+          default: true
+          title: Include Mesh
+        description: 'glTF: the skinned body mesh'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      responses:
+        '200':
+          description: Successful Response
+        '404':
+          description: unknown motion id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '410':
+          description: made by another model and no longer stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: the model is not loaded yet (or failed to load), or busy
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions/{motion_id}:
+    get:
+      tags:
+      - motions
+      summary: A generated motion by id (JSON; glTF by the Accept header)
+      operationId: get_motion_v1_motions__motion_id__get
+      parameters:
+      - name: motion_id
+        in: path
+        required: true
+        schema:
+          type: string
+          description: a motion id (32 hex digits) from POST /v1/motions
+          examples:
+          - '00000000000000000000000000000000'
+          title: Motion Id
+        description: a motion id (32 hex digits) from POST /v1/motions
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glTF: the skinned body mesh'
+          default: true
+          title: Include Mesh
+        description: 'glTF: the skinned body mesh'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/MotionResponse'
+            model/gltf-binary:
+              schema:
+                type: string
+                format: binary
+              description: 'glb: skinned body (or skeleton), one animation per sample, the object'
+            model/gltf+json:
+              schema:
+                type: object
+              description: glTF JSON with the buffer embedded
+        '404':
+          description: unknown motion id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '410':
+          description: made by another model and no longer stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: the model is not loaded yet (or failed to load), or busy
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/vocabulary:
+    get:
+      tags:
+      - vocabulary
+      summary: Intents, objects (sizes, grasp types, one- or two-handed), body shape parameters, limits
+      operationId: get_vocabulary_v1_vocabulary_get
+      responses:
+        '200':
+          description: Successful Response
+  /v1/objects/{name}.glb:
+    get:
+      tags:
+      - vocabulary
+      summary: An object's mesh (glb)
+      operationId: get_object_mesh_v1_objects__name__glb_get
+      parameters:
+      - name: name
+        in: path
+        required: true
+        schema:
+          type: string
+          maxLength: 64
+          examples:
+          - mug
+          title: Name
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            model/gltf-binary:
+              schema:
+                type: string
+                format: binary
+        '404':
+          description: unknown object (nearest names given)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /healthz:
+    get:
+      tags:
+      - operations
+      summary: 'Liveness: the process answers'
+      operationId: healthz_healthz_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+  /readyz:
+    get:
+      tags:
+      - operations
+      summary: 'Readiness: the model is loaded and warmed (503 until then)'
+      operationId: readyz_readyz_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Readiness'
+        '503':
+          description: 'not ready: loading, or failed (with the reason)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Readiness'
+  /metrics:
+    get:
+      tags:
+      - operations
+      summary: Prometheus metrics
+      operationId: metrics_metrics_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            text/plain:
+              schema:
+                type: string
+  /viewer:
+    get:
+      tags:
+      - viewer
+      summary: A web page that generates and plays motions
+      operationId: viewer_viewer_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            text/html:
+              schema:
+                type: string
+components:
+  schemas:
+    BodyInfo:
+      properties:
+        model:
+          type: string
+          title: Model
+        rig:
+          type: string
+          title: Rig
+        shape:
+          additionalProperties:
+            $ref: '#/components/schemas/ShapeParam'
+          type: object
+          title: Shape
+      type: object
+      required:
+      - model
+      - rig
+      - shape
+      title: BodyInfo
+    Convention:
+      properties:
+        handedness:
+          type: string
+          title: Handedness
+          description: right
+        up:
+          type: string
+          title: Up
+          description: +Y
+        forward:
+          type: string
+          title: Forward
+          description: +Z (the character faces +Z)
+        left:
+          type: string
+          title: Left
+          description: +X (the character's left hand side)
+        units:
+          type: string
+          title: Units
+          description: metres
+        rotations:
+          type: string
+          title: Rotations
+          description: unit quaternions [x, y, z, w], local to the parent joint
+      type: object
+      required:
+      - handedness
+      - up
+      - forward
+      - left
+      - units
+      - rotations
+      title: Convention
+    ErrorItem:
+      properties:
+        loc:
+          items:
+            anyOf:
+            - type: string
+            - type: integer
+          type: array
+          title: Loc
+          description: 'where: e.g. ["body", "fps"]'
+        msg:
+          type: string
+          title: Msg
+        type:
+          type: string
+          title: Type
+        accepted:
+          anyOf:
+          - {}
+          - type: 'null'
+          title: Accepted
+          description: what is accepted there
+        nearest:
+          anyOf:
+          - items:
+              type: string
+            type: array
+          - type: 'null'
+          title: Nearest
+          description: nearest valid names
+      type: object
+      required:
+      - loc
+      - msg
+      - type
+      title: ErrorItem
+    ErrorResponse:
+      properties:
+        error:
+          type: string
+          title: Error
+          description: 'a short code: invalid_request, unknown_motion, not_ready, ...'
+        message:
+          type: string
+          title: Message
+        details:
+          items:
+            $ref: '#/components/schemas/ErrorItem'
+          type: array
+          title: Details
+        accepted:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Accepted
+          description: what the endpoint accepts
+      type: object
+      required:
+      - error
+      - message
+      title: ErrorResponse
+    HTTPValidationError:
+      properties:
+        detail:
+          items:
+            $ref: '#/components/schemas/ValidationError'
+          type: array
+          title: Detail
+      type: object
+      title: HTTPValidationError
+    Health:
+      properties:
+        status:
+          type: string
+          const: ok
+          title: Status
+      type: object
+      required:
+      - status
+      title: Health
+    IntentInfo:
+      properties:
+        name:
+          type: string
+          title: Name
+        objects:
+          items:
+            type: string
+          type: array
+          title: Objects
+        two_handed_objects:
+          items:
+            type: string
+          type: array
+          title: Two Handed Objects
+      type: object
+      required:
+      - name
+      - objects
+      - two_handed_objects
+      title: IntentInfo
+    ModelInfo:
+      properties:
+        name:
+          type: string
+          title: Name
+        version:
+          type: string
+          title: Version
+        fingerprint:
+          type: string
+          title: Fingerprint
+          description: hash of the model bundle's manifest
+        body_model:
+          type: string
+          title: Body Model
+        rig:
+          type: string
+          title: Rig
+      type: object
+      required:
+      - name
+      - version
+      - fingerprint
+      - body_model
+      - rig
+      title: ModelInfo
+    MotionCreate:
+      properties:
+        intent:
+          type: string
+          enum:
+          - pass
+          - offhand
+          - lift
+          - inspect
+          - drink
+          - pour
+          - toast
+          - eat
+          - peel
+          - brush
+          - squeeze
+          - see
+          - takepicture
+          - browse
+          - wear
+          - clean
+          - call
+          - play
+          - fly
+          - 'on'
+          - cook
+          - chop
+          - use
+          - staple
+          - stamp
+          - screw
+          - shake
+          - open
+          - set
+          maxLength: 64
+          title: Intent
+          description: an intent word (GET /v1/vocabulary)
+        object:
+          type: string
+          enum:
+          - airplane
+          - alarmclock
+          - apple
+          - banana
+          - binoculars
+          - bowl
+          - camera
+          - cubelarge
+          - cubemedium
+          - cubesmall
+          - cup
+          - cylinderlarge
+          - cylindermedium
+          - cylindersmall
+          - doorknob
+          - duck
+          - elephant
+          - eyeglasses
+          - flashlight
+          - flute
+          - fryingpan
+          - gamecontroller
+          - hammer
+          - hand
+          - headphones
+          - knife
+          - lightbulb
+          - mouse
+          - mug
+          - phone
+          - piggybank
+          - pyramidlarge
+          - pyramidmedium
+          - pyramidsmall
+          - scissors
+          - spherelarge
+          - spheremedium
+          - spheresmall
+          - stamp
+          - stanfordbunny
+          - stapler
+          - teapot
+          - toothbrush
+          - toothpaste
+          - toruslarge
+          - torusmedium
+          - torussmall
+          - train
+          - watch
+          - waterbottle
+          - wineglass
+          maxLength: 64
+          title: Object
+          description: an object name (GET /v1/vocabulary)
+        shape:
+          $ref: '#/components/schemas/Shape'
+          description: body shape (Anny phenotypes)
+        object_position:
+          anyOf:
+          - items:
+              type: number
+            type: array
+            maxItems: 3
+            minItems: 3
+          - type: 'null'
+          title: Object Position
+          description: 'where the object stands at the start, metres, in the character''s frame (origin
+            on the floor under the root, +Y up, +Z ahead, +X the character''s left); must be within reach.
+            Default: the model''s own placement.'
+        hands:
+          type: string
+          enum:
+          - auto
+          - left
+          - right
+          - both
+          title: Hands
+          description: which hand(s) grasp the object
+          default: auto
+        keyframes:
+          type: integer
+          maximum: 60.0
+          minimum: 2.0
+          title: Keyframes
+          description: keyframes the model synthesises (the motion's length)
+          default: 15
+        fps:
+          type: number
+          maximum: 120.0
+          minimum: 1.0
+          title: Fps
+          description: output frame rate (interpolated)
+          default: 30.0
+        seed:
+          anyOf:
+          - type: integer
+            maximum: 2147483647.0
+            minimum: 0.0
+          - type: 'null'
+          title: Seed
+          description: random seed; the server picks one when left out and returns it. The same request,
+            seed and model give the same motion and id.
+        num_samples:
+          type: integer
+          maximum: 16.0
+          minimum: 1.0
+          title: Num Samples
+          description: independent samples (animations)
+          default: 1
+        format:
+          anyOf:
+          - type: string
+            enum:
+            - json
+            - glb
+            - gltf
+          - type: 'null'
+          title: Format
+          description: response format; when left out, chosen by the Accept header (application/json,
+            model/gltf-binary, model/gltf+json), else json
+        include_mesh:
+          type: boolean
+          title: Include Mesh
+          description: 'glTF: the skinned body mesh (false: skeleton only)'
+          default: true
+        include_positions:
+          type: boolean
+          title: Include Positions
+          description: 'JSON: world joint positions per frame'
+          default: false
+        in_place:
+          type: boolean
+          title: In Place
+          description: remove the root's horizontal translation
+          default: false
+      additionalProperties: false
+      type: object
+      required:
+      - intent
+      - object
+      title: MotionCreate
+      description: 'A motion synthesis request. Limits: keyframes 2-60, fps 1-120, num_samples 1-16,
+
+        num_samples x keyframes <= 240, request body <= IMOS_MAX_BODY_BYTES (16 KiB by default).'
+      examples:
+      - intent: drink
+        object: mug
+        seed: 3
+      - format: glb
+        hands: right
+        intent: pass
+        num_samples: 2
+        object: camera
+        object_position:
+        - 0.25
+        - 0.9
+        - 0.35
+        shape:
+          gender: 0.2
+          height: 0.8
+    MotionResponse:
+      properties:
+        id:
+          type: string
+          pattern: ^[0-9a-f]{32}$
+          title: Id
+          description: 'deterministic id: same request, seed and model give the same id'
+        seed:
+          type: integer
+          title: Seed
+        model:
+          $ref: '#/components/schemas/ModelInfo'
+        fps:
+          type: number
+          title: Fps
+        num_frames:
+          type: integer
+          title: Num Frames
+        duration_s:
+          type: number
+          title: Duration S
+        convention:
+          $ref: '#/components/schemas/Convention'
+          description: 'Public frame: glTF''s, right-handed, +Y up, metres, the character facing +Z, its
+            left at +X. Rotations are unit quaternions [x, y, z, w], local to the parent joint (node-local
+            = bind rotation composed with the motion''s rotation, exactly what the glTF animates).'
+        request:
+          $ref: '#/components/schemas/MotionSpec'
+        skeleton:
+          $ref: '#/components/schemas/Skeleton'
+        samples:
+          items:
+            $ref: '#/components/schemas/Sample'
+          type: array
+          title: Samples
+        timings_ms:
+          additionalProperties:
+            type: number
+          type: object
+          title: Timings Ms
+          description: server time per stage, milliseconds (generation stages as of when the motion was
+            made; export and total for this response)
+        cached:
+          type: boolean
+          title: Cached
+          description: served from the motion store (not generated for this request)
+        links:
+          additionalProperties:
+            type: string
+          type: object
+          title: Links
+          description: URLs of this motion as json, glb and gltf
+      type: object
+      required:
+      - id
+      - seed
+      - model
+      - fps
+      - num_frames
+      - duration_s
+      - convention
+      - request
+      - skeleton
+      - samples
+      - timings_ms
+      - cached
+      - links
+      title: MotionResponse
+    MotionSpec:
+      properties:
+        intent:
+          type: string
+          title: Intent
+        object:
+          type: string
+          title: Object
+        shape:
+          additionalProperties:
+            type: number
+          type: object
+          title: Shape
+        object_position:
+          anyOf:
+          - items:
+              type: number
+            type: array
+          - type: 'null'
+          title: Object Position
+        hands:
+          type: string
+          title: Hands
+        keyframes:
+          type: integer
+          title: Keyframes
+        fps:
+          type: number
+          title: Fps
+        seed:
+          type: integer
+          title: Seed
+        num_samples:
+          type: integer
+          title: Num Samples
+        in_place:
+          type: boolean
+          title: In Place
+      additionalProperties: false
+      type: object
+      required:
+      - intent
+      - object
+      - shape
+      - object_position
+      - hands
+      - keyframes
+      - fps
+      - seed
+      - num_samples
+      - in_place
+      title: MotionSpec
+      description: 'A request normalised: every default filled in, numbers rounded. It (with the model''s
+
+        name, version and fingerprint) determines the motion and its id.'
+    ObjectInfo:
+      properties:
+        name:
+          type: string
+          title: Name
+        category:
+          type: string
+          title: Category
+        grasp_type:
+          type: string
+          title: Grasp Type
+        two_handed:
+          type: boolean
+          title: Two Handed
+        extents:
+          items:
+            type: number
+          type: array
+          maxItems: 3
+          minItems: 3
+          title: Extents
+          description: x, y, z size, metres
+        vertices:
+          type: integer
+          title: Vertices
+        faces:
+          type: integer
+          title: Faces
+        sites:
+          items:
+            additionalProperties:
+              type: string
+            type: object
+          type: array
+          title: Sites
+        points:
+          items:
+            type: string
+          type: array
+          title: Points
+        intents:
+          items:
+            type: string
+          type: array
+          title: Intents
+        mesh:
+          type: string
+          title: Mesh
+          description: URL of the mesh (glb)
+      type: object
+      required:
+      - name
+      - category
+      - grasp_type
+      - two_handed
+      - extents
+      - vertices
+      - faces
+      - sites
+      - points
+      - intents
+      - mesh
+      title: ObjectInfo
+    ObjectTrack:
+      properties:
+        name:
+          type: string
+          title: Name
+        mesh:
+          type: string
+          title: Mesh
+          description: 'URL of the object''s mesh (glb, object frame: origin at the base centre, +Y up)'
+        translation:
+          items:
+            items:
+              type: number
+            type: array
+            maxItems: 3
+            minItems: 3
+          type: array
+          title: Translation
+          description: 'per frame: the object frame''s origin in the world'
+        rotation:
+          items:
+            items:
+              type: number
+            type: array
+            maxItems: 4
+            minItems: 4
+            description: unit quaternion [x, y, z, w]
+          type: array
+          title: Rotation
+          description: 'per frame: object frame -> world'
+      type: object
+      required:
+      - name
+      - mesh
+      - translation
+      - rotation
+      title: ObjectTrack
+    Readiness:
+      properties:
+        ready:
+          type: boolean
+          title: Ready
+        state:
+          type: string
+          enum:
+          - starting
+          - loading
+          - warming
+          - ready
+          - failed
+          title: State
+        error:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Error
+        model:
+          anyOf:
+          - $ref: '#/components/schemas/ModelInfo'
+          - type: 'null'
+        load_s:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Load S
+      type: object
+      required:
+      - ready
+      - state
+      title: Readiness
+    Sample:
+      properties:
+        index:
+          type: integer
+          title: Index
+        num_frames:
+          type: integer
+          title: Num Frames
+        root_translation:
+          items:
+            items:
+              type: number
+            type: array
+            maxItems: 3
+            minItems: 3
+          type: array
+          title: Root Translation
+          description: 'per frame: world position of the root joint'
+        rotations:
+          items:
+            items:
+              items:
+                type: number
+              type: array
+              maxItems: 4
+              minItems: 4
+              description: unit quaternion [x, y, z, w]
+            type: array
+          type: array
+          title: Rotations
+          description: 'per frame, per joint: node-local rotation'
+        positions:
+          anyOf:
+          - items:
+              items:
+                items:
+                  type: number
+                type: array
+                maxItems: 3
+                minItems: 3
+              type: array
+            type: array
+          - type: 'null'
+          title: Positions
+          description: 'per frame, per joint: world position (only with include_positions)'
+        object:
+          $ref: '#/components/schemas/ObjectTrack'
+        holding:
+          items:
+            type: string
+            enum:
+            - none
+            - left
+            - right
+            - both
+          type: array
+          title: Holding
+          description: 'per frame: the hand(s) holding the object'
+        flags:
+          items:
+            type: string
+          type: array
+          title: Flags
+          description: flags from the object optimizer and the runtime
+      type: object
+      required:
+      - index
+      - num_frames
+      - root_translation
+      - rotations
+      - object
+      - holding
+      - flags
+      title: Sample
+    Shape:
+      properties:
+        gender:
+          type: number
+          maximum: 1.0
+          minimum: 0.0
+          title: Gender
+          description: 0 female .. 1 male
+          default: 0.5
+        age:
+          type: number
+          maximum: 1.0
+          minimum: 0.0
+          title: Age
+          description: 0 child .. 0.5 adult (25) .. 1 old (90)
+          default: 0.5
+        muscle:
+          type: number
+          maximum: 1.0
+          minimum: 0.0
+          title: Muscle
+          description: 0 .. 1
+          default: 0.5
+        weight:
+          type: number
+          maximum: 1.0
+          minimum: 0.0
+          title: Weight
+          description: 0 thin .. 1 heavy
+          default: 0.5
+        height:
+          type: number
+          maximum: 1.0
+          minimum: 0.0
+          title: Height
+          description: 0 short .. 1 tall
+          default: 0.5
+        proportions:
+          type: number
+          maximum: 1.0
+          minimum: 0.0
+          title: Proportions
+          description: 0 .. 1 (idealised proportions)
+          default: 0.5
+      additionalProperties: false
+      type: object
+      title: Shape
+      description: Anny phenotype values, each in [0, 1]; any left out take the default 0.5.
+    ShapeParam:
+      properties:
+        min:
+          type: number
+          title: Min
+        max:
+          type: number
+          title: Max
+        default:
+          type: number
+          title: Default
+        description:
+          type: string
+          title: Description
+      type: object
+      required:
+      - min
+      - max
+      - default
+      - description
+      title: ShapeParam
+    Skeleton:
+      properties:
+        joints:
+          items:
+            type: string
+          type: array
+          title: Joints
+          description: joint names; joint j is glTF node j
+        parents:
+          items:
+            type: integer
+          type: array
+          title: Parents
+          description: parent index per joint, -1 for the root
+        bind_translations:
+          items:
+            items:
+              type: number
+            type: array
+            maxItems: 3
+            minItems: 3
+          type: array
+          title: Bind Translations
+          description: rest (bind) local translation of each joint in its parent, metres
+        bind_rotations:
+          items:
+            items:
+              type: number
+            type: array
+            maxItems: 4
+            minItems: 4
+            description: unit quaternion [x, y, z, w]
+          type: array
+          title: Bind Rotations
+          description: rest (bind) local rotation of each joint in its parent
+      type: object
+      required:
+      - joints
+      - parents
+      - bind_translations
+      - bind_rotations
+      title: Skeleton
+    ValidationError:
+      properties:
+        loc:
+          items:
+            anyOf:
+            - type: string
+            - type: integer
+          type: array
+          title: Location
+        msg:
+          type: string
+          title: Message
+        type:
+          type: string
+          title: Error Type
+        input:
+          title: Input
+        ctx:
+          type: object
+          title: Context
+      type: object
+      required:
+      - loc
+      - msg
+      - type
+      title: ValidationError
+    Vocabulary:
+      properties:
+        intents:
+          items:
+            $ref: '#/components/schemas/IntentInfo'
+          type: array
+          title: Intents
+        objects:
+          items:
+            $ref: '#/components/schemas/ObjectInfo'
+          type: array
+          title: Objects
+        pairs:
+          items:
+            items:
+              type: string
+            type: array
+          type: array
+          title: Pairs
+        body:
+          $ref: '#/components/schemas/BodyInfo'
+        hands:
+          items:
+            type: string
+          type: array
+          title: Hands
+        formats:
+          additionalProperties:
+            type: string
+          type: object
+          title: Formats
+        limits:
+          additionalProperties: true
+          type: object
+          title: Limits
+      type: object
+      required:
+      - intents
+      - objects
+      - pairs
+      - body
+      - hands
+      - formats
+      - limits
+      title: Vocabulary
+tags:
+- name: motions
+  description: generate and fetch motions
+- name: vocabulary
+  description: what can be asked for
+- name: operations
+  description: probes and metrics
+- name: viewer
+  description: a web page that plays motions

@@ -1,0 +1,138 @@
+"""The `imos generate` and `imos openapi` commands, on the API's own code path (the same request
+schema, engine, store and exporters as POST /v1/motions). Import-light: `service.cli` may import
+this module while it builds its parser; the heavy imports happen when a command runs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+FORMAT_BY_SUFFIX = {".glb": "glb", ".gltf": "gltf", ".json": "json"}
+
+
+def parse_shape(text: str) -> dict[str, float]:
+    """`gender=0.3,height=0.8` (or a JSON object) -> {name: value}."""
+    text = (text or "").strip()
+    if not text:
+        return {}
+    if text.startswith("{"):
+        return {str(k): float(v) for k, v in json.loads(text).items()}
+    out = {}
+    for part in text.split(","):
+        name, sep, value = part.partition("=")
+        if not sep:
+            raise argparse.ArgumentTypeError(f"--shape wants name=value pairs (e.g. height=0.8,gender=0.2); got {part!r}")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--shape {name.strip()}={value!r}: not a number") from None
+    return out
+
+
+def parse_position(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--object-position wants x,y,z in metres; got {text!r}") from None
+
+
+def add_generate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--intent", required=True, help="an intent word (imos vocabulary: GET /v1/vocabulary)")
+    p.add_argument("--object", required=True, help="an object name")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default: one is picked and printed)")
+    p.add_argument("--samples", type=int, default=1, help="independent samples, 1-16")
+    p.add_argument("--fps", type=float, default=30.0, help="output frame rate, 1-120")
+    p.add_argument("--keyframes", type=int, default=15, help="keyframes to synthesise, 2-60")
+    p.add_argument("--shape", type=parse_shape, default={}, help="body shape: name=value pairs in [0, 1], e.g. "
+                   "height=0.8,gender=0.2 (gender, age, muscle, weight, height, proportions)")
+    p.add_argument("--hands", default="auto", choices=["auto", "left", "right", "both"])
+    p.add_argument("--object-position", type=parse_position, default=None, help="x,y,z metres, character frame")
+    p.add_argument("--in-place", action="store_true", help="remove the root's horizontal translation")
+    p.add_argument("--no-mesh", action="store_true", help="glTF: skeleton only")
+    p.add_argument("--positions", action="store_true", help="JSON: world joint positions")
+    p.add_argument("-o", "--out", required=True, help="output file: .glb, .gltf or .json")
+
+
+def generate_to_file(args: argparse.Namespace) -> dict:
+    """Generate as POST /v1/motions would and write the file; returns a summary (id, seed, ...).
+    Raises ApiError (with the API's status and JSON body) for a request the service rejects."""
+    import time
+    from dataclasses import replace
+
+    from service.api.engine import Engine
+    from service.api.errors import ApiError, request_validation_error
+    from service.api.schemas import MotionCreate
+    from service.config import get_settings
+    from pydantic import ValidationError
+
+    out = Path(args.out)
+    fmt = FORMAT_BY_SUFFIX.get(out.suffix.lower())
+    if fmt is None:
+        raise ApiError(422, "invalid_request", f"-o {out}: the suffix picks the format; accepted: .glb, .gltf, .json")
+    data = {"intent": args.intent, "object": args.object, "seed": args.seed, "num_samples": args.samples,
+            "fps": args.fps, "keyframes": args.keyframes, "shape": args.shape, "hands": args.hands,
+            "object_position": args.object_position, "in_place": args.in_place, "format": fmt,
+            "include_mesh": not args.no_mesh, "include_positions": args.positions}
+    try:
+        req = MotionCreate.model_validate({k: v for k, v in data.items() if v is not None})
+    except ValidationError as e:
+        raise request_validation_error(e, prefix=("args",)) from None
+    started = time.perf_counter()
+    engine = Engine(replace(get_settings(), store_backend="memory", warmup=False))
+    engine.load()
+    if not engine.ready:
+        raise ApiError(503, "not_ready", f"the model failed to load: {engine.error}")
+    item, _, _ = engine.obtain(engine.spec_for(req))
+    rendered = engine.render(item, fmt, include_mesh=req.include_mesh, include_positions=req.include_positions,
+                             started=started)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_bytes(rendered.content)
+    return {"id": item.id, "seed": item.seed, "out": str(out), "format": fmt, "bytes": len(rendered.content),
+            "samples": len(item.motions), "frames": item.motions[0].num_frames, "fps": float(item.spec["fps"]),
+            "model": item.model, "timings_ms": rendered.timings_ms}
+
+
+def run_generate(args: argparse.Namespace) -> int:
+    from service.api.errors import ApiError
+
+    try:
+        summary = generate_to_file(args)
+    except ApiError as e:
+        print(json.dumps({"error": e.code, "message": e.message, "details": e.details}), file=sys.stderr)
+        return 2
+    print(json.dumps(summary))
+    return 0
+
+
+# ---- openapi.yaml -----------------------------------------------------------------------------
+OPENAPI_PATH = Path(__file__).resolve().parents[2] / "openapi.yaml"
+
+
+def openapi_yaml() -> str:
+    """The OpenAPI document of the app, as YAML (what openapi.yaml must equal)."""
+    import yaml
+
+    from service.api.app import create_app
+    from service.config import Settings
+
+    doc = create_app(Settings(), load="none").openapi()
+    return yaml.safe_dump(doc, sort_keys=False, allow_unicode=True, width=100)
+
+
+def add_openapi_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default=str(OPENAPI_PATH), help="where to write (default: openapi.yaml at the top)")
+    p.add_argument("--check", action="store_true", help="exit 1 if the file differs from the app")
+
+
+def run_openapi(args: argparse.Namespace) -> int:
+    text = openapi_yaml()
+    path = Path(args.out)
+    if args.check:
+        same = path.is_file() and path.read_text(encoding="utf-8") == text
+        print(f"{path}: {'up to date' if same else 'differs from the app (run scripts/export_openapi.py)'}")
+        return 0 if same else 1
+    path.write_text(text, encoding="utf-8")
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,383 @@
+"""The serving engine: loads the body model and the synthesizer, generates, stores and renders
+motions. The HTTP routers and the `imos generate` command both go through it (one code path).
+
+States: starting -> loading -> warming -> ready, or failed (with the reason, e.g. a broken
+model bundle), reported by /readyz.
+"""
+
+from __future__ import annotations
+
+import logging
+import secrets
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from service.api.errors import ApiError
+from service.api.metrics import Metrics
+from service.api.schemas import SEED_MAX, MotionCreate, MotionSpec
+from service.api.store import MotionStore, StoredMotion, make_store
+from service.config import Settings, apply_thread_settings
+
+log = logging.getLogger("service.api")
+
+try:  # orjson serialises the motion JSON ~5x faster; the standard library is the fallback
+    import orjson
+
+    def dumps(obj: Any) -> bytes:
+        return orjson.dumps(obj)
+except ImportError:  # pragma: no cover
+    import json
+
+    def dumps(obj: Any) -> bytes:
+        return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode("utf-8")
+
+
+MEDIA_TYPES = {"json": "application/json", "glb": "model/gltf-binary", "gltf": "model/gltf+json"}
+
+
+def now_ms(start: float) -> float:
+    return round((time.perf_counter() - start) * 1000.0, 3)
+
+
+@dataclass(frozen=True)
+class ModelIdentity:
+    name: str
+    version: str
+    fingerprint: str
+    body_model: str
+    rig: str
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "version": self.version, "fingerprint": self.fingerprint,
+                "body_model": self.body_model, "rig": self.rig}
+
+
+@dataclass
+class Rendered:
+    content: bytes
+    media_type: str
+    timings_ms: dict[str, float]
+
+
+def _default_synthesizer_factory(bundle_dir: Path, body, landmarks, *, ort_threads: int = 1):
+    from service.runtime import Synthesizer
+
+    return Synthesizer(bundle_dir, body, landmarks, ort_threads=ort_threads)
+
+
+_LANDMARKS: dict[int, Any] = {}
+
+
+def _landmarks(body, compute):
+    """The body's landmarks, computed once per body model object (the body is loaded once per process)."""
+    key = id(body)
+    if key not in _LANDMARKS:
+        _LANDMARKS[key] = (body, compute(body))
+    return _LANDMARKS[key][1]
+
+
+def _fingerprint(manifest: dict) -> str:
+    digest = manifest.get("manifest_sha256")
+    if not digest:
+        import hashlib
+        import json
+
+        digest = hashlib.sha256(json.dumps(manifest, sort_keys=True, default=str).encode()).hexdigest()
+    return str(digest)[:16]
+
+
+class Engine:
+    def __init__(self, settings: Settings, *, metrics: Metrics | None = None, store: MotionStore | None = None,
+                 synthesizer_factory: Callable[..., Any] | None = None) -> None:
+        self.settings = settings
+        self.metrics = metrics or Metrics()
+        self._store = store
+        self._factory = synthesizer_factory or _default_synthesizer_factory
+        self.state = "starting"
+        self.error: str | None = None
+        self.load_s: float | None = None
+        self.body = None
+        self.landmarks = None
+        self.synth = None
+        self.identity: ModelIdentity | None = None
+        self._slots = threading.BoundedSemaphore(max(1, settings.max_concurrent))
+        self._load_lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+
+    @property
+    def store(self) -> MotionStore:
+        """The motion store, made on first use (so an app that never serves touches no disk)."""
+        if self._store is None:
+            self._store = make_store(self.settings)
+        return self._store
+
+    # ---- loading ---------------------------------------------------------------------------
+    @property
+    def ready(self) -> bool:
+        return self.state == "ready"
+
+    def start(self, background: bool = True) -> None:
+        if background:
+            self._thread = threading.Thread(target=self.load, name="imos-model-load", daemon=True)
+            self._thread.start()
+        else:
+            self.load()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        if self._thread is not None:
+            self._thread.join(timeout)
+        return self.ready
+
+    def load(self) -> None:
+        with self._load_lock:
+            if self.state in ("ready", "failed"):
+                return
+            start = time.perf_counter()
+            try:
+                self.state = "loading"
+                apply_thread_settings(self.settings)
+                from service.body import load_body_model
+                from service.body.landmarks import compute_landmarks
+
+                self.body = load_body_model(progress=False)
+                self.landmarks = _landmarks(self.body, compute_landmarks)
+                self.synth = self._factory(self.settings.model_dir, self.body, self.landmarks,
+                                           ort_threads=self.settings.ort_threads)
+                self.identity = ModelIdentity(
+                    name=str(self.synth.name), version=str(self.synth.version),
+                    fingerprint=_fingerprint(getattr(self.synth, "manifest", {}) or {}),
+                    body_model=str(self.body.name), rig=str(self.body.rig))
+                if self.settings.warmup:
+                    self.state = "warming"
+                    self.warmup()
+                self.load_s = round(time.perf_counter() - start, 3)
+                self.state = "ready"
+                self.metrics.ready.set(1)
+                self.metrics.model_info.labels(self.identity.name, self.identity.version,
+                                               self.identity.fingerprint).set(1)
+                log.info("model %s %s ready in %.1f s", self.identity.name, self.identity.version, self.load_s)
+            except Exception as e:  # any failure to load is reported by /readyz, not raised
+                self.error = f"{type(e).__name__}: {e}"
+                self.state = "failed"
+                self.metrics.ready.set(0)
+                log.error("model failed to load: %s", self.error)
+
+    def warmup(self) -> None:
+        """The synthesizer's own warm-up, then one full request through generation and both
+        exporters, so that the first real request pays no first-call costs."""
+        if hasattr(self.synth, "warmup"):
+            self.synth.warmup()
+        req = MotionCreate(intent="drink", object="mug", seed=0)
+        spec = MotionSpec.from_request(req, 0)
+        item = self._generate(spec, spec.motion_id(*self._identity_key()))
+        self.render(item, "json", cached=False)
+        self.render(item, "glb", cached=False)
+
+    def _require_ready(self):
+        if self.state == "failed":
+            raise ApiError(503, "not_ready", f"the model failed to load: {self.error}",
+                           headers={"Retry-After": "60"})
+        if not self.ready:
+            raise ApiError(503, "not_ready", f"the model is {self.state}; retry shortly (GET /readyz)",
+                           headers={"Retry-After": "5"})
+        return self.synth
+
+    def _identity_key(self) -> tuple[str, str, str]:
+        i = self.identity
+        return (i.name, i.version, i.fingerprint)
+
+    # ---- requests --------------------------------------------------------------------------
+    def spec_for(self, req: MotionCreate) -> MotionSpec:
+        seed = req.seed if req.seed is not None else secrets.randbelow(SEED_MAX + 1)
+        return MotionSpec.from_request(req, seed)
+
+    def motion_id(self, spec: MotionSpec) -> str:
+        self._require_ready()
+        return spec.motion_id(*self._identity_key())
+
+    def obtain(self, spec: MotionSpec) -> tuple[StoredMotion, bool, float]:
+        """The motion for a spec: from the store, else generated and stored.
+        Returns (motion, cached, store lookup ms)."""
+        motion_id = self.motion_id(spec)
+        t = time.perf_counter()
+        item = self.store.get(motion_id)
+        store_ms = now_ms(t)
+        self.metrics.stage("store_get", store_ms)
+        if item is not None:
+            self.metrics.store.labels("hit").inc()
+            return item, True, store_ms
+        self.metrics.store.labels("miss").inc()
+        item = self._generate(spec, motion_id)
+        self._put(item)
+        return item, False, store_ms
+
+    def fetch(self, motion_id: str) -> tuple[StoredMotion, bool, float]:
+        """A stored motion by id; on a miss, regenerated from its request record."""
+        t = time.perf_counter()
+        item = self.store.get(motion_id)
+        store_ms = now_ms(t)
+        self.metrics.stage("store_get", store_ms)
+        if item is not None:
+            self.metrics.store.labels("hit").inc()
+            return item, True, store_ms
+        record = self.store.get_record(motion_id)
+        self.metrics.store.labels("miss").inc()
+        if record is None:
+            raise ApiError(404, "unknown_motion", f"no motion with id {motion_id} is known here; create one with "
+                           "POST /v1/motions (ids are kept for a bounded time)")
+        self._require_ready()
+        model = record.get("model") or {}
+        want = (model.get("name"), model.get("version"), model.get("fingerprint"))
+        if want != self._identity_key():
+            raise ApiError(410, "motion_expired", f"motion {motion_id} was made by model {want[0]} {want[1]} and has "
+                           f"left the store; this server runs {self.identity.name} {self.identity.version}, which "
+                           "cannot regenerate it: POST the request again")
+        spec = MotionSpec.model_validate(record["spec"])
+        if spec.motion_id(*self._identity_key()) != motion_id:
+            raise ApiError(404, "unknown_motion", f"the record of motion {motion_id} is inconsistent; POST the request again")
+        item = self._generate(spec, motion_id)
+        self._put(item)
+        return item, False, store_ms
+
+    def _put(self, item: StoredMotion) -> None:
+        t = time.perf_counter()
+        try:
+            self.store.put(item)
+        except OSError as e:  # a full or read-only disk must not fail the request
+            log.warning("motion store: could not keep %s: %s", item.id, e)
+        self.metrics.stage("store_put", now_ms(t))
+
+    def _generate(self, spec: MotionSpec, motion_id: str) -> StoredMotion:
+        synth = self.synth if self.state == "warming" else self._require_ready()
+        from service.runtime import MotionRequest
+
+        req = MotionRequest(
+            intent=spec.intent, object=spec.object, shape=dict(spec.shape),
+            object_position=None if spec.object_position is None else tuple(spec.object_position),
+            hands=spec.hands, keyframes=spec.keyframes, fps=spec.fps, seed=spec.seed,
+            num_samples=spec.num_samples, in_place=spec.in_place)
+        t_queue = time.perf_counter()
+        if not self._slots.acquire(timeout=self.settings.queue_timeout_s):
+            self.metrics.generations.labels("busy").inc()
+            raise ApiError(503, "busy", f"all {self.settings.max_concurrent} generation slots stayed busy for "
+                           f"{self.settings.queue_timeout_s:g} s; retry later", headers={"Retry-After": "5"})
+        queue_ms = now_ms(t_queue)
+        t = time.perf_counter()
+        try:
+            result = synth.generate(req)
+        except _request_errors() as e:  # the runtime's request errors (unknown names, out of reach, ...)
+            self.metrics.generations.labels("rejected").inc()
+            raise _request_error(e) from e
+        except Exception:
+            self.metrics.generations.labels("failed").inc()
+            raise
+        finally:
+            self._slots.release()
+        generate_ms = now_ms(t)
+        motions = list(result.motions)
+        try:
+            if len(motions) != spec.num_samples:
+                raise AssertionError(f"{len(motions)} samples for {spec.num_samples} asked")
+            for m in motions:
+                m.validate()
+        except AssertionError as e:  # never present a broken result as whole
+            self.metrics.generations.labels("failed").inc()
+            raise ApiError(500, "generation_failed", f"the model produced an invalid motion ({e})") from e
+        stages = {_stage_name(k): round(float(v), 3) for k, v in (getattr(result, "timings", None) or {}).items()}
+        timings = {**stages, "queue": queue_ms, "generate": generate_ms}
+        for k, v in stages.items():
+            self.metrics.stage(k, v)
+        self.metrics.stage("queue", queue_ms)
+        self.metrics.stage("generate", generate_ms)
+        self.metrics.generations.labels("ok").inc()
+        self.metrics.samples.inc(len(motions))
+        return StoredMotion(id=motion_id, spec=spec.model_dump(), seed=int(result.seed if getattr(
+            result, "seed", None) is not None else spec.seed), model=self.identity.as_dict(), motions=motions,
+            timings_ms=timings, keyframe_fps=getattr(result, "keyframe_fps", None))
+
+    # ---- rendering -------------------------------------------------------------------------
+    def render(self, item: StoredMotion, fmt: str, *, include_mesh: bool = True, include_positions: bool = False,
+               cached: bool = False, prefix: str = "", extra_timings: dict[str, float] | None = None,
+               started: float | None = None) -> Rendered:
+        """The motion as JSON (bytes of the API document) or glTF. `started`: perf_counter at
+        the start of the request, for timings_ms.total (the time before serialisation)."""
+        from service.body.shape import shape_vector
+        from service.export import motion_to_gltf, motion_to_json
+
+        t = time.perf_counter()
+        rest = self.body.rest(shape_vector(item.spec["shape"]))
+        fps = float(item.spec["fps"])
+        if fmt == "json":
+            doc = motion_to_json(item.motions, self.body, rest, include_positions=include_positions, fps=fps)
+            export_ms = now_ms(t)
+            self.metrics.stage("export_json", export_ms)
+            timings = {**item.timings_ms, **(extra_timings or {}), "export": export_ms}
+            if started is not None:
+                timings["total"] = now_ms(started)
+            body = json_document(item, doc, cached=cached, prefix=prefix, timings=timings)
+            return Rendered(dumps(body), MEDIA_TYPES["json"], timings)
+        if fmt not in ("glb", "gltf"):
+            raise ValueError(f"format {fmt!r}")
+        content = motion_to_gltf(item.motions, self.body, rest, include_mesh=include_mesh, binary=fmt == "glb", fps=fps)
+        export_ms = now_ms(t)
+        self.metrics.stage(f"export_{fmt}", export_ms)
+        return Rendered(content, MEDIA_TYPES[fmt], {**item.timings_ms, **(extra_timings or {}), "export": export_ms})
+
+
+def _request_errors() -> tuple[type[Exception], ...]:
+    """The exceptions that mean "this request cannot be served" (422), not a server fault."""
+    from service.body.shape import ShapeError
+
+    try:
+        from service.runtime import RequestError
+    except ImportError:  # pragma: no cover
+        return (ShapeError,)
+    return (RequestError, ShapeError)
+
+
+def _stage_name(key: str) -> str:
+    """A runtime timing key ("grasp_ms", "total_ms") as a stage name ("generate.grasp")."""
+    key = str(key)
+    return "generate." + (key[:-3] if key.endswith("_ms") else key)
+
+
+def _request_error(e: ValueError) -> ApiError:
+    near = getattr(e, "nearest", None)
+    detail = {"loc": ["body"], "msg": str(e), "type": type(e).__name__}
+    if near:
+        detail["nearest"] = list(near)
+    accepted = getattr(e, "accepted", None)
+    if accepted is not None:
+        detail["accepted"] = accepted
+    return ApiError(422, "unprocessable", str(e), details=[detail])
+
+
+def links(prefix: str, motion_id: str) -> dict[str, str]:
+    base = f"{prefix}/v1/motions/{motion_id}"
+    return {"json": base, "glb": f"{base}.glb", "gltf": f"{base}.gltf"}
+
+
+def json_document(item: StoredMotion, doc: dict, *, cached: bool, prefix: str, timings: dict[str, float]) -> dict:
+    for s in doc["samples"]:
+        obj = s["object"]
+        s["object"] = {"name": obj["name"], "mesh": f"{prefix}/v1/objects/{obj['name']}.glb",
+                       "translation": obj["translation"], "rotation": obj["rotation"]}
+    return {
+        "id": item.id,
+        "seed": item.seed,
+        "model": item.model,
+        "fps": doc["fps"],
+        "num_frames": doc["num_frames"],
+        "duration_s": doc["duration_s"],
+        "convention": doc["convention"],
+        "request": item.spec,
+        "skeleton": doc["skeleton"],
+        "samples": doc["samples"],
+        "timings_ms": timings,
+        "cached": cached,
+        "links": links(prefix, item.id),
+    }

@@ -1,0 +1,149 @@
+"""Errors as JSON: what was wrong and what is accepted, never a 500 for bad input.
+
+Every error body has the shape of `schemas.ErrorResponse`: {"error": code, "message",
+"details": [{"loc", "msg", "type", "accepted"?, "nearest"?}], "accepted"?}.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import ValidationError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+log = logging.getLogger("service.api")
+
+
+class ApiError(Exception):
+    """An error the API reports as it is: status, code, message (and optional details)."""
+
+    def __init__(self, status: int, code: str, message: str, *, details: list[dict] | None = None,
+                 accepted: dict | None = None, headers: dict[str, str] | None = None) -> None:
+        super().__init__(message)
+        self.status, self.code, self.message = status, code, message
+        self.details, self.accepted, self.headers = details or [], accepted, headers
+
+
+def _plain(x: Any) -> Any:
+    """JSON-safe: non-finite floats as strings, exceptions and other objects as their text."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else str(x)
+    if isinstance(x, (str, int, bool)) or x is None:
+        return x
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return str(x)
+
+
+# What a field accepts, by pydantic error type (the ctx gives the numbers).
+def _accepted(err: dict) -> Any:
+    ctx = err.get("ctx") or {}
+    t = err.get("type", "")
+    if t in ("greater_than_equal", "less_than_equal", "greater_than", "less_than"):
+        bound = {"greater_than_equal": ">=", "less_than_equal": "<=", "greater_than": ">", "less_than": "<"}[t]
+        return f"a number {bound} {next(iter(ctx.values()), '')}".strip()
+    if t == "finite_number":
+        return "a finite number (no NaN or infinity)"
+    if t == "too_short":
+        return f"at least {ctx.get('min_length')} items"
+    if t == "too_long":
+        return f"at most {ctx.get('max_length')} items"
+    if t == "literal_error":
+        return ctx.get("expected")
+    if t == "extra_forbidden":
+        return "only the documented fields (see the OpenAPI document at /openapi.json)"
+    if t in ("unknown_intent", "unknown_object"):
+        return "a name from GET /v1/vocabulary"
+    if t == "position_range":
+        return f"three finite numbers in [-{ctx.get('bound')}, {ctx.get('bound')}] metres, within reach"
+    if t == "work_limit":
+        return f"num_samples x keyframes <= {ctx.get('limit')}"
+    if t in ("int_parsing", "int_type", "int_from_float"):
+        return "an integer"
+    if t in ("float_parsing", "float_type"):
+        return "a number"
+    if t in ("bool_parsing", "bool_type"):
+        return "true or false"
+    if t in ("string_type",):
+        return "a string"
+    if t in ("list_type",):
+        return "a list"
+    if t in ("model_type", "model_attributes_type", "dict_type"):
+        return "an object"
+    if t == "json_invalid":
+        return "a JSON object (application/json)"
+    if t == "missing":
+        return "a value (the field is required)"
+    return None
+
+
+def validation_items(errors: list[dict], prefix: tuple = ()) -> list[dict]:
+    items = []
+    for e in errors:
+        item = {"loc": [*prefix, *[_plain(x) for x in e.get("loc", ())]], "msg": str(e.get("msg", "")),
+                "type": str(e.get("type", ""))}
+        acc = _accepted(e)
+        if acc is not None:
+            item["accepted"] = _plain(acc)
+        near = (e.get("ctx") or {}).get("nearest")
+        if near:
+            item["nearest"] = list(near)
+        items.append(item)
+    return items
+
+
+def error_body(code: str, message: str, details: list[dict] | None = None, accepted: dict | None = None) -> dict:
+    body: dict[str, Any] = {"error": code, "message": message, "details": details or []}
+    if accepted is not None:
+        body["accepted"] = _plain(accepted)
+    return body
+
+
+def error_response(status: int, code: str, message: str, *, details: list[dict] | None = None,
+                   accepted: dict | None = None, headers: dict[str, str] | None = None) -> JSONResponse:
+    return JSONResponse(error_body(code, message, details, accepted), status_code=status, headers=headers)
+
+
+def request_validation_error(exc: RequestValidationError | ValidationError, prefix: tuple = ()) -> ApiError:
+    errors = exc.errors()
+    items = validation_items(errors, prefix)
+    message = "; ".join(f"{'.'.join(str(x) for x in i['loc'])}: {i['msg']}" for i in items[:5]) or "invalid request"
+    return ApiError(422, "invalid_request", message, details=items)
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(ApiError)
+    async def _api_error(request: Request, exc: ApiError) -> JSONResponse:
+        request.state.error_code = exc.code
+        return error_response(exc.status, exc.code, exc.message, details=exc.details, accepted=exc.accepted,
+                              headers=exc.headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
+        err = request_validation_error(exc)
+        request.state.error_code = err.code
+        return error_response(err.status, err.code, err.message, details=err.details)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        code = {404: "not_found", 405: "method_not_allowed", 406: "not_acceptable", 413: "payload_too_large",
+                415: "unsupported_media_type"}.get(exc.status_code, "http_error")
+        request.state.error_code = code
+        accepted = None
+        if exc.status_code == 404:
+            accepted = {"endpoints": "see /docs or /openapi.json"}
+        return error_response(exc.status_code, code, str(exc.detail), accepted=accepted,
+                              headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(Exception)
+    async def _internal(request: Request, exc: Exception) -> JSONResponse:  # a bug, never bad input
+        log.exception("internal error on %s %s", request.method, request.url.path)
+        request.state.error_code = "internal_error"
+        return error_response(500, "internal_error", f"internal error ({type(exc).__name__}); see the server log")

@@ -1,0 +1,285 @@
+"""/v1/motions: generate (POST), fetch by id, and the plain cacheable URL for front ends."""
+
+from __future__ import annotations
+
+import re
+import time
+from typing import Literal
+
+from fastapi import APIRouter, Body, Depends, Path, Query, Request
+from fastapi.responses import Response
+from pydantic import ValidationError
+
+from service import __version__
+from service.api.deps import get_engine, url_prefix
+from service.api.engine import MEDIA_TYPES, Engine, now_ms
+from service.api.errors import ApiError, request_validation_error
+from service.api.schemas import (
+    FPS_DEFAULT,
+    FPS_MAX,
+    FPS_MIN,
+    KEYFRAMES_DEFAULT,
+    KEYFRAMES_MAX,
+    KEYFRAMES_MIN,
+    MOTION_ID_PATTERN,
+    SAMPLES_MAX,
+    SEED_MAX,
+    ErrorResponse,
+    MotionCreate,
+    MotionResponse,
+)
+from service.api.store import StoredMotion
+from service.body.shape import PHENOTYPES, SHAPE_DOC
+
+router = APIRouter(prefix="/v1", tags=["motions"])
+
+_ERRORS = {
+    406: {"model": ErrorResponse, "description": "the Accept header names no format this endpoint serves"},
+    413: {"model": ErrorResponse, "description": "request body too large"},
+    422: {"model": ErrorResponse, "description": "invalid request: what was wrong and what is accepted "
+          "(nearest valid names for an unknown intent or object)"},
+    503: {"model": ErrorResponse, "description": "the model is not loaded yet (or failed to load), or busy"},
+}
+_CONTENT = {
+    "application/json": {"schema": {"$ref": "#/components/schemas/MotionResponse"}},
+    "model/gltf-binary": {"schema": {"type": "string", "format": "binary"},
+                          "description": "glb: skinned body (or skeleton), one animation per sample, the object"},
+    "model/gltf+json": {"schema": {"type": "object"}, "description": "glTF JSON with the buffer embedded"},
+}
+_MOTION_RESPONSES = {200: {"content": _CONTENT, "description": "the motion; headers X-Motion-Id and "
+                           "X-Motion-Seed name it (also for glTF), Server-Timing gives the stages"}, **_ERRORS}
+_ID_RE = re.compile(MOTION_ID_PATTERN)
+_ACCEPTED_MEDIA = {"media_types": list(MEDIA_TYPES.values()), "format": list(MEDIA_TYPES)}
+
+
+# ---- content negotiation, caching headers ------------------------------------------------
+def negotiate(accept: str | None, explicit: str | None = None, default: str = "json") -> str:
+    """The output format: `explicit` when given, else the best of the Accept header."""
+    if explicit:
+        return explicit
+    if not accept or not accept.strip():
+        return default
+    by_media = {v: k for k, v in MEDIA_TYPES.items()}
+    best, best_q = None, 0.0
+    for part in accept.split(","):
+        fields = [f.strip() for f in part.split(";")]
+        media = fields[0].lower()
+        q = 1.0
+        for f in fields[1:]:
+            if f.lower().startswith("q="):
+                try:
+                    q = float(f[2:])
+                except ValueError:
+                    q = 0.0
+        if not q > 0 or q != q:
+            continue
+        if media in by_media:
+            fmt = by_media[media]
+        elif media in ("*/*", "application/*"):
+            fmt = default if media == "*/*" else "json"
+        elif media == "model/*":
+            fmt = "glb"
+        else:
+            continue
+        if q > best_q:
+            best, best_q = fmt, q
+    if best is None:
+        raise ApiError(406, "not_acceptable", f"cannot serve Accept: {accept}; this endpoint serves "
+                       + ", ".join(MEDIA_TYPES.values()), accepted=_ACCEPTED_MEDIA)
+    return best
+
+
+def etag_for(motion_id: str, fmt: str, include_mesh: bool, include_positions: bool) -> str:
+    opt = ("m" if include_mesh else "s") if fmt != "json" else ("p" if include_positions else "r")
+    return f'W/"{motion_id}-{fmt}-{opt}-{__version__}"'
+
+
+def _matches(if_none_match: str | None, etag: str) -> bool:
+    if not if_none_match:
+        return False
+    if if_none_match.strip() == "*":
+        return True
+    def bare(t: str) -> str:
+        t = t.strip()
+        return t[2:] if t.startswith("W/") else t
+    return any(bare(t) == bare(etag) for t in if_none_match.split(","))
+
+
+def _server_timing(timings: dict[str, float]) -> str:
+    return ", ".join(f"{re.sub(r'[^A-Za-z0-9_-]', '-', k)};dur={v:.3f}" for k, v in timings.items())
+
+
+def _respond(engine: Engine, request: Request, item: StoredMotion, *, cached: bool, fmt: str, include_mesh: bool,
+             include_positions: bool, started: float, store_ms: float, cache_control: str, etag: str | None,
+             vary: bool) -> Response:
+    extra = {"store": store_ms}
+    rendered = engine.render(item, fmt, include_mesh=include_mesh, include_positions=include_positions,
+                             cached=cached, prefix=url_prefix(request), extra_timings=extra, started=started)
+    timings = dict(rendered.timings_ms)
+    timings["total"] = now_ms(started)
+    engine.metrics.stage("total", timings["total"])
+    ext = "" if fmt == "json" else f".{fmt}"
+    headers = {
+        "X-Motion-Id": item.id,
+        "X-Motion-Seed": str(item.seed),
+        "Content-Location": f"{url_prefix(request)}/v1/motions/{item.id}{ext}",
+        "Server-Timing": _server_timing(timings),
+        "Cache-Control": cache_control,
+        "X-Cache": "hit" if cached else "miss",
+    }
+    if etag:
+        headers["ETag"] = etag
+    if vary:
+        headers["Vary"] = "Accept"
+    return Response(rendered.content, media_type=rendered.media_type, headers=headers)
+
+
+def _not_modified(etag: str, cache_control: str) -> Response:
+    return Response(status_code=304, headers={"ETag": etag, "Cache-Control": cache_control})
+
+
+# ---- POST /v1/motions -----------------------------------------------------------------------
+@router.post("/motions", response_model=MotionResponse, responses=_MOTION_RESPONSES,
+             summary="Synthesise a motion (JSON or glTF)")
+def create_motion(request: Request, body: MotionCreate = Body(...), engine: Engine = Depends(get_engine)) -> Response:
+    """Synthesise full-body motion handling `object` with `intent`, for the body `shape`.
+
+    The format is `format` when given, else the best match of the Accept header
+    (`application/json`, `model/gltf-binary`, `model/gltf+json`), else JSON. The same request,
+    seed and model always give the same motion and the same `id`; fetch it again with
+    `GET /v1/motions/{id}` (JSON) or `GET /v1/motions/{id}.glb`.
+    """
+    started = time.perf_counter()
+    fmt = negotiate(request.headers.get("accept"), body.format)
+    spec = engine.spec_for(body)
+    item, cached, store_ms = engine.obtain(spec)
+    return _respond(engine, request, item, cached=cached, fmt=fmt, include_mesh=body.include_mesh,
+                    include_positions=body.include_positions, started=started, store_ms=store_ms,
+                    cache_control="no-store", etag=etag_for(item.id, fmt, body.include_mesh, body.include_positions),
+                    vary=body.format is None)
+
+
+# ---- GET /v1/motions.{glb,gltf,json}?intent=...&object=... ----------------------------------
+def _query_request(
+    intent: str = Query(..., max_length=64, description="an intent word", examples=["drink"]),
+    object: str = Query(..., max_length=64, description="an object name", examples=["mug"]),
+    seed: int = Query(0, ge=0, le=SEED_MAX, description="random seed (0 when left out, so the URL is cacheable)"),
+    num_samples: int = Query(1, ge=1, le=SAMPLES_MAX, description="independent samples (animations)"),
+    keyframes: int = Query(KEYFRAMES_DEFAULT, ge=KEYFRAMES_MIN, le=KEYFRAMES_MAX),
+    fps: float = Query(FPS_DEFAULT, ge=FPS_MIN, le=FPS_MAX),
+    hands: Literal["auto", "left", "right", "both"] = Query("auto"),
+    in_place: bool = Query(False, description="remove the root's horizontal translation"),
+    include_mesh: bool = Query(True, description="glTF: the skinned body mesh (false: skeleton only)"),
+    include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
+    object_position: str | None = Query(None, max_length=100, description="x,y,z metres in the character's "
+                                        "frame (e.g. 0.25,0.9,0.35); must be within reach"),
+    gender: float | None = Query(None, ge=0, le=1, description=SHAPE_DOC["gender"]),
+    age: float | None = Query(None, ge=0, le=1, description=SHAPE_DOC["age"]),
+    muscle: float | None = Query(None, ge=0, le=1, description=SHAPE_DOC["muscle"]),
+    weight: float | None = Query(None, ge=0, le=1, description=SHAPE_DOC["weight"]),
+    height: float | None = Query(None, ge=0, le=1, description=SHAPE_DOC["height"]),
+    proportions: float | None = Query(None, ge=0, le=1, description=SHAPE_DOC["proportions"]),
+) -> MotionCreate:
+    values = dict(locals())
+    shape = {n: values.pop(n) for n in PHENOTYPES}
+    data = {k: v for k, v in values.items() if v is not None}
+    data["shape"] = {k: v for k, v in shape.items() if v is not None}
+    if object_position is not None:
+        try:
+            data["object_position"] = [float(x) for x in object_position.split(",")]
+        except ValueError:
+            raise ApiError(422, "invalid_request", "object_position must be three comma-separated numbers (x,y,z)",
+                           details=[{"loc": ["query", "object_position"], "msg": "not a list of numbers",
+                                     "type": "list_parsing", "accepted": "x,y,z in metres"}]) from None
+    try:
+        return MotionCreate.model_validate(data)
+    except ValidationError as e:
+        raise request_validation_error(e, prefix=("query",)) from None
+
+
+def _get_by_query(fmt: str):
+    def handler(request: Request, req: MotionCreate = Depends(_query_request),
+                engine: Engine = Depends(get_engine)) -> Response:
+        started = time.perf_counter()
+        spec = engine.spec_for(req)
+        motion_id = engine.motion_id(spec)
+        cache = f"public, max-age={engine.settings.cache_max_age_s}"
+        etag = etag_for(motion_id, fmt, req.include_mesh, req.include_positions)
+        if _matches(request.headers.get("if-none-match"), etag):
+            return _not_modified(etag, cache)
+        item, cached, store_ms = engine.obtain(spec)
+        return _respond(engine, request, item, cached=cached, fmt=fmt, include_mesh=req.include_mesh,
+                        include_positions=req.include_positions, started=started, store_ms=store_ms,
+                        cache_control=cache, etag=etag, vary=False)
+
+    handler.__name__ = f"get_motion_by_query_{fmt}"
+    return handler
+
+
+for _fmt in ("glb", "gltf", "json"):
+    router.add_api_route(
+        f"/motions.{_fmt}", _get_by_query(_fmt), methods=["GET"],
+        response_model=MotionResponse if _fmt == "json" else None,
+        responses={200: {"content": {MEDIA_TYPES[_fmt]: _CONTENT[MEDIA_TYPES[_fmt]]}}, 304: {"description": "not modified"},
+                   **_ERRORS} if _fmt != "json" else {304: {"description": "not modified"}, **_ERRORS},
+        response_class=Response,
+        summary=f"The motion for a query, as {_fmt} (a plain cacheable URL with ETag)",
+        description="Same parameters as POST /v1/motions, in the query string (shape by phenotype name, "
+                    "object_position as x,y,z); seed defaults to 0 so the URL names one motion. Sends ETag and "
+                    "Cache-Control; If-None-Match gives 304.")
+
+
+# ---- GET /v1/motions/{id}[.glb|.gltf|.json] -------------------------------------------------
+_ID_PATH = Path(..., description="a motion id (32 hex digits) from POST /v1/motions", examples=["0" * 32])
+
+
+def _by_id(request: Request, engine: Engine, motion_id: str, fmt: str, include_mesh: bool, include_positions: bool,
+           vary: bool) -> Response:
+    started = time.perf_counter()
+    if not _ID_RE.match(motion_id):
+        raise ApiError(404, "unknown_motion", f"{motion_id!r} is not a motion id (32 hex digits)",
+                       accepted={"id": MOTION_ID_PATTERN})
+    cache = f"public, max-age={engine.settings.cache_max_age_s}, immutable"
+    etag = etag_for(motion_id, fmt, include_mesh, include_positions)
+    if _matches(request.headers.get("if-none-match"), etag):
+        return _not_modified(etag, cache)
+    item, cached, store_ms = engine.fetch(motion_id)
+    return _respond(engine, request, item, cached=cached, fmt=fmt, include_mesh=include_mesh,
+                    include_positions=include_positions, started=started, store_ms=store_ms, cache_control=cache,
+                    etag=etag, vary=vary)
+
+
+_ID_RESPONSES = {404: {"model": ErrorResponse, "description": "unknown motion id"},
+                 410: {"model": ErrorResponse, "description": "made by another model and no longer stored"},
+                 304: {"description": "not modified"}, **_ERRORS}
+
+
+def _fetch_with_suffix(fmt: str):
+    def handler(request: Request, motion_id: str = _ID_PATH,
+                include_mesh: bool = Query(True, description="glTF: the skinned body mesh"),
+                include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
+                engine: Engine = Depends(get_engine)) -> Response:
+        return _by_id(request, engine, motion_id, fmt, include_mesh, include_positions, vary=False)
+
+    handler.__name__ = f"get_motion_{fmt}"
+    return handler
+
+
+for _fmt in ("glb", "gltf", "json"):
+    router.add_api_route(
+        f"/motions/{{motion_id}}.{_fmt}", _fetch_with_suffix(_fmt), methods=["GET"],
+        response_model=MotionResponse if _fmt == "json" else None, response_class=Response,
+        responses={200: {"content": {MEDIA_TYPES[_fmt]: _CONTENT[MEDIA_TYPES[_fmt]]}}, **_ID_RESPONSES}
+        if _fmt != "json" else _ID_RESPONSES,
+        summary=f"A generated motion by id, as {_fmt} (regenerated if it left the store)")
+
+
+@router.get("/motions/{motion_id}", response_model=MotionResponse, response_class=Response,
+            responses={200: {"content": _CONTENT}, **_ID_RESPONSES},
+            summary="A generated motion by id (JSON; glTF by the Accept header)")
+def get_motion(request: Request, motion_id: str = _ID_PATH,
+               include_mesh: bool = Query(True, description="glTF: the skinned body mesh"),
+               include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
+               engine: Engine = Depends(get_engine)) -> Response:
+    fmt = negotiate(request.headers.get("accept"))
+    return _by_id(request, engine, motion_id, fmt, include_mesh, include_positions, vary=True)

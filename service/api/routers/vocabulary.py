@@ -1,0 +1,94 @@
+"""/v1/vocabulary (intents, objects, body shape, limits) and /v1/objects/{name}.glb (meshes)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from fastapi import APIRouter, Depends, Path, Request
+from fastapi.responses import Response
+
+from service.api.deps import get_settings, url_prefix
+from service.api.errors import ApiError
+from service.api.schemas import FORMATS, HANDS, ErrorResponse, Vocabulary, limits
+from service.body.shape import SHAPE_DOC, shape_params_info
+from service.config import Settings
+from service.vocabulary import INTENTS, OBJECTS, PAIRS, TWO_HANDED_PAIRS, nearest
+
+router = APIRouter(prefix="/v1", tags=["vocabulary"])
+
+_RIGS = {"anny": "game_engine", "smplx": "smplx"}
+
+
+@lru_cache(maxsize=4)
+def vocabulary(prefix: str, body_model: str) -> bytes:
+    from service.api.engine import dumps
+    from service.objects import object_summary
+
+    by_intent: dict[str, list[str]] = {i: [] for i in INTENTS}
+    by_object: dict[str, list[str]] = {o: [] for o in OBJECTS}
+    for i, o in PAIRS:
+        by_intent[i].append(o)
+        by_object[o].append(i)
+    doc = {
+        "intents": [{"name": i, "objects": by_intent[i],
+                     "two_handed_objects": [o for o in by_intent[i] if (i, o) in TWO_HANDED_PAIRS]} for i in INTENTS],
+        "objects": [{**object_summary(o), "intents": by_object[o], "mesh": f"{prefix}/v1/objects/{o}.glb"}
+                    for o in OBJECTS],
+        "pairs": [list(p) for p in PAIRS],
+        "body": {"model": body_model, "rig": _RIGS.get(body_model, ""),
+                 "shape": {n: {"min": lo, "max": hi, "default": d, "description": SHAPE_DOC.get(n, "")}
+                           for n, (lo, hi, d) in shape_params_info().items()}},
+        "hands": list(HANDS),
+        "formats": {"json": "application/json", "glb": "model/gltf-binary", "gltf": "model/gltf+json"},
+        "limits": limits(),
+    }
+    assert set(doc["formats"]) == set(FORMATS)
+    return dumps(doc)
+
+
+@router.get("/vocabulary", response_model=Vocabulary, response_class=Response,
+            summary="Intents, objects (sizes, grasp types, one- or two-handed), body shape parameters, limits")
+def get_vocabulary(request: Request, settings: Settings = Depends(get_settings)) -> Response:
+    return Response(vocabulary(url_prefix(request), settings.body_backend), media_type="application/json",
+                    headers={"Cache-Control": "public, max-age=3600"})
+
+
+@lru_cache(maxsize=64)
+def object_glb(name: str) -> bytes:
+    """The object's mesh alone as a glb (object frame: origin at the base centre, +Y up, metres)."""
+    import numpy as np
+    import pygltflib as G
+
+    from service.export import OBJECT_COLOUR
+    from service.export.gltf import GENERATOR, _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER, _Buffer, _material, vertex_normals
+    from service.objects import get_object
+
+    mesh = get_object(name).mesh
+    buf = _Buffer()
+    v = np.asarray(mesh.vertices, dtype=np.float32)
+    f = np.asarray(mesh.faces)
+    attrs = {"POSITION": buf.add(v, target=_ARRAY_BUFFER, minmax=True),
+             "NORMAL": buf.add(vertex_normals(v, f), target=_ARRAY_BUFFER)}
+    idx = buf.add(f.astype(np.uint16 if len(v) < 65535 else np.uint32).reshape(-1), target=_ELEMENT_ARRAY_BUFFER)
+    blob = bytes(buf.data) + b"\0" * (-len(buf.data) % 4)
+    gltf = G.GLTF2(asset=G.Asset(version="2.0", generator=GENERATOR), scene=0,
+                   scenes=[G.Scene(name=name, nodes=[0])], nodes=[G.Node(name=f"object:{name}", mesh=0)],
+                   meshes=[G.Mesh(name=name, primitives=[G.Primitive(attributes=G.Attributes(**attrs), indices=idx,
+                                                                     material=0)])],
+                   materials=[_material("object", OBJECT_COLOUR)], accessors=buf.accessors, bufferViews=buf.views,
+                   buffers=[G.Buffer(byteLength=len(blob))])
+    gltf.set_binary_blob(blob)
+    return b"".join(gltf.save_to_bytes())
+
+
+@router.get("/objects/{name}.glb", response_class=Response, summary="An object's mesh (glb)",
+            responses={200: {"content": {"model/gltf-binary": {"schema": {"type": "string", "format": "binary"}}}},
+                       404: {"model": ErrorResponse, "description": "unknown object (nearest names given)"}})
+def get_object_mesh(name: str = Path(..., max_length=64, examples=["mug"])) -> Response:
+    if name not in OBJECTS:
+        near = nearest(name, OBJECTS)
+        raise ApiError(404, "unknown_object", f"unknown object {name!r}; nearest valid names: {', '.join(near)}",
+                       details=[{"loc": ["path", "name"], "msg": "unknown object", "type": "unknown_object",
+                                 "nearest": near}], accepted={"objects": list(OBJECTS)})
+    return Response(object_glb(name), media_type="model/gltf-binary",
+                    headers={"Cache-Control": "public, max-age=86400", "ETag": f'W/"object-{name}"'})

@@ -1,0 +1,310 @@
+"""Pydantic schemas of the HTTP API: the request, the responses (for the OpenAPI document), the
+limits. Conventions (DESIGN.md section 6): the public frame is glTF's (right-handed, +Y up,
+metres, the character facing +Z, its left at +X); rotations are unit quaternions [x, y, z, w]
+local to the parent joint."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
+from pydantic_core import PydanticCustomError
+
+from service.body.shape import DEFAULT_SHAPE, PHENOTYPES, SHAPE_DOC, SHAPE_RANGE
+from service.vocabulary import INTENTS, OBJECTS, nearest
+
+# ---- limits (also in GET /v1/vocabulary and in the OpenAPI document) ------------------------
+KEYFRAMES_MIN, KEYFRAMES_MAX, KEYFRAMES_DEFAULT = 2, 60, 15
+FPS_MIN, FPS_MAX, FPS_DEFAULT = 1.0, 120.0, 30.0
+SAMPLES_MIN, SAMPLES_MAX = 1, 16
+SEED_MAX = 2**31 - 1
+# samples x keyframes: the work one request may ask for (16 samples of 15 keyframes, or 8 of 30).
+WORK_MAX = 240
+# object_position: a coarse box (metres, around the character's root on the floor); the runtime
+# then checks the point is within the hands' reach for the body shape.
+POSITION_BOUND = 2.5
+HANDS = ("auto", "left", "right", "both")
+FORMATS = ("json", "glb", "gltf")
+SHAPE_DECIMALS, POSITION_DECIMALS, FPS_DECIMALS = 6, 4, 6
+
+CONVENTION_DOC = (
+    "Public frame: glTF's, right-handed, +Y up, metres, the character facing +Z, its left at +X. "
+    "Rotations are unit quaternions [x, y, z, w], local to the parent joint (node-local = bind "
+    "rotation composed with the motion's rotation, exactly what the glTF animates)."
+)
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Quat = Annotated[list[float], Field(min_length=4, max_length=4, description="unit quaternion [x, y, z, w]")]
+
+
+def limits() -> dict[str, Any]:
+    return {
+        "keyframes": {"min": KEYFRAMES_MIN, "max": KEYFRAMES_MAX, "default": KEYFRAMES_DEFAULT},
+        "fps": {"min": FPS_MIN, "max": FPS_MAX, "default": FPS_DEFAULT},
+        "num_samples": {"min": SAMPLES_MIN, "max": SAMPLES_MAX, "default": 1},
+        "num_samples_x_keyframes": {"max": WORK_MAX},
+        "seed": {"min": 0, "max": SEED_MAX},
+        "object_position": {"length": 3, "min": -POSITION_BOUND, "max": POSITION_BOUND,
+                            "note": "metres, relative to the character; must also be within reach"},
+    }
+
+
+# ---- the request ----------------------------------------------------------------------------
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+Shape = create_model(
+    "Shape",
+    __config__=ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={
+        "description": "Anny phenotype values, each in [0, 1]; any left out take the default 0.5."}),
+    **{name: (float, Field(DEFAULT_SHAPE[name], ge=SHAPE_RANGE[0], le=SHAPE_RANGE[1], description=SHAPE_DOC[name]))
+       for name in PHENOTYPES},
+)
+
+
+def _vocab_check(kind: str, value: str, choices: tuple[str, ...]) -> str:
+    v = value.strip().lower()
+    if v not in choices:
+        near = nearest(v, choices)
+        raise PydanticCustomError(
+            f"unknown_{kind}",
+            "unknown {kind} {quoted}; nearest valid names: {nearest_text}; all names: GET /v1/vocabulary",
+            {"kind": kind, "value": value, "quoted": repr(value), "nearest": near, "nearest_text": ", ".join(near)},
+        )
+    return v
+
+
+class MotionCreate(BaseModel):
+    """A motion synthesis request. Limits: keyframes 2-60, fps 1-120, num_samples 1-16,
+    num_samples x keyframes <= 240, request body <= IMOS_MAX_BODY_BYTES (16 KiB by default)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [
+        {"intent": "drink", "object": "mug", "seed": 3},
+        {"intent": "pass", "object": "camera", "shape": {"height": 0.8, "gender": 0.2}, "num_samples": 2,
+         "format": "glb", "hands": "right", "object_position": [0.25, 0.9, 0.35]},
+    ]})
+
+    intent: str = Field(..., max_length=64, description="an intent word (GET /v1/vocabulary)",
+                        json_schema_extra={"enum": list(INTENTS)})
+    object: str = Field(..., max_length=64, description="an object name (GET /v1/vocabulary)",
+                        json_schema_extra={"enum": list(OBJECTS)})
+    shape: Shape = Field(default_factory=Shape, description="body shape (Anny phenotypes)")  # type: ignore[valid-type]
+    object_position: Vec3 | None = Field(
+        None, description="where the object stands at the start, metres, in the character's frame (origin on "
+        "the floor under the root, +Y up, +Z ahead, +X the character's left); must be within reach. "
+        "Default: the model's own placement.")
+    hands: Literal["auto", "left", "right", "both"] = Field("auto", description="which hand(s) grasp the object")
+    keyframes: int = Field(KEYFRAMES_DEFAULT, ge=KEYFRAMES_MIN, le=KEYFRAMES_MAX,
+                           description="keyframes the model synthesises (the motion's length)")
+    fps: float = Field(FPS_DEFAULT, ge=FPS_MIN, le=FPS_MAX, description="output frame rate (interpolated)")
+    seed: int | None = Field(None, ge=0, le=SEED_MAX, description="random seed; the server picks one when "
+                             "left out and returns it. The same request, seed and model give the same motion and id.")
+    num_samples: int = Field(1, ge=SAMPLES_MIN, le=SAMPLES_MAX, description="independent samples (animations)")
+    format: Literal["json", "glb", "gltf"] | None = Field(
+        None, description="response format; when left out, chosen by the Accept header (application/json, "
+        "model/gltf-binary, model/gltf+json), else json")
+    include_mesh: bool = Field(True, description="glTF: the skinned body mesh (false: skeleton only)")
+    include_positions: bool = Field(False, description="JSON: world joint positions per frame")
+    in_place: bool = Field(False, description="remove the root's horizontal translation")
+
+    @field_validator("intent")
+    @classmethod
+    def _intent(cls, v: str) -> str:
+        return _vocab_check("intent", v, INTENTS)
+
+    @field_validator("object")
+    @classmethod
+    def _object(cls, v: str) -> str:
+        return _vocab_check("object", v, OBJECTS)
+
+    @field_validator("object_position")
+    @classmethod
+    def _position(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None:
+            for x in v:
+                if not math.isfinite(x) or abs(x) > POSITION_BOUND:
+                    raise PydanticCustomError(
+                        "position_range", "object_position values must be finite numbers in "
+                        "[-{bound}, {bound}] metres; got {value}", {"bound": POSITION_BOUND, "value": v})
+        return v
+
+    @model_validator(mode="after")
+    def _work(self) -> MotionCreate:
+        if self.num_samples * self.keyframes > WORK_MAX:
+            raise PydanticCustomError(
+                "work_limit", "num_samples x keyframes = {work} exceeds {limit}; ask for fewer samples or keyframes",
+                {"work": self.num_samples * self.keyframes, "limit": WORK_MAX})
+        return self
+
+
+class MotionSpec(BaseModel):
+    """A request normalised: every default filled in, numbers rounded. It (with the model's
+    name, version and fingerprint) determines the motion and its id."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    intent: str
+    object: str
+    shape: dict[str, float]
+    object_position: list[float] | None
+    hands: str
+    keyframes: int
+    fps: float
+    seed: int
+    num_samples: int
+    in_place: bool
+
+    @classmethod
+    def from_request(cls, req: MotionCreate, seed: int) -> MotionSpec:
+        shape = req.shape.model_dump()
+        return cls(
+            intent=req.intent, object=req.object,
+            shape={n: round(float(shape[n]), SHAPE_DECIMALS) for n in PHENOTYPES},
+            object_position=None if req.object_position is None else [
+                round(float(x), POSITION_DECIMALS) + 0.0 for x in req.object_position],
+            hands=req.hands, keyframes=req.keyframes, fps=round(float(req.fps), FPS_DECIMALS), seed=seed,
+            num_samples=req.num_samples, in_place=req.in_place,
+        )
+
+    def motion_id(self, model_name: str, model_version: str, model_fingerprint: str = "") -> str:
+        """sha256 of the canonical JSON of this spec and the model identity: 32 hex digits."""
+        doc = {"request": self.model_dump(), "model": [model_name, model_version, model_fingerprint]}
+        canon = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        return hashlib.sha256(canon.encode("utf-8")).hexdigest()[:32]
+
+
+MOTION_ID_PATTERN = r"^[0-9a-f]{32}$"
+
+
+# ---- responses (documentation; handlers return pre-serialised bytes) -------------------------
+class Convention(BaseModel):
+    handedness: str = Field(description="right")
+    up: str = Field(description="+Y")
+    forward: str = Field(description="+Z (the character faces +Z)")
+    left: str = Field(description="+X (the character's left hand side)")
+    units: str = Field(description="metres")
+    rotations: str = Field(description="unit quaternions [x, y, z, w], local to the parent joint")
+
+
+class Skeleton(BaseModel):
+    joints: list[str] = Field(description="joint names; joint j is glTF node j")
+    parents: list[int] = Field(description="parent index per joint, -1 for the root")
+    bind_translations: list[Vec3] = Field(description="rest (bind) local translation of each joint in its parent, metres")
+    bind_rotations: list[Quat] = Field(description="rest (bind) local rotation of each joint in its parent")
+
+
+class ObjectTrack(BaseModel):
+    name: str
+    mesh: str = Field(description="URL of the object's mesh (glb, object frame: origin at the base centre, +Y up)")
+    translation: list[Vec3] = Field(description="per frame: the object frame's origin in the world")
+    rotation: list[Quat] = Field(description="per frame: object frame -> world")
+
+
+class Sample(BaseModel):
+    index: int
+    num_frames: int
+    root_translation: list[Vec3] = Field(description="per frame: world position of the root joint")
+    rotations: list[list[Quat]] = Field(description="per frame, per joint: node-local rotation")
+    positions: list[list[Vec3]] | None = Field(None, description="per frame, per joint: world position "
+                                               "(only with include_positions)")
+    object: ObjectTrack
+    holding: list[Literal["none", "left", "right", "both"]] = Field(description="per frame: the hand(s) holding the object")
+    flags: list[str] = Field(description="flags from the object optimizer and the runtime")
+
+
+class ModelInfo(BaseModel):
+    name: str
+    version: str
+    fingerprint: str = Field(description="hash of the model bundle's manifest")
+    body_model: str
+    rig: str
+
+
+class MotionResponse(BaseModel):
+    id: str = Field(description="deterministic id: same request, seed and model give the same id",
+                    pattern=MOTION_ID_PATTERN)
+    seed: int
+    model: ModelInfo
+    fps: float
+    num_frames: int
+    duration_s: float
+    convention: Convention = Field(description=CONVENTION_DOC)
+    request: MotionSpec
+    skeleton: Skeleton
+    samples: list[Sample]
+    timings_ms: dict[str, float] = Field(description="server time per stage, milliseconds (generation stages "
+                                         "as of when the motion was made; export and total for this response)")
+    cached: bool = Field(description="served from the motion store (not generated for this request)")
+    links: dict[str, str] = Field(description="URLs of this motion as json, glb and gltf")
+
+
+class ErrorItem(BaseModel):
+    loc: list[str | int] = Field(description="where: e.g. [\"body\", \"fps\"]")
+    msg: str
+    type: str
+    accepted: Any | None = Field(None, description="what is accepted there")
+    nearest: list[str] | None = Field(None, description="nearest valid names")
+
+
+class ErrorResponse(BaseModel):
+    error: str = Field(description="a short code: invalid_request, unknown_motion, not_ready, ...")
+    message: str
+    details: list[ErrorItem] = Field(default_factory=list)
+    accepted: dict[str, Any] | None = Field(None, description="what the endpoint accepts")
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+
+
+class Readiness(BaseModel):
+    ready: bool
+    state: Literal["starting", "loading", "warming", "ready", "failed"]
+    error: str | None = None
+    model: ModelInfo | None = None
+    load_s: float | None = None
+
+
+class ShapeParam(BaseModel):
+    min: float
+    max: float
+    default: float
+    description: str
+
+
+class ObjectInfo(BaseModel):
+    name: str
+    category: str
+    grasp_type: str
+    two_handed: bool
+    extents: Vec3 = Field(description="x, y, z size, metres")
+    vertices: int
+    faces: int
+    sites: list[dict[str, str]]
+    points: list[str]
+    intents: list[str]
+    mesh: str = Field(description="URL of the mesh (glb)")
+
+
+class IntentInfo(BaseModel):
+    name: str
+    objects: list[str]
+    two_handed_objects: list[str]
+
+
+class BodyInfo(BaseModel):
+    model: str
+    rig: str
+    shape: dict[str, ShapeParam]
+
+
+class Vocabulary(BaseModel):
+    intents: list[IntentInfo]
+    objects: list[ObjectInfo]
+    pairs: list[list[str]]
+    body: BodyInfo
+    hands: list[str]
+    formats: dict[str, str]
+    limits: dict[str, Any]

@@ -1,0 +1,197 @@
+// The IMoS viewer: fetches /v1/motions.glb and plays it with three.js (vendored, see viewer.html).
+import * as THREE from 'three';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+
+const $ = (id) => document.getElementById(id);
+const params = new URLSearchParams(location.search);
+const api = (path) => new URL(path, location.href);  // relative to the page, so a proxy prefix works
+
+// ---- status for scripts and tests -------------------------------------------------------------
+const status = { ok: false, state: 'starting', revision: THREE.REVISION };
+function report(patch) {
+  Object.assign(status, patch);
+  $('status').textContent = JSON.stringify(status);
+  document.title = status.error ? `ERROR ${status.error}`
+    : status.ok ? `READY clips=${(status.clips || []).length} skinned=${status.skinnedMeshes}` : `IMoS viewer (${status.state})`;
+}
+function message(text) { $('message').textContent = text || ''; }
+window.addEventListener('error', (e) => report({ ok: false, error: String(e.message) }));
+window.addEventListener('unhandledrejection', (e) => report({ ok: false, error: String(e.reason && e.reason.message || e.reason) }));
+
+// ---- the scene ----------------------------------------------------------------------------------
+const stage = $('stage');
+const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+stage.appendChild(renderer.domElement);
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0x202020);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x444444, 1.5));
+const sun = new THREE.DirectionalLight(0xffffff, 2.0);
+sun.position.set(1.5, 3, 4);
+scene.add(sun);
+const grid = new THREE.GridHelper(6, 24, 0x555555, 0x333333);
+scene.add(grid);
+const camera = new THREE.PerspectiveCamera(40, 1, 0.05, 100);
+camera.position.set(1.2, 1.3, 3.4);
+const controls = new OrbitControls(camera, renderer.domElement);
+controls.target.set(0, 0.9, 0);
+controls.update();
+
+function resize() {
+  const w = stage.clientWidth || window.innerWidth, h = stage.clientHeight || window.innerHeight;
+  renderer.setSize(w, h);
+  camera.aspect = w / h;
+  camera.updateProjectionMatrix();
+}
+window.addEventListener('resize', resize);
+resize();
+
+// ---- the motion ---------------------------------------------------------------------------------
+const loader = new GLTFLoader();
+let model = null, mixer = null, actions = {}, current = null, playing = true, downloadUrl = null;
+
+function selectClip(name) {
+  if (!mixer || !actions[name]) return;
+  const t = current ? current.time : 0;
+  mixer.stopAllAction();
+  current = actions[name];
+  current.setLoop(THREE.LoopRepeat, Infinity);
+  current.play();
+  current.paused = !playing;
+  current.time = Math.min(t, current.getClip().duration);
+  mixer.update(0);
+  $('clip').value = name;
+}
+
+function setPlaying(on) {
+  playing = on;
+  if (current) current.paused = !on;
+  $('play').textContent = on ? 'Pause' : 'Play';
+  report({ state: on ? 'playing' : 'paused' });
+}
+
+function seek(t) {
+  if (!current) return;
+  current.time = Math.max(0, Math.min(t, current.getClip().duration));
+  mixer.update(0);
+}
+
+function frameCamera() {
+  model.updateMatrixWorld(true);
+  const box = new THREE.Box3().setFromObject(model, true);  // precise: the skinned vertices
+  const centre = box.getCenter(new THREE.Vector3()), size = box.getSize(new THREE.Vector3());
+  const fit = Math.max(size.y, size.x / camera.aspect, 0.5);
+  const dist = 1.2 * fit / (2 * Math.tan(THREE.MathUtils.degToRad(camera.fov / 2)));
+  // The character faces +Z: look at it from the front, a little to its left.
+  camera.position.set(centre.x + 0.3 * dist, centre.y + 0.1 * size.y, centre.z + size.z / 2 + 0.95 * dist);
+  controls.target.copy(centre);
+  controls.update();
+  return box;
+}
+
+async function generate() {
+  const q = new URLSearchParams({
+    intent: $('intent').value, object: $('object').value,
+    seed: String(Math.max(0, parseInt($('seed').value || '0', 10) || 0)),
+    num_samples: String(Math.min(16, Math.max(1, parseInt($('samples').value || '1', 10) || 1))),
+  });
+  $('generate').disabled = true;
+  message('generating\u2026');
+  report({ ok: false, state: 'loading', error: undefined, request: Object.fromEntries(q) });
+  try {
+    const url = api('./v1/motions.glb?' + q);
+    const started = performance.now();
+    const res = await fetch(url);
+    if (!res.ok) {
+      const err = await res.json().catch(() => ({ message: res.statusText }));
+      throw new Error(`${res.status}: ${err.message}`);
+    }
+    const buffer = await res.arrayBuffer();
+    const gltf = await loader.parseAsync(buffer, '');
+    if (model) scene.remove(model);
+    model = gltf.scene;
+    scene.add(model);
+    let skinned = 0, bones = 0, meshes = 0;
+    model.traverse((o) => {
+      if (o.isSkinnedMesh) { skinned += 1; bones = o.skeleton.bones.length; o.frustumCulled = false; }
+      if (o.isMesh) meshes += 1;
+    });
+    mixer = new THREE.AnimationMixer(model);
+    actions = Object.fromEntries(gltf.animations.map((c) => [c.name, mixer.clipAction(c)]));
+    $('clip').replaceChildren(...gltf.animations.map((c, i) => new Option(`${i + 1}`, c.name)));
+    current = null;
+    selectClip(gltf.animations[0].name);
+    seek(0);
+    const box = frameCamera();
+    if (downloadUrl) URL.revokeObjectURL(downloadUrl);
+    downloadUrl = URL.createObjectURL(new Blob([buffer], { type: 'model/gltf-binary' }));
+    $('download').href = downloadUrl;
+    $('download').download = `${q.get('intent')}-${q.get('object')}-${q.get('seed')}.glb`;
+    message('');
+    report({
+      ok: true, error: undefined, motionId: res.headers.get('X-Motion-Id'), seed: Number(res.headers.get('X-Motion-Seed')),
+      fetchMs: Math.round(performance.now() - started), bytes: buffer.byteLength,
+      clips: gltf.animations.map((c) => ({ name: c.name, duration: c.duration, tracks: c.tracks.length })),
+      skinnedMeshes: skinned, bones, meshes, box: { min: box.min.toArray(), max: box.max.toArray() },
+    });
+    setPlaying(playing);
+  } catch (e) {
+    message(String(e.message || e));
+    report({ ok: false, state: 'error', error: String(e.message || e) });
+  } finally {
+    $('generate').disabled = false;
+  }
+}
+
+// ---- the controls -------------------------------------------------------------------------------
+let vocabulary = null;
+function fillObjects(preferred) {
+  const intent = vocabulary.intents.find((i) => i.name === $('intent').value);
+  const names = intent ? intent.objects : vocabulary.objects.map((o) => o.name);
+  $('object').replaceChildren(...names.map((n) => new Option(n, n)));
+  $('object').value = names.includes(preferred) ? preferred : names[0];
+}
+
+$('intent').addEventListener('change', () => fillObjects($('object').value));
+$('generate').addEventListener('click', () => generate());
+$('reseed').addEventListener('click', () => { $('seed').value = String(Math.floor(Math.random() * 2147483647)); generate(); });
+$('play').addEventListener('click', () => setPlaying(!playing));
+$('clip').addEventListener('change', () => selectClip($('clip').value));
+$('scrub').addEventListener('input', () => { if (current) seek(parseFloat($('scrub').value) * current.getClip().duration); });
+window.addEventListener('keydown', (e) => {
+  if (e.code === 'Space' && e.target === document.body) { e.preventDefault(); setPlaying(!playing); }
+});
+
+let last = performance.now();
+function tick(now) {
+  const dt = Math.min((now - last) / 1000, 0.1);
+  last = now;
+  if (mixer && current && playing) mixer.update(dt);
+  if (current) {
+    const d = current.getClip().duration || 1;
+    const t = current.time % d;
+    if (document.activeElement !== $('scrub')) $('scrub').value = String(t / d);
+    $('time').textContent = `${t.toFixed(2)} s`;
+  }
+  controls.update();
+  renderer.render(scene, camera);
+  requestAnimationFrame(tick);
+}
+
+async function main() {
+  const res = await fetch(api('./v1/vocabulary'));
+  if (!res.ok) throw new Error(`vocabulary: ${res.status}`);
+  vocabulary = await res.json();
+  $('intent').replaceChildren(...vocabulary.intents.map((i) => new Option(i.name, i.name)));
+  $('intent').value = params.get('intent') || 'drink';
+  fillObjects(params.get('object') || 'mug');
+  $('seed').value = params.get('seed') || '0';
+  $('samples').value = params.get('num_samples') || params.get('samples') || '1';
+  if (params.get('paused') === '1') playing = false;
+  requestAnimationFrame(tick);
+  await generate();
+  if (params.has('t')) seek(parseFloat(params.get('t')) || 0);
+  if (current) report({ time: current.time, clip: current.getClip().name });
+}
+main().catch((e) => report({ ok: false, state: 'error', error: String(e && e.message || e) }));

@@ -1,0 +1,136 @@
+"""The viewer page, end to end: a real uvicorn server on a free loopback port (the real runtime
+and model bundle), headless Chromium opens /viewer, which fetches /v1/motions.glb and plays it
+with the vendored three.js; the page's status and a screenshot show a skinned body drawn."""
+
+from __future__ import annotations
+
+import html
+import json
+import os
+import shutil
+import socket
+import subprocess
+import tempfile
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from service.api.app import create_app
+from service.config import get_settings
+
+W, H = 800, 600
+BACKGROUND = np.array([32, 32, 32])  # the viewer's #202020
+
+
+def in_ci() -> bool:
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
+
+
+def chromium() -> str:
+    exe = next((p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)
+    if exe is None:
+        msg = "chromium is missing; scripts/install_test_tools.sh installs it (apt-get install chromium)"
+        pytest.fail(msg) if in_ci() else pytest.skip(msg)
+    return exe
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    """uvicorn serving the app (model loaded first) on 127.0.0.1:<free port>, in a thread."""
+    import uvicorn
+
+    settings = get_settings()
+    if not (settings.model_dir / "manifest.json").is_file():
+        pytest.xfail(f"no model bundle at {settings.model_dir}: the bundled default model has not landed")
+    settings = replace(settings, store_backend="memory")
+    app = create_app(settings, load="sync")
+    assert app.state.engine.ready, app.state.engine.error
+    port = free_port()
+    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", access_log=False))
+    thread = threading.Thread(target=srv.run, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 30
+    while not srv.started:
+        assert time.monotonic() < deadline, "uvicorn did not start"
+        time.sleep(0.05)
+    yield url
+    srv.should_exit = True
+    thread.join(10)
+
+
+def test_viewer_page_serves_its_assets(server):
+    page = httpx.get(f"{server}/viewer")
+    assert page.status_code == 200 and "text/html" in page.headers["content-type"]
+    assert "importmap" in page.text and "://" not in page.text  # everything from this server, no CDN
+    for path in ("/static/viewer.js", "/static/viewer.css", "/static/vendor/three/build/three.module.js",
+                 "/static/vendor/three/examples/jsm/loaders/GLTFLoader.js",
+                 "/static/vendor/three/examples/jsm/controls/OrbitControls.js"):
+        r = httpx.get(server + path)
+        assert r.status_code == 200, path
+    assert "javascript" in httpx.get(f"{server}/static/viewer.js").headers["content-type"]
+
+
+@pytest.fixture(scope="module")
+def rendered(server):
+    exe = chromium()
+    query = "intent=drink&object=mug&seed=3&num_samples=2&t=0.6&paused=1"
+    # generate once before the browser asks (then the page's fetch is a store hit)
+    r = httpx.get(f"{server}/v1/motions.glb?intent=drink&object=mug&seed=3&num_samples=2", timeout=120)
+    assert r.status_code == 200, r.text[:300]
+    with tempfile.TemporaryDirectory(prefix="imos_viewer_") as profile:
+        shot = Path(profile) / "shot.png"
+        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+               "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-dev-shm-usage",
+               "--use-angle=swiftshader", "--enable-unsafe-swiftshader", f"--user-data-dir={profile}/user",
+               f"--window-size={W},{H}", "--hide-scrollbars", "--virtual-time-budget=8000",
+               f"--screenshot={shot}", "--dump-dom", f"{server}/viewer?{query}"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        dom = proc.stdout
+        assert '<pre id="status">' in dom, f"no DOM from chromium (rc {proc.returncode}): {proc.stderr[-2000:]}"
+        text = html.unescape(dom.split('<pre id="status">', 1)[1].split("</pre>", 1)[0])
+        status = json.loads(text) if text.startswith("{") else {"ok": False, "error": text}
+        assert shot.is_file(), proc.stderr[-2000:]
+        from PIL import Image
+
+        image = np.asarray(Image.open(shot).convert("RGB")).astype(np.int32)
+        if os.environ.get("IMOS_KEEP_SCREENSHOT"):
+            shutil.copy(shot, os.environ["IMOS_KEEP_SCREENSHOT"])
+    return status, image
+
+
+def test_viewer_loads_and_plays_the_motion(rendered):
+    status, _ = rendered
+    assert status.get("ok"), status.get("error")
+    assert status["revision"] == "187"
+    assert [c["name"] for c in status["clips"]] == ["sample_0", "sample_1"]
+    assert status["skinnedMeshes"] == 1 and status["bones"] == 53 and status["meshes"] == 2
+    assert status["state"] == "paused" and status["time"] == pytest.approx(0.6, abs=1e-3)
+    assert len(status["motionId"]) == 32 and status["seed"] == 3
+    height = status["box"]["max"][1] - status["box"]["min"][1]
+    assert 1.2 < height < 2.5
+
+
+def test_screenshot_shows_a_body(rendered):
+    _, image = rendered
+    assert image.shape[:2] == (H, W)
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    view = image[60:]  # below the control bar
+    assert (np.abs(view - BACKGROUND).max(-1) <= 12).mean() > 0.3  # mostly background
+    skin = (r > 80) & (r > g + 10) & (g > b) & (r - b > 30)  # the body's lit skin colour
+    assert skin.mean() > 0.02, f"skin-coloured pixels: {skin.mean():.4f}"
+    ys, _ = np.nonzero(skin)
+    assert ys.max() - ys.min() > 0.2 * H  # a figure, not a speck
+    blue = (b > 100) & (b > r + 40) & (b > g + 20)  # the object
+    assert blue.sum() > 50, f"object pixels: {blue.sum()}"
