@@ -1,0 +1,664 @@
+"""The object optimizer: per generated frame, the object's 6-DoF pose and the holding hands' fingers.
+
+Per frame and sample (batched over B):
+1. Closed-form start: the object rigidly attached to each holding hand's frame as it was at the
+   end of the previous frame (at the grasp on the first step). With the fingers unchanged and a
+   rigid hand this is the exact minimiser of E_d. Two hands: the chordal mean of the two
+   attachments (rotation projected onto SO(3)) and the mean translation.
+2. Refinement by Gauss-Newton on the energy of `energy.py` (3 x ~300 whitened residuals per hand;
+   analytic Jacobians for the object's rotation and translation and the finger DoF), a fixed small
+   iteration budget and an early stop once a step is below `tolerance` (what is left is then of
+   order tolerance^2). The finger update is bounded per frame and in total (`max_finger_step`,
+   `max_finger_offset`, radians from the grasp), so that a strained grasp cannot contort the hand.
+3. Offhand: hysteresis on the model's per-hand contact probability. When the other hand's
+   probability is above `switch_high` and the holder's below `switch_low` for `switch_frames`
+   frames in a row, the grasp moves to the receiving hand: its distances and contact pairs are
+   re-taken at the object's current pose, so the object's path stays continuous.
+
+Speed. The solver does a few dozen small tensor operations per frame, so its cost is their
+dispatch, not arithmetic. What makes that possible:
+- Hand vertices are linear in the frame's fixed joint transforms (forearm, hand): h = qh @ W, with
+  qh holding the finger subtree in the hand's frame. qh and the fingers' hand-frame Jacobian are
+  re-taken (finger FK + skinning) only when the fingers have moved more than `relinearise_angle`
+  since they were last taken; in between, vertices follow the fingers to first order (an error of
+  ~|lever| * angle^2 / 2, under 0.1 mm at the default 0.05 rad).
+- The whitened finger Jacobian is kept while the object's orientation in the hand frame stays
+  within `rejacobian_angle` of where it was formed (a Jacobian off by that much only slows the
+  convergence slightly; the residuals are always evaluated exactly).
+
+Flags (per sample, per frame): `nan_input` (non-finite input; the sample keeps its last pose and
+fingers), `no_contact_pairs` and `hand_far_from_object` (a degenerate grasp: the object still
+follows the hand by its distances), `grasp_strained` (the hands cannot keep the grasp distances,
+RMS above `strain_rms`), `not_held`, `switched_hand@k` (k = the frame index since `start`),
+`switch_deferred_far` (the receiving hand is not within `far_distance` of the object yet),
+`solver_fallback` (a non-finite solve; the closed-form start is used).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import torch
+
+from service.body.landmarks import Landmarks
+from service.body.model import BodyModel, RestBody
+from service.optimizer.energy import GraspModel, HandRest, HandRig, _rigid_inverse, grasp_model, skew
+
+SIDES = ("left", "right")
+
+
+@dataclass(frozen=True)
+class Weights:
+    lambda_d: float = 1.0
+    lambda_c: float = 0.005
+    lambda_r: float = 0.005
+
+
+@dataclass
+class HandLin:
+    """Per hand (B, 2, ...): the linearised hands (see the module docstring)."""
+
+    qh: torch.Tensor  # (B, 2, V, 4F) h = qh @ stack_c(W_c[:3, :]^T), at the current fingers (first order)
+    dh: torch.Tensor  # (B, 2, K, V, 3) d h / d theta in the hand joint's frame, at `theta`
+    theta: torch.Tensor  # (B, 2, K) the finger offset where qh, dh were taken
+    jf: torch.Tensor  # (B, 2, V, 3, K) whitened object-frame finger Jacobian W X^T dh
+    x: torch.Tensor  # (B, 2, 3, 3) the object's rotation in the hand frame (X) where jf was formed
+
+    @staticmethod
+    def zeros(b: int, v: int, f: int, k: int, dtype: torch.dtype) -> "HandLin":
+        z = lambda *s: torch.zeros(b, 2, *s, dtype=dtype)  # noqa: E731
+        return HandLin(qh=z(v, 4 * f), dh=z(k, v, 3), theta=z(k), jf=z(v, 3, k), x=z(3, 3))
+
+
+@dataclass
+class OptimizerState:
+    """Everything the optimizer carries from frame to frame (internal dtype, batched over B)."""
+
+    frame: int
+    hand_rest: HandRest
+    object_pose: torch.Tensor  # (B, 4, 4)
+    fingers: torch.Tensor  # (B, 2, 15, 3, 3) local finger rotations (left, right)
+    finger_offset: torch.Tensor  # (B, 2, K) finger DoF moved since the grasp (radians)
+    holding: torch.Tensor  # (B, 2) bool
+    attach: torch.Tensor  # (B, 2, 4, 4) the object's pose in each hand joint's frame, last frame
+    grasp: GraspModel  # (B, 2, ...) per hand; valid where `holding`
+    lin: HandLin  # (B, 2, ...) per hand; valid where `holding`
+    counter: torch.Tensor  # (B,) consecutive frames the offhand switch condition held
+    persistent: list[set[str]] = field(default_factory=list)  # conditions repeated every frame
+    sides: tuple[int, ...] = ()  # hands held by some sample
+    uniform: bool = True  # every sample holds with exactly `sides`
+    drift: list = field(default_factory=lambda: [0.0, 0.0])  # bounds on the linearisation's drift
+    work: object = None  # the solver's views for the current configuration (`_Work`)
+    prev_world: torch.Tensor | None = None  # the last frame's joint transforms (the offhand switch reads them)
+    version: int = 0  # bumped whenever a state tensor is replaced (the views in `work` go stale)
+
+    def refresh(self) -> None:
+        h = self.holding
+        self.sides = tuple(s for s in (0, 1) if bool(h[:, s].any()))
+        self.uniform = bool((h == h[:1]).all()) and all(bool(h[0, s]) for s in self.sides)
+
+
+@dataclass
+class FrameResult:
+    object_pose: torch.Tensor  # (B, 4, 4) float32, world
+    fingers: torch.Tensor  # (B, 30, 3, 3) float32, local rotations in FINGER_JOINTS order
+    holding: torch.Tensor  # (B, 2) bool [left, right], after any switch made this frame
+    flags: list[list[str]]
+    energies: Mapping[str, torch.Tensor]  # E_d, E_c, E_r (unweighted), E (weighted): (B,) float64, lazy
+    iterations: int = 0  # Gauss-Newton iterations this frame
+
+
+class _LazyEnergies(Mapping):
+    """A frame's energies, computed on first access (the solver itself does not need them)."""
+
+    def __init__(self, fn, b: int) -> None:
+        self._fn, self._b, self._v = fn, b, None
+
+    def _values(self) -> dict:
+        if self._v is None:
+            v = self._fn() if self._fn is not None else {
+                k: torch.zeros(self._b, dtype=torch.float64) for k in ("E_d", "E_c", "E_r", "E")}
+            self._v = {k: torch.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0) for k, x in v.items()}
+        return self._v
+
+    def __getitem__(self, k):
+        return self._values()[k]
+
+    def __iter__(self):
+        return iter(("E_d", "E_c", "E_r", "E"))
+
+    def __len__(self) -> int:
+        return 4
+
+
+@dataclass
+class _Work:
+    """Views into an `OptimizerState` and constants for one holding configuration, so that a frame
+    does no indexing work. Rebuilt whenever the state's tensors are replaced or the holding changes."""
+
+    key: tuple
+    sel: slice
+    n: int
+    gather: torch.Tensor  # (n*4F*4 + n*16,) flat indices into world.reshape(B, J*16)
+    safe: torch.Tensor  # the gathered values of identity transforms (replaces non-finite input)
+    split: int
+    fingers: torch.Tensor  # views into the state ...
+    attach: torch.Tensor
+    offset: torch.Tensor
+    qh: torch.Tensor
+    qh_hand: torch.Tensor  # the hand-frame position columns of qh
+    dh_flat: torch.Tensor  # (B, n, K, 3V)
+    jac: torch.Tensor  # (B, n, V, 3, K + 7) Jacobian buffer [fingers K | object 6 | residual], fingers filled in
+    jac_obj: torch.Tensor  # the view of its object-pose and residual columns
+    c: tuple  # the four (B, n, V, 3, 7) whitened constants of the object columns (masked if not uniform)
+    axes: torch.Tensor  # (B, 15n, A, 3) or (B, 15n, 3)
+    lam_eye: torch.Tensor
+    mask: torch.Tensor | None  # (B, n) float, None when every sample holds with every hand in `sel`
+
+
+class ObjectOptimizer:
+    """Fits the object into the synthesised hands, one frame at a time.
+
+    body, landmarks: the body model and its landmarks (`hand_vertices_sparse`, ~300 per hand).
+    object_vertices (Vo, 3), object frame; object_faces (F, 3) (kept for the quality measures).
+    weights: lambda_d, lambda_c, lambda_r (`Weights` or a dict); tau: contact threshold on the
+    grasp-frame vertex distances (m); iterations: the Gauss-Newton budget per frame; tolerance:
+    early stop once the rotation step is below it (rad; the rest of the problem is linear);
+    finger_dof: 'hinge' (one flexion angle per finger joint, 15 per hand) or 'full' (3 per joint).
+    """
+
+    def __init__(self, body: BodyModel, landmarks: Landmarks, object_vertices, object_faces=None, *,
+                 weights: Weights | dict | None = None, tau: float = 0.02, iterations: int = 3,
+                 tolerance: float = 5e-3, finger_dof: str = "hinge", max_finger_step: float | None = 0.1,
+                 max_finger_offset: float | None = 0.5, relinearise_angle: float = 0.05,
+                 rejacobian_angle: float = 0.05, far_distance: float = 0.05, strain_rms: float = 0.005,
+                 switch_high: float = 0.6, switch_low: float = 0.4, switch_frames: int = 2,
+                 dtype: torch.dtype = torch.float64) -> None:
+        self.dtype = dtype
+        self.weights = weights if isinstance(weights, Weights) else Weights(**(weights or {}))
+        self.tau, self.iterations, self.tolerance = tau, max(1, int(iterations)), tolerance
+        self.max_finger_step, self.max_finger_offset = max_finger_step, max_finger_offset
+        self.relinearise_angle, self.rejacobian_angle = relinearise_angle, rejacobian_angle
+        self.far_distance, self.strain_rms = far_distance, strain_rms
+        self.switch_high, self.switch_low, self.switch_frames = switch_high, switch_low, switch_frames
+        self.body = body
+        self.rig = HandRig(body, landmarks.hand_vertices_sparse, finger_dof=finger_dof, dtype=dtype)
+        self.object_vertices = torch.as_tensor(object_vertices).to(dtype)
+        self.object_faces = None if object_faces is None else torch.as_tensor(object_faces).long()
+        self._needed = torch.unique(self.rig.fixed_idx.flatten())  # joints read from `world`
+        self._rest_cache: dict[tuple, HandRest] = {}
+
+    @property
+    def num_axes(self) -> int:
+        return self.rig.num_axes
+
+    @property
+    def num_finger_dof(self) -> int:
+        return 15 * self.rig.num_axes
+
+    # ---- helpers ------------------------------------------------------------------------------
+    def _expand_rest(self, rest: RestBody, b: int) -> HandRest:
+        """The hands' per-shape constants (cached per distinct shape, like `BodyModel.rest`)."""
+        key = tuple(round(v, 6) for v in rest.shape.flatten().tolist()) + (rest.shape.shape[0],)
+        hr = self._rest_cache.get(key)
+        if hr is None:
+            hr = self.rig.prepare(rest)
+            if len(self._rest_cache) >= 16:
+                self._rest_cache.pop(next(iter(self._rest_cache)))
+            self._rest_cache[key] = hr
+        if hr.wv.shape[0] == b:
+            return hr
+        if hr.wv.shape[0] != 1:
+            raise ValueError(f"rest has {hr.wv.shape[0]} shapes for a batch of {b}")
+        return hr.expand(b)
+
+    def _take_grasp(self, hr: HandRest, world: torch.Tensor, fingers: torch.Tensor, pose: torch.Tensor, sel):
+        """Grasp model and linearised hands for hands `sel` at the current pose.
+        world (B', J, 4, 4), fingers (B', n, 15, 3, 3), pose (B', 4, 4)."""
+        qh, dh = self.rig.hand_frame_eval(hr, _homogeneous(fingers), sel)
+        fixed = world[:, self.rig.fixed_idx[sel]]
+        h = qh @ self.rig.stack_fixed(fixed)  # (B', n, V, 3)
+        y = (h - pose[:, None, None, :3, 3]) @ pose[:, None, :3, :3]  # R^T (h - T), row vectors
+        w = self.weights
+        gm = grasp_model(y, self.object_vertices, tau=self.tau, lambda_d=w.lambda_d, lambda_c=w.lambda_c)
+        return gm, qh, dh
+
+    @staticmethod
+    def _whiten_fingers(dh: torch.Tensor, wh: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """W X^T dh: dh (B, n, K, V, 3) hand frame, wh (B, n, V, 3, 3), x (B, n, 3, 3) -> (B, n, V, 3, K)."""
+        d = (dh @ x[:, :, None]).permute(0, 1, 3, 4, 2)  # (B, n, V, 3, K): X^T dh
+        return wh[..., :, 0:1] * d[..., 0:1, :] + wh[..., :, 1:2] * d[..., 1:2, :] + wh[..., :, 2:3] * d[..., 2:3, :]
+
+    def _workspace(self, state: OptimizerState, sides: list[int], uniform: bool) -> _Work:
+        lin, gm = state.lin, state.grasp
+        key = (tuple(sides), uniform, state.version)
+        wk = state.work
+        if wk is not None and wk.key == key:
+            return wk
+        rig, dt = self.rig, self.dtype
+        b, n = state.fingers.shape[0], len(sides)
+        sel = slice(sides[0], sides[0] + 1) if n == 1 else slice(None)
+        fixed = rig.fixed_idx[sel]  # (n, F)
+        r_i, c_i = torch.arange(4), torch.arange(4)
+        # wstack4[h, 4c + col, r] = world[fixed[h, c], r, col]; hand_w[h, r, col] = world[hand[h], r, col]
+        stack_idx = (fixed[:, :, None, None] * 16 + r_i[None, None, None, :] * 4 + c_i[None, None, :, None]).flatten()
+        hands = torch.tensor([rig.hand_idx[s] for s in sides])
+        hand_idx = (hands[:, None, None] * 16 + r_i[None, :, None] * 4 + c_i[None, None, :]).flatten()
+        gather = torch.cat([stack_idx, hand_idx])
+        eye_flat = torch.eye(4, dtype=dt).flatten().repeat(self.body.num_joints)
+        mask = None if uniform else state.holding[:, sel].to(dt)
+        nv, k = lin.qh.shape[2], lin.dh.shape[2]
+        jac = torch.zeros(b, n, nv, 3, k + 7, dtype=dt)
+        jf = lin.jf[:, sel]
+        cst = gm.whiten_obj[:, sel]
+        if mask is not None:
+            jf = jf * mask[..., None, None, None]
+            cst = cst * mask[:, :, None, None, None, None]
+        jac[..., :k] = jf
+        axes = state.hand_rest.axes[:, sel]
+        axes = axes.reshape(b, n * 15, 3) if self.num_axes == 1 else axes.reshape(b, n * 15, self.num_axes, 3)
+        hs = 4 * rig.hand_slot
+        wk = _Work(key=key, sel=sel, n=n, gather=gather, safe=eye_flat[gather], split=stack_idx.numel(),
+                   fingers=state.fingers[:, sel], attach=state.attach[:, sel], offset=state.finger_offset[:, sel],
+                   qh=lin.qh[:, sel], qh_hand=lin.qh[:, sel, :, hs:hs + 3], dh_flat=lin.dh[:, sel].flatten(3),
+                   jac=jac, jac_obj=jac[..., k:], c=tuple(cst.unbind(2)), axes=axes,
+                   lam_eye=(self.weights.lambda_r + 1e-9) * torch.eye(6 + n * k, dtype=dt), mask=mask)
+        state.work = wk
+        return wk
+
+    # ---- start --------------------------------------------------------------------------------
+    def start(self, rest: RestBody, grasp_world: torch.Tensor, grasp_fingers: torch.Tensor,
+              object_pose: torch.Tensor, holding: torch.Tensor) -> OptimizerState:
+        """The grasp frame: grasp_world (B, J, 4, 4) joint transforms, grasp_fingers (B, 30, 3, 3)
+        local finger rotations (FINGER_JOINTS order), object_pose (B, 4, 4), holding (B, 2) bool."""
+        dt = self.dtype
+        world = torch.as_tensor(grasp_world).to(dt)
+        b = world.shape[0]
+        fingers = torch.as_tensor(grasp_fingers).to(dt).reshape(b, 2, 15, 3, 3)
+        pose = torch.as_tensor(object_pose).to(dt).reshape(b, 4, 4)
+        holding = torch.as_tensor(holding).bool().reshape(b, 2).clone()
+        persistent = [set() for _ in range(b)]
+        ok = torch.isfinite(torch.cat([world[:, self._needed].flatten(1), fingers.flatten(1), pose.flatten(1)], 1)).all(1)
+        if not bool(ok.all()):
+            bad = ~ok
+            world = torch.where(bad[:, None, None, None], torch.eye(4, dtype=dt), world)
+            fingers = torch.where(bad[:, None, None, None, None], torch.eye(3, dtype=dt), fingers)
+            holding &= ok[:, None]
+            for i in torch.nonzero(bad)[:, 0].tolist():
+                persistent[i].add("nan_input")
+        pose = _project_pose(pose)
+        fingers = _as_rotation(fingers).clone()
+        hr = self._expand_rest(rest, b)
+        nv, k = self.rig.vertex_ids.shape[1], self.num_finger_dof
+        hand_w = world[:, self.rig.hand_idx]  # (B, 2, 4, 4)
+        attach = _rigid_inverse(hand_w) @ pose[:, None]
+        state = OptimizerState(frame=0, hand_rest=hr, object_pose=pose, fingers=fingers,
+                               finger_offset=torch.zeros(b, 2, k, dtype=dt), holding=holding, attach=attach,
+                               grasp=GraspModel.zeros(b, 2, nv, dt), lin=HandLin.zeros(b, nv, self.rig.num_fixed, k, dt),
+                               counter=torch.zeros(b, dtype=torch.long), persistent=persistent)
+        held = [s for s in (0, 1) if bool(holding[:, s].any())]
+        if held:
+            sel = slice(None) if len(held) == 2 else slice(held[0], held[0] + 1)
+            gm, qh, dh = self._take_grasp(hr, world, fingers[:, sel], pose, sel)
+            for f, v in vars(gm).items():
+                getattr(state.grasp, f)[:, sel] = v
+            lin = state.lin
+            lin.qh[:, sel], lin.dh[:, sel], lin.x[:, sel] = qh, dh, attach[:, sel, :3, :3]
+            lin.jf[:, sel] = self._whiten_fingers(dh, gm.whiten, attach[:, sel, :3, :3])
+        state.refresh()
+        state.prev_world = world
+        self._grasp_flags(state, torch.ones(b, dtype=torch.bool))
+        return state
+
+    def _grasp_flags(self, state: OptimizerState, which: torch.Tensor) -> None:
+        g, hold = state.grasp, state.holding
+        no_pairs = ((g.num_contacts == 0) & hold).any(1)
+        far = ((g.min_distance > self.far_distance) & hold).any(1)
+        for i in torch.nonzero(which)[:, 0].tolist():
+            for name, cond in (("no_contact_pairs", no_pairs), ("hand_far_from_object", far)):
+                if bool(cond[i]):
+                    state.persistent[i].add(name)
+                else:
+                    state.persistent[i].discard(name)
+
+    # ---- step ---------------------------------------------------------------------------------
+    def step(self, state: OptimizerState, world: torch.Tensor, contact_prob: torch.Tensor | None = None) -> FrameResult:
+        """One generated frame: world (B, J, 4, 4) joint transforms (fingers at the previous frame's
+        values; only the forearms and hands are read), contact_prob (B, 2) the model's per-hand
+        contact prediction (left, right), or None (no offhand switching)."""
+        state.frame += 1
+        world = torch.as_tensor(world)
+        b = world.shape[0]
+        flags: list[list[str]] = [[] for _ in range(b)]
+        if contact_prob is not None and not (state.uniform and len(state.sides) == 2):
+            # an offhand switch takes the receiving hand's grasp where both hands were last frame,
+            # and this frame already follows the receiving hand
+            self._offhand(state, state.prev_world, torch.as_tensor(contact_prob).to(self.dtype).reshape(b, 2), flags)
+        state.prev_world = world
+        iterations, energies = 0, None
+        if state.sides:
+            wk = self._workspace(state, list(state.sides), state.uniform)
+            g = world.reshape(b, -1).index_select(1, wk.gather).to(self.dtype)
+            finite = torch.isfinite(g).all(1)
+            hold = state.holding
+            if not bool(finite.all()):
+                g = torch.where(finite[:, None], g, wk.safe)
+                hold = hold & finite[:, None]
+                for i in torch.nonzero(~finite)[:, 0].tolist():
+                    flags[i].append("nan_input")
+                sides = [s for s in (0, 1) if bool(hold[:, s].any())]
+                wk = self._workspace(state, sides, False) if sides else None
+            if wk is not None:
+                iterations, energies, strained, fallback = self._solve(state, wk, g, hold)
+                for i in strained:
+                    flags[i].append("grasp_strained")
+                for i in fallback:
+                    flags[i].append("solver_fallback")
+        for i in range(b):
+            flags[i].extend(sorted(state.persistent[i]))
+            if not state.sides or not bool(state.holding[i].any()):
+                flags[i].append("not_held")
+        return FrameResult(object_pose=state.object_pose.to(torch.float32, copy=True),
+                           fingers=state.fingers.reshape(b, 30, 3, 3).to(torch.float32, copy=True),
+                           holding=state.holding.clone(), flags=flags, energies=_LazyEnergies(energies, b),
+                           iterations=iterations)
+
+    def _solve(self, state: OptimizerState, wk: _Work, g: torch.Tensor, hold: torch.Tensor):
+        dt, w, rig = self.dtype, self.weights, self.rig
+        b, n, na, sel = g.shape[0], wk.n, self.num_axes, wk.sel
+        lin, gm = state.lin, state.grasp
+        wstack = g[:, :wk.split].view(b, n, -1, 4)  # (B, n, 4F, 4): the fixed joints' W^T, stacked
+        hand_w = g[:, wk.split:].view(b, n, 4, 4)
+        pose_prev = state.object_pose
+        # 1. closed-form start: rigid attachment to the holding hand(s) as at the end of the last frame
+        cand = hand_w @ wk.attach  # (B, n, 4, 4)
+        if n == 1:
+            pose0 = cand[:, 0]
+        else:
+            wts = hold[:, sel].to(dt)
+            r_m = _nearest_rotation((wts[..., None, None] * cand[..., :3, :3]).sum(1))
+            t_m = (wts[..., None] * cand[..., :3, 3]).sum(1) / wts.sum(1).clamp_min(1.0)[:, None]
+            pose0 = _compose(r_m, t_m)
+        if wk.mask is not None:
+            pose0 = torch.where(hold[:, sel].any(1)[:, None, None], pose0, pose_prev)
+        # the linearised hands and the finger Jacobian stay fresh (see the module docstring)
+        if n == 2 or wk.mask is not None:
+            x_now = hand_w[..., :3, :3].transpose(-1, -2) @ pose0[:, None, :3, :3]
+            dr = torch.stack([(wk.offset - lin.theta[:, sel]).abs().amax(), (x_now - lin.x[:, sel]).abs().amax()])
+            state.drift = dr.tolist()
+        else:
+            x_now = wk.attach[..., :3, :3]
+        if state.drift[0] > self.relinearise_angle or state.drift[1] > self.rejacobian_angle:
+            self._refresh_lin(state, sel, x_now, relinearise=state.drift[0] > self.relinearise_angle)
+            wk = self._workspace(state, [s for s in (0, 1) if (n == 2 or s == sel.start)], wk.mask is None)
+        # 2. Gauss-Newton (z: the hand vertices in the object's frame, homogeneous)
+        inv0 = torch.linalg.inv_ex(pose0)[0]
+        z = z_first = (wk.qh @ (wstack @ inv0.mT[:, None])).unsqueeze(-1).unsqueeze(-1)  # (B, n, V, 4, 1, 1)
+        c0, c1, c2, c3 = wk.c
+        k = wk.dh_flat.shape[2]
+        big = 6 + n * k
+        r_prev, t_prev = pose_prev[:, :3, :3], pose_prev[:, :3, 3]
+        r0, t0 = pose0[:, :3, :3], pose0[:, :3, 3]
+        # E_r's gradient at the start (object frame): the rotation and translation since the last frame
+        g_obj = torch.cat([(r_prev.mT @ r0).flatten(1) @ _VEE.to(dt), ((t0 - t_prev)[:, None] @ r0)[:, 0]], 1)
+        lam_r = w.lambda_r
+        nk = n * k
+        theta, step_acc, iterations, turned = None, None, 0, 0.0
+        for it in range(self.iterations):
+            iterations += 1
+            # [W[z]x | -W | W(z - m)], written into the Jacobian buffer
+            obj = torch.addcmul(c3, c0, z[..., 0, :, :], out=wk.jac_obj)
+            obj.addcmul_(c1, z[..., 1, :, :]).addcmul_(c2, z[..., 2, :, :])
+            jac = wk.jac.view(b, n, -1, 7 + k)
+            hh = jac.mT @ jac
+            hf = hh[:, 0] if n == 1 else self._assemble(hh, b, k)
+            gr = torch.nn.functional.pad(g_obj, (nk, 0)) if theta is None else torch.cat([theta.flatten(1), g_obj], 1)
+            grad = torch.add(hf[:, :big, big], gr, alpha=lam_r)
+            chol = torch.linalg.cholesky_ex(hf[:, :big, :big] + wk.lam_eye)[0]
+            delta = torch.cholesky_solve(grad.unsqueeze(-1), chol).squeeze(-1).neg_()  # [fingers | omega | v]
+            if it == 0:
+                e_pred = hf[:, big, big] + (grad * delta).sum(1)  # the Gauss-Newton model after the step
+                mx = torch.cat([delta.abs().amax(0), e_pred]).tolist()  # one synchronisation
+                e_list = mx[-b:]
+            else:
+                mx = delta.abs().amax(0).tolist()
+            d_th = delta[:, :nk].view(b, n, k)
+            theta = d_th if theta is None else theta + d_th
+            rot_step = max(mx[nk:nk + 3])
+            turned += rot_step
+            if it + 1 == self.iterations or rot_step < self.tolerance or not math.isfinite(sum(mx)):
+                break
+            # the rotation is the one nonlinearity left (translation and fingers enter linearly)
+            inc = _compose(rodrigues(delta[:, nk:nk + 3]), delta[:, nk + 3:])
+            step_acc = inc if step_acc is None else step_acc @ inc
+            pose_it = pose0 @ step_acc
+            r_it, t_it = pose_it[:, :3, :3], pose_it[:, :3, 3]
+            g_obj = torch.cat([(r_prev.mT @ r_it).flatten(1) @ _VEE.to(dt), ((t_it - t_prev)[:, None] @ r_it)[:, 0]], 1)
+            hand_off = (theta[:, :, None] @ wk.dh_flat).view(b, n, -1, 3) @ hand_w[..., :3, :3].mT
+            h = wk.qh @ wstack[..., :3] + hand_off
+            inv = torch.linalg.inv_ex(pose_it)[0]
+            zz = h @ inv[:, None, :3, :3].mT + inv[:, None, None, :3, 3]
+            z = torch.cat([zz, torch.ones_like(zz[..., :1])], -1).unsqueeze(-1).unsqueeze(-1)
+        # 3. finger bounds; the last object increment and the fingers, in one exponential
+        if self.max_finger_step is not None:
+            theta = theta.clamp(-self.max_finger_step, self.max_finger_step)
+        if self.max_finger_offset is not None:
+            theta = (wk.offset + theta).clamp(-self.max_finger_offset, self.max_finger_offset) - wk.offset
+        if na == 1:
+            phi = theta.view(b, n * 15, 1) * wk.axes
+        else:
+            phi = (theta.view(b, n * 15, na, 1) * wk.axes).sum(2)
+        rots = rodrigues(torch.cat([delta[:, None, nk:nk + 3], phi], 1))  # (B, 1 + 15n, 3, 3)
+        inc = _compose(rots[:, 0], delta[:, nk + 3:])
+        step_acc = inc if step_acc is None else step_acc @ inc
+        d = wk.fingers @ rots[:, 1:].view(b, n, 15, 3, 3)
+        pose = pose0 @ step_acc
+        attach = wk.attach @ step_acc[:, None] if n == 1 else _rigid_inverse(hand_w) @ pose[:, None]
+        fallback = []
+        if not math.isfinite(sum(mx)):  # a failed solve: the closed-form start
+            bad = ~torch.isfinite(torch.cat([step_acc.flatten(1), theta.flatten(1)], 1)).all(1)
+            fallback = torch.nonzero(bad)[:, 0].tolist()
+            pose = torch.where(bad[:, None, None], pose0, pose)
+            d = torch.where(bad[:, None, None, None, None], wk.fingers, d)
+            theta = torch.where(bad[:, None, None], 0.0, theta)
+            attach = torch.where(bad[:, None, None, None], _rigid_inverse(hand_w) @ pose0[:, None], attach)
+            e_list = [0.0 if x else e for x, e in zip(bad.tolist(), torch.nan_to_num(e_pred).tolist())]
+        if wk.mask is not None:
+            h_sel = hold[:, sel]
+            pose = torch.where(h_sel.any(1)[:, None, None], pose, pose_prev)
+            d = torch.where(h_sel[..., None, None, None], d, wk.fingers)
+            attach = torch.where(h_sel[..., None, None], attach, wk.attach)
+            theta = theta * h_sel[..., None]
+        # the state, in place (the previous frame's results are copies)
+        state.object_pose = pose
+        wk.fingers.copy_(d)
+        wk.attach.copy_(attach)
+        wk.offset.add_(theta)
+        wk.qh_hand.add_((theta.unsqueeze(2) @ wk.dh_flat).view(b, n, -1, 3))
+        # bounds on how far the linearisation has drifted (the single-hand fast path reads them)
+        moved = min(self.max_finger_step or math.inf, max(mx[:nk], default=0.0) * iterations)
+        state.drift = [state.drift[0] + moved, state.drift[1] + turned]
+        # grasp strain, from the Gauss-Newton model's energy (no extra evaluation)
+        nv = wk.qh.shape[2]
+        counts = [n] * b if wk.mask is None else hold[:, sel].sum(1).tolist()
+        limit = w.lambda_d * self.strain_rms ** 2 * nv * self.object_vertices.shape[0]
+        strained = [i for i, (e, c) in enumerate(zip(e_list, counts)) if c and e > limit * c]
+        mask, dh_flat = wk.mask, wk.dh_flat
+
+        def energies():  # the hands at the new fingers, in the new object frame, from the first z
+            off = (theta.unsqueeze(2) @ dh_flat).view(b, n, -1, 3) @ (hand_w[..., :3, :3].mT @ r0[:, None])
+            zz = (z_first[..., :3, 0, 0] + off - step_acc[:, None, None, :3, 3]) @ step_acc[:, None, :3, :3]
+            return self._energies(gm, sel, zz, pose, r_prev, t_prev, theta, mask)
+
+        return iterations, energies, strained, fallback
+
+    def _energies(self, gm: GraspModel, sel, zz, pose, r_prev, t_prev, theta, mask):
+        """zz (B, n, V, 3): the hand vertices in the object's frame."""
+        w = self.weights
+        rr, tt = pose[:, :3, :3], pose[:, :3, 3]
+        e_d, e_c = _grasp_energies(gm, sel, zz, mask)
+        rot = (r_prev.mT @ rr).flatten(1) @ _VEE.to(rr)
+        e_r = (rot * rot).sum(-1) + ((tt - t_prev) ** 2).sum(-1) + (theta ** 2).flatten(1).sum(1)
+        return {"E_d": e_d, "E_c": e_c, "E_r": e_r, "E": w.lambda_d * e_d + w.lambda_c * e_c + w.lambda_r * e_r}
+
+    def _refresh_lin(self, state: OptimizerState, sel, x_now: torch.Tensor, relinearise: bool) -> None:
+        """Re-take the hands' linearisation (finger FK + skinning) and/or the whitened finger Jacobian,
+        into new tensors (earlier frames' lazy energies keep theirs)."""
+        lin = state.lin
+        if relinearise:
+            qh, dh = self.rig.hand_frame_eval(state.hand_rest, _homogeneous(state.fingers[:, sel]), sel)
+            lin.qh, lin.dh, lin.theta = lin.qh.clone(), lin.dh.clone(), lin.theta.clone()
+            lin.qh[:, sel], lin.dh[:, sel], lin.theta[:, sel] = qh, dh, state.finger_offset[:, sel]
+        lin.jf, lin.x = lin.jf.clone(), lin.x.clone()
+        lin.jf[:, sel] = self._whiten_fingers(lin.dh[:, sel], state.grasp.whiten[:, sel], x_now)
+        lin.x[:, sel] = x_now
+        state.drift = [0.0 if relinearise else state.drift[0], 0.0]
+        state.version += 1
+
+    def _assemble(self, hh: torch.Tensor, b: int, k: int) -> torch.Tensor:
+        """Two hands' (B, 2, q, q) systems over [fingers K | object 6 | residual] -> the joint one
+        over [fingers left K | fingers right K | object 6 | residual]."""
+        big = 6 + 2 * k
+        out = torch.zeros(b, big + 1, big + 1, dtype=hh.dtype)
+        gidx = torch.cat([torch.arange(2 * k).view(2, k), 2 * k + torch.arange(6)[None].expand(2, 6),
+                          torch.full((2, 1), big)], 1)
+        out.index_put_((torch.arange(b)[:, None, None, None], gidx[None, :, :, None], gidx[None, :, None, :]),
+                       hh, accumulate=True)
+        return out
+
+    # ---- offhand ------------------------------------------------------------------------------
+    def _offhand(self, state: OptimizerState, world: torch.Tensor, prob: torch.Tensor, flags: list[list[str]]) -> None:
+        """Hysteresis on the contact probabilities; a due switch re-takes the grasp on the receiving
+        hand from `world` (the previous frame's joints) at the object's current (previous-frame) pose."""
+        p_ok = torch.isfinite(prob).all(1)
+        if not bool(p_ok.all()):
+            for i in torch.nonzero(~p_ok)[:, 0].tolist():
+                flags[i].append("nan_input")
+            prob = torch.nan_to_num(prob, nan=0.0)
+        giver = state.holding
+        single = giver.sum(1) == 1
+        p_give = torch.where(giver, prob, 0.0).sum(1)
+        p_recv = torch.where(giver, 0.0, prob).sum(1)
+        cond = single & p_ok & (p_recv > self.switch_high) & (p_give < self.switch_low)
+        state.counter = torch.where(cond, state.counter + 1, torch.zeros_like(state.counter))
+        due = state.counter >= self.switch_frames
+        if not bool(due.any()):
+            return
+        world = torch.as_tensor(world).to(self.dtype)
+        finite = torch.isfinite(world.flatten(1)).all(1)
+        due = due & finite
+        if not bool(due.any()):
+            return
+        for recv in (0, 1):
+            rows = due & ~giver[:, recv]
+            if not bool(rows.any()):
+                continue
+            idx = torch.nonzero(rows)[:, 0]
+            sel = slice(recv, recv + 1)
+            gm, qh, dh = self._take_grasp(state.hand_rest.take(idx), world[idx], state.fingers[idx, sel],
+                                          state.object_pose[idx], sel)
+            near = gm.min_distance[:, 0] <= self.far_distance
+            for j, i in enumerate(idx.tolist()):
+                if not bool(near[j]):
+                    flags[i].append("switch_deferred_far")
+            if not bool(near.any()):
+                continue
+            take, rows_t = idx[near], torch.zeros_like(rows)
+            rows_t[take] = True
+            # the receiving hand's grasp, taken where the object is now
+            grasp = GraspModel(**{f: v.clone() for f, v in vars(state.grasp).items()})
+            for f, v in vars(gm).items():
+                getattr(grasp, f)[take, recv] = v[near, 0]
+            state.grasp = grasp
+            hand_w = world[take, self.rig.hand_idx[recv]]
+            attach = _rigid_inverse(hand_w) @ state.object_pose[take]
+            state.attach = state.attach.clone()
+            state.attach[take, recv] = attach
+            state.finger_offset = state.finger_offset.clone()
+            state.finger_offset[take, recv] = 0.0
+            lin = state.lin
+            state.lin = lin = HandLin(**{f: v.clone() for f, v in vars(lin).items()})
+            lin.qh[take, recv], lin.dh[take, recv], lin.theta[take, recv] = qh[near, 0], dh[near, 0], 0.0
+            lin.x[take, recv] = attach[:, :3, :3]
+            lin.jf[take, recv] = self._whiten_fingers(dh[near], gm.whiten[near], attach[:, None, :3, :3])[:, 0]
+            new_hold = torch.zeros_like(state.holding)
+            new_hold[:, recv] = True
+            state.holding = torch.where(rows_t[:, None], new_hold, state.holding)
+            state.counter = torch.where(rows_t, torch.zeros_like(state.counter), state.counter)
+            state.drift = [0.0, 0.0]
+            state.version += 1
+            for i in take.tolist():
+                flags[i].append(f"switched_hand@{state.frame}")
+            self._grasp_flags(state, rows_t)
+        state.refresh()
+
+
+def _grasp_energies(gm: GraspModel, sel, z: torch.Tensor, wts: torch.Tensor | None):
+    """E_d (second-order model) and E_c (exact) summed over the holding hands, z (B, n, V, 3)."""
+    dz = z - gm.y[:, sel]
+    e_d = ((gm.metric_d[:, sel] * dz[..., None, :]).sum(-1) * dz).sum((-1, -2))  # (B, n)
+    dc = z - gm.contact_c[:, sel]
+    e_c = (gm.contact_n[:, sel] * (dc * dc).sum(-1)).sum(-1) + gm.contact_k[:, sel]
+    if wts is not None:
+        e_d, e_c = e_d * wts, e_c * wts
+    return e_d.sum(1), e_c.sum(1)
+
+
+def rodrigues(phi: torch.Tensor) -> torch.Tensor:
+    """Rotation vectors (..., 3) -> rotation matrices (..., 3, 3), in few tensor operations:
+    R = I + sinc(t) K + (1/2) sinc(t/2)^2 K^2, K = [phi]_x, t = |phi| (stable at t = 0)."""
+    th = phi.norm(dim=-1)[..., None, None] * (1.0 / torch.pi)
+    kx = skew(phi)
+    half = torch.sinc(0.5 * th)
+    return torch.eye(3, dtype=phi.dtype) + torch.sinc(th) * kx + (0.5 * half * half) * (kx @ kx)
+
+
+def _homogeneous(r: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) -> (..., 4, 4) [r | 0]."""
+    out = _CORNER.to(r).expand(*r.shape[:-2], 4, 4).clone()
+    out[..., :3, :3] = r
+    return out
+
+
+_VEE = torch.zeros(9, 3, dtype=torch.float64)  # A.flatten() @ _VEE = vee((A - A^T) / 2)
+for _r, _c, _k, _sgn in ((2, 1, 0, 0.5), (1, 2, 0, -0.5), (0, 2, 1, 0.5), (2, 0, 1, -0.5), (1, 0, 2, 0.5), (0, 1, 2, -0.5)):
+    _VEE[3 * _r + _c, _k] = _sgn
+_CORNER = torch.zeros(4, 4, dtype=torch.float64)
+_CORNER[3, 3] = 1.0
+_BOTTOM = torch.tensor([[0.0, 0.0, 0.0, 1.0]], dtype=torch.float64)
+
+
+def _compose(r: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    return torch.cat([torch.cat([r, t[..., None]], -1), _BOTTOM.to(r).expand(*r.shape[:-2], 1, 4)], -2)
+
+
+def _nearest_rotation(m: torch.Tensor) -> torch.Tensor:
+    """The rotation nearest to m (..., 3, 3) (chordal L2 mean when m is a sum of rotations)."""
+    u, _, vh = torch.linalg.svd(m)
+    d = torch.ones_like(m[..., 0])
+    d[..., 2] = torch.linalg.det(u @ vh)
+    return (u * d[..., None, :]) @ vh
+
+
+def _as_rotation(r: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices as they are when they are ones, else projected onto SO(3) (identity if degenerate)."""
+    r = torch.nan_to_num(r)
+    err = (r.transpose(-1, -2) @ r - torch.eye(3, dtype=r.dtype)).abs().amax((-1, -2))
+    ok = (err < 1e-4) & (torch.linalg.det(r) > 0)
+    if bool(ok.all()):
+        return r
+    good = torch.linalg.det(r).abs() > 1e-6
+    r = torch.where(good[..., None, None], r, torch.eye(3, dtype=r.dtype))
+    return torch.where(ok[..., None, None], r, _nearest_rotation(r))
+
+
+def _project_pose(pose: torch.Tensor) -> torch.Tensor:
+    """Nearest rigid transform (rotation projected onto SO(3)); a degenerate one becomes identity."""
+    r = _as_rotation(pose[..., :3, :3])
+    t = torch.nan_to_num(pose[..., :3, 3], nan=0.0, posinf=0.0, neginf=0.0)
+    return _compose(r, t)
+
+
+__all__ = ["FrameResult", "HandLin", "ObjectOptimizer", "OptimizerState", "Weights", "rodrigues"]
