@@ -73,6 +73,20 @@ def _data_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_lazy(sub, name: str, help: str, module: str, add_fn: str, run_fn: str) -> None:
+    """A subcommand whose arguments and runner come from a module imported only when present."""
+    import importlib
+
+    parser = sub.add_parser(name, help=help)
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as e:  # a runtime-only install: say what is missing when used
+        parser.set_defaults(func=lambda args, e=e: sys.exit(f"imos {name} needs the train extra: {e}"))
+        return
+    getattr(mod, add_fn)(parser)
+    parser.set_defaults(func=getattr(mod, run_fn))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imos", description="IMoS intent-driven motion synthesis")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -101,6 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--per-intent", type=int, default=1, help="sheets per intent")
     render.add_argument("--limit", type=int, default=None, help="at most this many sheets")
     render.set_defaults(func=_data_render)
+
+    # Commands that produce a model bundle live in model_export (the `train` extra).
+    _add_lazy(sub, "train", "train the IMoS networks", "model_export.train", "add_train_arguments", "run_train")
 
     serve = sub.add_parser("serve", help="run the REST service")
     serve.add_argument("--host", default="127.0.0.1")
