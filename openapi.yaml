@@ -80,6 +80,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: the body is not sent as application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object)'
@@ -306,6 +312,12 @@ paths:
                 $ref: '#/components/schemas/ErrorResponse'
         '413':
           description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: the body is not sent as application/json
           content:
             application/json:
               schema:
@@ -539,6 +551,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: the body is not sent as application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object)'
@@ -763,6 +781,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: the body is not sent as application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object)'
@@ -842,6 +866,12 @@ paths:
                 $ref: '#/components/schemas/ErrorResponse'
         '413':
           description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: the body is not sent as application/json
           content:
             application/json:
               schema:
@@ -928,6 +958,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: the body is not sent as application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object)'
@@ -1001,6 +1037,12 @@ paths:
                 $ref: '#/components/schemas/ErrorResponse'
         '413':
           description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: the body is not sent as application/json
           content:
             application/json:
               schema:
@@ -1091,6 +1133,12 @@ paths:
                 $ref: '#/components/schemas/ErrorResponse'
         '413':
           description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: the body is not sent as application/json
           content:
             application/json:
               schema:

@@ -133,7 +133,7 @@ def test_same_request_same_id_and_motion(client, app):
     # the id is the hash of the normalised request: defaults spelled out give the same id
     d = post(client, seed=11, keyframes=6, hands="auto", shape={"height": 0.5}, num_samples=1, in_place=False).json()
     assert d["id"] == a["id"]
-    # regenerated from scratch (new engine, empty store): bit for bit the same motion
+    # evicted from the store, then asked again: regenerated, bit for bit the same motion
     engine = app.state.engine
     engine.store.evict(a["id"])
     e = post(client, seed=11, keyframes=6).json()
@@ -316,6 +316,16 @@ def test_nan_infinity_and_broken_json_give_422(client, raw):
     r = client.post("/v1/motions", content=raw.encode(), headers={"Content-Type": "application/json"})
     b = _err(r, 422)
     assert b["details"], b
+
+
+def test_body_not_sent_as_json_gives_415(client):
+    raw = json.dumps({**BASE, "seed": 1}).encode()
+    for ctype in ("text/plain", "application/x-www-form-urlencoded"):
+        b = _err(client.post("/v1/motions", content=raw, headers={"Content-Type": ctype}), 415)
+        assert b["accepted"]["content_type"] == "application/json"
+    deep = client.post("/v1/motions", content=b"[" * 2000 + b"]" * 2000, headers={"Content-Type": "application/json"})
+    _err(deep, deep.status_code)
+    assert deep.status_code in (400, 422)
 
 
 def test_out_of_reach_object_position_gives_422(client):

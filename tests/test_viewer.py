@@ -131,6 +131,6 @@ def test_screenshot_shows_a_body(rendered):
     skin = (r > 80) & (r > g + 10) & (g > b) & (r - b > 30)  # the body's lit skin colour
     assert skin.mean() > 0.02, f"skin-coloured pixels: {skin.mean():.4f}"
     ys, _ = np.nonzero(skin)
-    assert ys.max() - ys.min() > 0.2 * H  # a figure, not a speck
+    assert ys.max() - ys.min() > 0.3 * H  # a figure, not a speck
     blue = (b > 100) & (b > r + 40) & (b > g + 20)  # the object
     assert blue.sum() > 50, f"object pixels: {blue.sum()}"

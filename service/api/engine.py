@@ -11,6 +11,7 @@ import logging
 import secrets
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +37,7 @@ except ImportError:  # pragma: no cover
         return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode("utf-8")
 
 
+RENDER_CACHE_BYTES = 64 * 2**20  # rendered glTF files kept in memory (per process)
 MEDIA_TYPES = {"json": "application/json", "glb": "model/gltf-binary", "gltf": "model/gltf+json"}
 
 
@@ -105,6 +107,9 @@ class Engine:
         self.synth = None
         self.identity: ModelIdentity | None = None
         self._slots = threading.BoundedSemaphore(max(1, settings.max_concurrent))
+        self._rendered: OrderedDict[tuple, bytes] = OrderedDict()
+        self._rendered_bytes = 0
+        self._rendered_lock = threading.Lock()
         self._load_lock = threading.Lock()
         self._thread: threading.Thread | None = None
 
@@ -322,10 +327,28 @@ class Engine:
             return Rendered(dumps(body), MEDIA_TYPES["json"], timings)
         if fmt not in ("glb", "gltf"):
             raise ValueError(f"format {fmt!r}")
-        content = motion_to_gltf(item.motions, self.body, rest, include_mesh=include_mesh, binary=fmt == "glb", fps=fps)
+        key = (item.id, fmt, bool(include_mesh))
+        with self._rendered_lock:
+            content = self._rendered.get(key)
+            if content is not None:
+                self._rendered.move_to_end(key)
+        if content is None:
+            content = motion_to_gltf(item.motions, self.body, rest, include_mesh=include_mesh, binary=fmt == "glb",
+                                     fps=fps)
+            self._remember(key, content)
         export_ms = now_ms(t)
         self.metrics.stage(f"export_{fmt}", export_ms)
         return Rendered(content, MEDIA_TYPES[fmt], {**item.timings_ms, **(extra_timings or {}), "export": export_ms})
+
+    def _remember(self, key: tuple, content: bytes) -> None:
+        """Keep a rendered glTF (deterministic for its id and options) in a small LRU cache,
+        so that fetching a motion again skips the export."""
+        with self._rendered_lock:
+            self._rendered[key] = content
+            self._rendered_bytes += len(content)
+            while self._rendered and self._rendered_bytes > RENDER_CACHE_BYTES:
+                _, old = self._rendered.popitem(last=False)
+                self._rendered_bytes -= len(old)
 
 
 def _request_errors() -> tuple[type[Exception], ...]:

@@ -127,16 +127,26 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
+        ctype = request.headers.get("content-type", "")
+        body_not_json = request.method in ("POST", "PUT", "PATCH") and "json" not in ctype.lower() and any(
+            tuple(e.get("loc", ())) == ("body",) for e in exc.errors())
+        if body_not_json:  # e.g. curl -d without -H 'Content-Type: application/json'
+            request.state.error_code = "unsupported_media_type"
+            return error_response(415, "unsupported_media_type", f"the request body must be JSON, sent with "
+                                  f"Content-Type: application/json (got {ctype or 'no Content-Type'})",
+                                  accepted={"content_type": "application/json"})
         err = request_validation_error(exc)
         request.state.error_code = err.code
         return error_response(err.status, err.code, err.message, details=err.details)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        code = {404: "not_found", 405: "method_not_allowed", 406: "not_acceptable", 413: "payload_too_large",
+        code = {400: "invalid_request", 404: "not_found", 405: "method_not_allowed", 406: "not_acceptable", 413: "payload_too_large",
                 415: "unsupported_media_type"}.get(exc.status_code, "http_error")
         request.state.error_code = code
         accepted = None
+        if exc.status_code == 400:
+            accepted = {"body": "a JSON object (see MotionCreate in /openapi.json)"}
         if exc.status_code == 404:
             accepted = {"endpoints": "see /docs or /openapi.json"}
         return error_response(exc.status_code, code, str(exc.detail), accepted=accepted,

@@ -39,6 +39,7 @@ controls.target.set(0, 0.9, 0);
 controls.update();
 
 function resize() {
+  stage.style.top = `${$('controls').offsetHeight}px`;  // the canvas starts below the control bar
   const w = stage.clientWidth || window.innerWidth, h = stage.clientHeight || window.innerHeight;
   renderer.setSize(w, h);
   camera.aspect = w / h;
@@ -82,7 +83,7 @@ function frameCamera() {
   const box = new THREE.Box3().setFromObject(model, true);  // precise: the skinned vertices
   const centre = box.getCenter(new THREE.Vector3()), size = box.getSize(new THREE.Vector3());
   const fit = Math.max(size.y, size.x / camera.aspect, 0.5);
-  const dist = 1.2 * fit / (2 * Math.tan(THREE.MathUtils.degToRad(camera.fov / 2)));
+  const dist = 1.25 * fit / (2 * Math.tan(THREE.MathUtils.degToRad(camera.fov / 2)));
   // The character faces +Z: look at it from the front, a little to its left.
   camera.position.set(centre.x + 0.3 * dist, centre.y + 0.1 * size.y, centre.z + size.z / 2 + 0.95 * dist);
   controls.target.copy(centre);

@@ -36,6 +36,7 @@ router = APIRouter(prefix="/v1", tags=["motions"])
 _ERRORS = {
     406: {"model": ErrorResponse, "description": "the Accept header names no format this endpoint serves"},
     413: {"model": ErrorResponse, "description": "request body too large"},
+    415: {"model": ErrorResponse, "description": "the body is not sent as application/json"},
     422: {"model": ErrorResponse, "description": "invalid request: what was wrong and what is accepted "
           "(nearest valid names for an unknown intent or object)"},
     503: {"model": ErrorResponse, "description": "the model is not loaded yet (or failed to load), or busy"},
