@@ -118,6 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     # Commands that produce a model bundle live in model_export (the `train` extra).
     _add_lazy(sub, "train", "train the IMoS networks", "model_export.train", "add_train_arguments", "run_train")
+    _add_lazy(sub, "export", "export a checkpoint to a model bundle (ONNX graphs + manifest)",
+              "model_export.export", "add_export_arguments", "run_export")
+    _add_lazy(sub, "bench", "benchmarks (networks, rollout, optimizer, HTTP) as one JSON object",
+              "service.bench", "add_bench_arguments", "run_bench")
 
     serve = sub.add_parser("serve", help="run the REST service")
     serve.add_argument("--host", default="127.0.0.1")
