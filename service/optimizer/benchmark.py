@@ -398,85 +398,108 @@ def least_squares_reference(scene: Scene) -> tuple[torch.Tensor, float]:
     return torch.tensor(np.stack(poses)), time.perf_counter() - start
 
 
-def _time_optimizer(scene: Scene, repeats: int, **kwargs) -> tuple[list[float], tuple]:
+def _time_optimizer(scene: Scene, repeats: int, **kwargs):
+    """Wall and CPU seconds of whole sequences (start + every step), inputs prepared beforehand."""
     opt = ObjectOptimizer(scene.body, scene.landmarks, scene.mesh_vertices, scene.mesh_faces, **kwargs)
-    run_optimizer(scene, opt)  # warm-up
-    times = []
+    w = scene.world
+    args = (scene.rest, w[:1], scene.grasp_fingers[None], scene.object_pose[None], scene.holding[None])
+    frames = [w[t:t + 1] for t in range(w.shape[0])]
+    probs = [None if scene.contact_prob is None else scene.contact_prob[t:t + 1] for t in range(w.shape[0])]
+
+    def once():
+        state = opt.start(*args)
+        return state, [opt.step(state, frames[t], probs[t]) for t in range(1, len(frames))]
+
+    for _ in range(3):  # warm-up
+        out = once()
+    times, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = run_optimizer(scene, opt)
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = once()
         times.append(time.perf_counter() - t0)
-    return times, out
+        cpu.append(time.process_time() - c0)
+    return times, cpu, out
 
 
-def evaluate_scene(scene: Scene, repeats: int = 20, ref_repeats: int = 1, **kwargs) -> dict:
-    times, (state, results) = _time_optimizer(scene, repeats, **kwargs)
+def evaluate_scene(scene: Scene, repeats: int = 20, ref_repeats: int = 1, reference: bool = True, **kwargs) -> dict:
+    """Time the optimizer on a scene (p50 of `repeats` runs, wall clock and CPU time), measure what
+    it reached (exact E_d, contact, penetration, jitter), and, with `reference`, the same for the
+    least-squares reference."""
+    times, cpu, (state, results) = _time_optimizer(scene, repeats, **kwargs)
     t_frames = scene.world.shape[0]
     poses = torch.cat([scene.object_pose.double()[None], torch.stack([r.object_pose[0].double() for r in results])])
     fingers = torch.cat([scene.grasp_fingers[None], torch.stack([r.fingers[0] for r in results])])
     holding = torch.cat([scene.holding[None], torch.stack([r.holding[0] for r in results])])
     hands = hand_vertices(scene, scene.world, fingers)  # (T, 2, V, 3)
-    # grasp distances in force per frame (re-taken at a switch, from the frame it happened)
+    # the grasp distances in force at each frame (re-taken at a switch, where it was taken)
     d0 = grasp_distances(scene, hands[0], poses[0])[None].repeat(t_frames, 1, 1, 1)
     for t in range(1, t_frames):
         if not torch.equal(holding[t], holding[t - 1]):
-            d0[t + 1:] = grasp_distances(scene, hands[t], poses[t])
-    ed = exact_energy(scene, hands[1:], poses[1:], holding[:-1], d0[1:])
-    ref_times, ref_poses = [], None
-    for _ in range(ref_repeats):
-        ref_poses, sec = least_squares_reference(scene)
-        ref_times.append(sec)
-    g_fingers = scene.grasp_fingers[None].expand(t_frames, -1, -1, -1)
-    ref_hands = hand_vertices(scene, scene.world, g_fingers)
-    d0_ref = grasp_distances(scene, ref_hands[0], ref_poses[0])[None]
-    hold0 = scene.holding[None].expand(t_frames - 1, 2)
-    ed_ref = exact_energy(scene, ref_hands[1:], ref_poses[1:], hold0, d0_ref)
-    # quality of the holding hand(s), generated frames
+            d0[t:] = grasp_distances(scene, hands[t - 1], poses[t - 1])
+    ed = exact_energy(scene, hands[1:], poses[1:], holding[1:], d0[1:])
     hold_idx = holding[1:].float().argmax(1)  # the (first) holding hand
     held = hands[1:][torch.arange(t_frames - 1), hold_idx]
     q = frame_quality(held, poses[1:], scene.mesh_vertices, scene.mesh_faces)
     jit = object_jitter(poses)
+    palm = scene.landmarks.skin_points(scene.body, scene.rest, scene.world, ["palm_l", "palm_r"]).double()
+    h_mid = holding[1:-1].float().argmax(1)  # the holding palm's own acceleration, for comparison
+    idx = torch.arange(1, t_frames - 1)
+    hand_acc = palm[idx + 1, h_mid] - 2 * palm[idx, h_mid] + palm[idx - 1, h_mid]
     n_pairs = hands.shape[2] * scene.mesh_vertices.shape[0] * int(scene.holding.sum())
     ms = 1000 * float(np.median(times))
-    ls_ms = 1000 * float(np.median(ref_times))
-    flags = sorted({f for r in results for f in r.flags[0]})
-    return {
+    out = {
         "optimizer_ms_p50": ms,
-        "least_squares_ms_p50": ls_ms,
-        "optimizer_speedup": ls_ms / ms,
+        "optimizer_cpu_ms_p50": 1000 * float(np.median(cpu)),
         "optimizer_Ed": float(ed.mean()),
-        "least_squares_Ed": float(ed_ref.mean()),
         "optimizer_Ed_rms_mm": 1000 * float((ed.mean() / n_pairs).sqrt()),
-        "least_squares_Ed_rms_mm": 1000 * float((ed_ref.mean() / n_pairs).sqrt()),
         "contact_mm_p50": 1000 * float(q["contact"].median()),
         "penetration_mm_p95": 1000 * float(torch.quantile(q["penetration"], 0.95)),
         "jitter_mm": 1000 * float(jit["translation"]),
+        "hand_jitter_mm": 1000 * float(hand_acc.norm(dim=-1).mean()),
         "jitter_deg": float(torch.rad2deg(jit["rotation"])),
         "max_step_mm": 1000 * float(jit["max_step_translation"]),
-        "pose_vs_least_squares_mm": 1000 * float((poses[:, :3, 3] - ref_poses[:, :3, 3]).norm(dim=-1).max()),
         "iterations_mean": float(np.mean([r.iterations for r in results])),
-        "flags": flags,
+        "flags": sorted({f for r in results for f in r.flags[0]}),
     }
+    if reference:
+        ref_times, ref_poses = [], None
+        for _ in range(max(1, ref_repeats)):
+            ref_poses, sec = least_squares_reference(scene)
+            ref_times.append(sec)
+        g_fingers = scene.grasp_fingers[None].expand(t_frames, -1, -1, -1)
+        ref_hands = hand_vertices(scene, scene.world, g_fingers)
+        d0_ref = grasp_distances(scene, ref_hands[0], ref_poses[0])[None]
+        hold0 = scene.holding[None].expand(t_frames - 1, 2)
+        ed_ref = exact_energy(scene, ref_hands[1:], ref_poses[1:], hold0, d0_ref)
+        ls_ms = 1000 * float(np.median(ref_times))
+        out.update({
+            "least_squares_ms_p50": ls_ms,
+            "optimizer_speedup": ls_ms / ms,
+            "least_squares_Ed": float(ed_ref.mean()),
+            "least_squares_Ed_rms_mm": 1000 * float((ed_ref.mean() / n_pairs).sqrt()),
+            "Ed_ratio": float(ed.mean()) / max(float(ed_ref.mean()), 1e-30),
+            "pose_vs_least_squares_mm": 1000 * float((poses[:, :3, 3] - ref_poses[:, :3, 3]).norm(dim=-1).max()),
+        })
+    return out
 
 
-def run_benchmark(repeats: int = 20, ref_repeats: int = 1, scenes: tuple[str, ...] = ("single", "two_handed", "offhand")) -> dict:
-    """The benchmark's keys (see the module docstring). Timed scene: 'single'; the others are
-    reported under their name's prefix."""
+def run_benchmark(repeats: int = 20, ref_repeats: int = 1,
+                  scenes: tuple[str, ...] = ("single", "two_handed", "offhand")) -> dict:
+    """The benchmark's keys (module docstring) for the first scene ('single', the timed one), and
+    the same measures prefixed by the scene's name for the others (the least-squares reference is
+    run for 'single' and 'two_handed'; it cannot hand over, so not for 'offhand')."""
     torch.set_num_threads(1)
     out: dict = {}
     for name in scenes:
-        res = evaluate_scene(make_scene(name), repeats=repeats, ref_repeats=ref_repeats)
+        res = evaluate_scene(make_scene(name), repeats=repeats, ref_repeats=ref_repeats, reference=name != "offhand")
         if name == scenes[0]:
-            out.update({k: v for k, v in res.items() if k != "flags"})
-            out["flags"] = res["flags"]
+            out.update(res)
         else:
-            for k in ("optimizer_ms_p50", "least_squares_ms_p50", "optimizer_speedup", "optimizer_Ed",
-                      "least_squares_Ed", "contact_mm_p50", "penetration_mm_p95", "max_step_mm",
-                      "iterations_mean", "flags"):
-                out[f"{name}_{k}"] = res[k]
-    out["targets_met"] = bool(out["optimizer_ms_p50"] <= TARGETS["optimizer_ms_p50"]
-                              and out["optimizer_speedup"] >= TARGETS["optimizer_speedup"]
-                              and out["optimizer_Ed"] <= out["least_squares_Ed"] * TARGETS["optimizer_Ed_ratio"])
+            out.update({f"{name}_{k}": v for k, v in res.items()})
+    if "least_squares_Ed" in out:
+        out["targets_met"] = bool(out["optimizer_ms_p50"] <= TARGETS["optimizer_ms_p50"]
+                                  and out["optimizer_speedup"] >= TARGETS["optimizer_speedup"]
+                                  and out["optimizer_Ed"] <= out["least_squares_Ed"] * TARGETS["optimizer_Ed_ratio"])
     out["threads"] = torch.get_num_threads()
     return out
 

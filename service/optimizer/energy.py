@@ -323,13 +323,14 @@ def grasp_model(y: torch.Tensor, obj: torch.Tensor, *, tau: float, lambda_d: flo
     per-vertex 3 x 3 work is closed form."""
     dt = y.dtype
     y32, o32 = y.float(), obj.float()
-    d2 = ((y32 * y32).sum(-1)[..., None] + (o32 * o32).sum(-1) - 2.0 * y32 @ o32.T).clamp_min_(0.0)  # (B, n, V, Vo)
+    oo = (o32 * o32).sum(-1)
+    d2 = torch.addmm((y32 * y32).sum(-1).reshape(-1, 1) + oo, y32.reshape(-1, 3), o32.T, alpha=-2.0)
+    d2 = d2.clamp_min_(0.0).view(*y.shape[:-1], -1)  # (B, n, V, Vo) squared pair distances
     w = d2.clamp_min(min_pair_distance ** 2).reciprocal_()
     mask = torch.sign(tau * tau - d2).clamp_min_(0.0)  # 1 for the contact pairs (D0 < tau), else 0
     one = torch.ones(len(o32), 1)
     pp = (o32[:, :, None] * o32[:, None, :]).reshape(-1, 9)
-    moments = torch.cat([w, mask], -1) @ torch.block_diag(torch.cat([one, o32, pp], 1),
-                                                            torch.cat([one, o32, (o32 * o32).sum(-1, keepdim=True)], 1))
+    moments = torch.cat([w @ torch.cat([one, o32, pp], 1), mask @ torch.cat([one, o32, oo[:, None]], 1)], -1)
     moments = moments.to(dt)
     num_contacts = moments[..., 13].sum(-1)
     s0, s1, s2 = moments[..., 0], moments[..., 1:4], moments[..., 4:13].unflatten(-1, (3, 3))
@@ -347,15 +348,6 @@ def grasp_model(y: torch.Tensor, obj: torch.Tensor, *, tau: float, lambda_d: flo
     cst = (packed @ _CST_MAP.to(dt)).unflatten(-1, (4, 3, 7)).movedim(-3, 2).contiguous()  # (B, n, 4, V, 3, 7)
     return GraspModel(y=y, metric_d=metric_d, contact_n=n, contact_c=c, contact_k=k, whiten=whiten,
                       whiten_obj=cst, min_distance=d2.amin((-1, -2)).sqrt().to(dt), num_contacts=num_contacts)
-
-
-def model_energies(gm: GraspModel, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """E_d (second-order model) and E_c (exact) of hand vertices at z (B, n, V, 3), object frame."""
-    dz = z - gm.y
-    e_d = (dz[..., None, :] @ gm.metric_d @ dz[..., None])[..., 0, 0].sum(-1)
-    dc = z - gm.contact_c
-    e_c = (gm.contact_n * (dc * dc).sum(-1)).sum(-1) + gm.contact_k
-    return e_d, e_c
 
 
 # ---------------------------------------------------------------------------------------------

@@ -15,16 +15,20 @@ Per frame and sample (batched over B):
    frames in a row, the grasp moves to the receiving hand: its distances and contact pairs are
    re-taken at the object's current pose, so the object's path stays continuous.
 
-Speed. The solver does a few dozen small tensor operations per frame, so its cost is their
-dispatch, not arithmetic. What makes that possible:
+Speed. A frame is ~70 small tensor operations (and ~70 views), so its cost is their dispatch, not
+arithmetic. What makes that possible:
 - Hand vertices are linear in the frame's fixed joint transforms (forearm, hand): h = qh @ W, with
   qh holding the finger subtree in the hand's frame. qh and the fingers' hand-frame Jacobian are
-  re-taken (finger FK + skinning) only when the fingers have moved more than `relinearise_angle`
+  re-taken (finger FK + skinning) only when a finger DoF has moved more than `relinearise_angle`
   since they were last taken; in between, vertices follow the fingers to first order (an error of
-  ~|lever| * angle^2 / 2, under 0.1 mm at the default 0.05 rad).
+  ~|lever| * angle^2 / 2: under 0.25 mm at the default 0.08 rad for a fingertip 7 cm from its
+  knuckle, and nothing for a hand whose fingers stay put).
 - The whitened finger Jacobian is kept while the object's orientation in the hand frame stays
   within `rejacobian_angle` of where it was formed (a Jacobian off by that much only slows the
-  convergence slightly; the residuals are always evaluated exactly).
+  convergence a little; the residuals are always evaluated exactly).
+- Everything a frame reads is a view prepared once per holding configuration (`_Work`); the one
+  synchronisation per Gauss-Newton iteration carries the early-stop test, the finger bounds and the
+  strain flag.
 
 Flags (per sample, per frame): `nan_input` (non-finite input; the sample keeps its last pose and
 fingers), `no_contact_pairs` and `hand_far_from_object` (a degenerate grasp: the object still
@@ -44,7 +48,7 @@ import torch
 
 from service.body.landmarks import Landmarks
 from service.body.model import BodyModel, RestBody
-from service.optimizer.energy import GraspModel, HandRest, HandRig, _rigid_inverse, grasp_model, skew
+from service.optimizer.energy import GraspModel, HandRest, HandRig, _rigid_inverse, grasp_model
 
 SIDES = ("left", "right")
 
@@ -79,7 +83,7 @@ class OptimizerState:
     frame: int
     hand_rest: HandRest
     object_pose: torch.Tensor  # (B, 4, 4)
-    fingers: torch.Tensor  # (B, 2, 15, 3, 3) local finger rotations (left, right)
+    fingers: torch.Tensor  # (B, 2, 15, 4, 4) local finger rotations (left, right), homogeneous
     finger_offset: torch.Tensor  # (B, 2, K) finger DoF moved since the grasp (radians)
     holding: torch.Tensor  # (B, 2) bool
     attach: torch.Tensor  # (B, 2, 4, 4) the object's pose in each hand joint's frame, last frame
@@ -92,12 +96,18 @@ class OptimizerState:
     drift: list = field(default_factory=lambda: [0.0, 0.0])  # bounds on the linearisation's drift
     work: object = None  # the solver's views for the current configuration (`_Work`)
     prev_world: torch.Tensor | None = None  # the last frame's joint transforms (the offhand switch reads them)
+    offset_max: float = 0.0  # a bound on |finger_offset| (python float)
+    held: list = field(default_factory=list)  # per sample: holds with some hand
+    dof_drift: list = field(default_factory=list)  # per finger DoF: a bound on its motion since linearised
+    strained: list = field(default_factory=list)  # samples whose grasp was strained this frame
     version: int = 0  # bumped whenever a state tensor is replaced (the views in `work` go stale)
+    shape_key: tuple = ()  # the body shape (the optimizer's caches are keyed by it)
 
     def refresh(self) -> None:
-        h = self.holding
-        self.sides = tuple(s for s in (0, 1) if bool(h[:, s].any()))
-        self.uniform = bool((h == h[:1]).all()) and all(bool(h[0, s]) for s in self.sides)
+        h = self.holding.tolist()
+        self.held = [any(r) for r in h]
+        self.sides = tuple(s for s in (0, 1) if any(r[s] for r in h))
+        self.uniform = all(r == h[0] for r in h) and all(h[0][s] for s in self.sides)
 
 
 @dataclass
@@ -153,9 +163,14 @@ class _Work:
     jac: torch.Tensor  # (B, n, V, 3, K + 7) Jacobian buffer [fingers K | object 6 | residual], fingers filled in
     jac_obj: torch.Tensor  # the view of its object-pose and residual columns
     c: tuple  # the four (B, n, V, 3, 7) whitened constants of the object columns (masked if not uniform)
-    axes: torch.Tensor  # (B, 15n, A, 3) or (B, 15n, 3)
+    ax: torch.Tensor  # (B, 1, nK + 6) step -> the rotation vectors of [object, finger joints...] (B, 1, 3M)
+    axs: torch.Tensor  # ... -> their skew matrices, 4 x 4, flattened (B, 1, 16M)
+    base: torch.Tensor  # ... -> I + the object's translation step in its 4 x 4 (B, 1, 16M), with `eye`
+    eye: torch.Tensor
     lam_eye: torch.Tensor
     mask: torch.Tensor | None  # (B, n) float, None when every sample holds with every hand in `sel`
+    sides: list
+    hold: torch.Tensor | None
 
 
 class ObjectOptimizer:
@@ -172,7 +187,7 @@ class ObjectOptimizer:
     def __init__(self, body: BodyModel, landmarks: Landmarks, object_vertices, object_faces=None, *,
                  weights: Weights | dict | None = None, tau: float = 0.02, iterations: int = 3,
                  tolerance: float = 5e-3, finger_dof: str = "hinge", max_finger_step: float | None = 0.1,
-                 max_finger_offset: float | None = 0.5, relinearise_angle: float = 0.05,
+                 max_finger_offset: float | None = 0.5, relinearise_angle: float = 0.08,
                  rejacobian_angle: float = 0.05, far_distance: float = 0.05, strain_rms: float = 0.005,
                  switch_high: float = 0.6, switch_low: float = 0.4, switch_frames: int = 2,
                  dtype: torch.dtype = torch.float64) -> None:
@@ -189,6 +204,8 @@ class ObjectOptimizer:
         self.object_faces = None if object_faces is None else torch.as_tensor(object_faces).long()
         self._needed = torch.unique(self.rig.fixed_idx.flatten())  # joints read from `world`
         self._rest_cache: dict[tuple, HandRest] = {}
+        self._static_cache: dict[tuple, dict] = {}
+        self._c = _constants(dtype)
 
     @property
     def num_axes(self) -> int:
@@ -199,8 +216,8 @@ class ObjectOptimizer:
         return 15 * self.rig.num_axes
 
     # ---- helpers ------------------------------------------------------------------------------
-    def _expand_rest(self, rest: RestBody, b: int) -> HandRest:
-        """The hands' per-shape constants (cached per distinct shape, like `BodyModel.rest`)."""
+    def _expand_rest(self, rest: RestBody, b: int) -> tuple[HandRest, tuple]:
+        """The hands' per-shape constants (cached per distinct shape, like `BodyModel.rest`), and the key."""
         key = tuple(round(v, 6) for v in rest.shape.flatten().tolist()) + (rest.shape.shape[0],)
         hr = self._rest_cache.get(key)
         if hr is None:
@@ -209,15 +226,15 @@ class ObjectOptimizer:
                 self._rest_cache.pop(next(iter(self._rest_cache)))
             self._rest_cache[key] = hr
         if hr.wv.shape[0] == b:
-            return hr
+            return hr, key
         if hr.wv.shape[0] != 1:
             raise ValueError(f"rest has {hr.wv.shape[0]} shapes for a batch of {b}")
-        return hr.expand(b)
+        return hr.expand(b), key
 
     def _take_grasp(self, hr: HandRest, world: torch.Tensor, fingers: torch.Tensor, pose: torch.Tensor, sel):
         """Grasp model and linearised hands for hands `sel` at the current pose.
-        world (B', J, 4, 4), fingers (B', n, 15, 3, 3), pose (B', 4, 4)."""
-        qh, dh = self.rig.hand_frame_eval(hr, _homogeneous(fingers), sel)
+        world (B', J, 4, 4), fingers (B', n, 15, 4, 4), pose (B', 4, 4)."""
+        qh, dh = self.rig.hand_frame_eval(hr, fingers, sel)
         fixed = world[:, self.rig.fixed_idx[sel]]
         h = qh @ self.rig.stack_fixed(fixed)  # (B', n, V, 3)
         y = (h - pose[:, None, None, :3, 3]) @ pose[:, None, :3, :3]  # R^T (h - T), row vectors
@@ -231,14 +248,46 @@ class ObjectOptimizer:
         d = (dh @ x[:, :, None]).permute(0, 1, 3, 4, 2)  # (B, n, V, 3, K): X^T dh
         return wh[..., :, 0:1] * d[..., 0:1, :] + wh[..., :, 1:2] * d[..., 1:2, :] + wh[..., :, 2:3] * d[..., 2:3, :]
 
-    def _workspace(self, state: OptimizerState, sides: list[int], uniform: bool) -> _Work:
+    def _workspace(self, state: OptimizerState, sides: list[int], uniform: bool,
+                   hold: torch.Tensor | None = None) -> _Work:
+        """The views for holding with `sides` (every sample if `uniform`, else as `hold`, by default
+        the state's holding); cached on the state unless `hold` is given."""
         lin, gm = state.lin, state.grasp
         key = (tuple(sides), uniform, state.version)
         wk = state.work
-        if wk is not None and wk.key == key:
+        if hold is None and wk is not None and wk.key == key:
             return wk
         rig, dt = self.rig, self.dtype
         b, n = state.fingers.shape[0], len(sides)
+        sel = slice(sides[0], sides[0] + 1) if n == 1 else slice(None)
+        mask = None if uniform else (state.holding if hold is None else hold)[:, sel].to(dt)
+        nv, k = lin.qh.shape[2], lin.dh.shape[2]
+        st = self._static(state, b, sides, k)
+        jac = torch.zeros(b, n, nv, 3, k + 7, dtype=dt)
+        jf = lin.jf[:, sel]
+        cst = gm.whiten_obj[:, sel]
+        if mask is not None:
+            jf = jf * mask[..., None, None, None]
+            cst = cst * mask[:, :, None, None, None, None]
+        jac[..., :k] = jf
+        hs = 4 * rig.hand_slot
+        wk = _Work(key=key, sel=sel, n=n, gather=st["gather"], safe=st["safe"], split=st["split"],
+                   fingers=state.fingers[:, sel], attach=state.attach[:, sel], offset=state.finger_offset[:, sel],
+                   qh=lin.qh[:, sel], qh_hand=lin.qh[:, sel, :, hs:hs + 3], dh_flat=lin.dh[:, sel].flatten(3),
+                   jac=jac, jac_obj=jac[..., k:], c=tuple(cst.unbind(2)), ax=st["ax"], axs=st["axs"],
+                   base=st["base"], eye=st["eye"], lam_eye=st["lam_eye"], mask=mask,
+                   sides=list(sides), hold=hold)
+        if hold is None:
+            state.work = wk
+        return wk
+
+    def _static(self, state: OptimizerState, b: int, sides: list[int], k: int) -> dict:
+        """The parts of a workspace that depend only on the shape, the batch size and the hands."""
+        key = (state.shape_key, b, tuple(sides))
+        st = self._static_cache.get(key)
+        if st is not None:
+            return st
+        rig, dt, n = self.rig, self.dtype, len(sides)
         sel = slice(sides[0], sides[0] + 1) if n == 1 else slice(None)
         fixed = rig.fixed_idx[sel]  # (n, F)
         r_i, c_i = torch.arange(4), torch.arange(4)
@@ -248,25 +297,23 @@ class ObjectOptimizer:
         hand_idx = (hands[:, None, None] * 16 + r_i[None, :, None] * 4 + c_i[None, None, :]).flatten()
         gather = torch.cat([stack_idx, hand_idx])
         eye_flat = torch.eye(4, dtype=dt).flatten().repeat(self.body.num_joints)
-        mask = None if uniform else state.holding[:, sel].to(dt)
-        nv, k = lin.qh.shape[2], lin.dh.shape[2]
-        jac = torch.zeros(b, n, nv, 3, k + 7, dtype=dt)
-        jf = lin.jf[:, sel]
-        cst = gm.whiten_obj[:, sel]
-        if mask is not None:
-            jf = jf * mask[..., None, None, None]
-            cst = cst * mask[:, :, None, None, None, None]
-        jac[..., :k] = jf
-        axes = state.hand_rest.axes[:, sel]
-        axes = axes.reshape(b, n * 15, 3) if self.num_axes == 1 else axes.reshape(b, n * 15, self.num_axes, 3)
-        hs = 4 * rig.hand_slot
-        wk = _Work(key=key, sel=sel, n=n, gather=gather, safe=eye_flat[gather], split=stack_idx.numel(),
-                   fingers=state.fingers[:, sel], attach=state.attach[:, sel], offset=state.finger_offset[:, sel],
-                   qh=lin.qh[:, sel], qh_hand=lin.qh[:, sel, :, hs:hs + 3], dh_flat=lin.dh[:, sel].flatten(3),
-                   jac=jac, jac_obj=jac[..., k:], c=tuple(cst.unbind(2)), axes=axes,
-                   lam_eye=(self.weights.lambda_r + 1e-9) * torch.eye(6 + n * k, dtype=dt), mask=mask)
-        state.work = wk
-        return wk
+        # the final exponential of a frame, all rotations at once, as products with the step vector
+        nk, m_rot = n * k, 1 + 15 * n
+        axes = state.hand_rest.axes[:, sel].reshape(b, nk, 3)  # each DoF's axis, in its joint's frame
+        ax = torch.zeros(b, nk + 6, m_rot, 3, dtype=dt)
+        ax[:, nk:nk + 3, 0] = torch.eye(3, dtype=dt)
+        ax[:, torch.arange(nk), 1 + torch.arange(nk) // self.num_axes] = axes
+        tmap = torch.zeros(nk + 6, m_rot, 4, 4, dtype=dt)
+        for i in range(3):
+            tmap[nk + 3 + i, 0, i, 3] = 1.0
+        st = {"gather": gather, "safe": eye_flat[gather], "split": stack_idx.numel(), "ax": ax.flatten(2),
+              "axs": (ax @ self._c["skew4"]).flatten(2), "base": tmap.flatten(1).expand(b, -1, -1),
+              "eye": torch.eye(4, dtype=dt).expand(m_rot, 4, 4).reshape(1, 1, -1),
+              "lam_eye": (self.weights.lambda_r + 1e-9) * torch.eye(6 + nk, dtype=dt)}
+        if len(self._static_cache) >= 64:
+            self._static_cache.pop(next(iter(self._static_cache)))
+        self._static_cache[key] = st
+        return st
 
     # ---- start --------------------------------------------------------------------------------
     def start(self, rest: RestBody, grasp_world: torch.Tensor, grasp_fingers: torch.Tensor,
@@ -289,15 +336,15 @@ class ObjectOptimizer:
             for i in torch.nonzero(bad)[:, 0].tolist():
                 persistent[i].add("nan_input")
         pose = _project_pose(pose)
-        fingers = _as_rotation(fingers).clone()
-        hr = self._expand_rest(rest, b)
+        fingers = _homogeneous(_as_rotation(fingers))
+        hr, shape_key = self._expand_rest(rest, b)
         nv, k = self.rig.vertex_ids.shape[1], self.num_finger_dof
         hand_w = world[:, self.rig.hand_idx]  # (B, 2, 4, 4)
         attach = _rigid_inverse(hand_w) @ pose[:, None]
         state = OptimizerState(frame=0, hand_rest=hr, object_pose=pose, fingers=fingers,
                                finger_offset=torch.zeros(b, 2, k, dtype=dt), holding=holding, attach=attach,
                                grasp=GraspModel.zeros(b, 2, nv, dt), lin=HandLin.zeros(b, nv, self.rig.num_fixed, k, dt),
-                               counter=torch.zeros(b, dtype=torch.long), persistent=persistent)
+                               counter=torch.zeros(b, dtype=torch.long), persistent=persistent, shape_key=shape_key)
         held = [s for s in (0, 1) if bool(holding[:, s].any())]
         if held:
             sel = slice(None) if len(held) == 2 else slice(held[0], held[0] + 1)
@@ -329,7 +376,8 @@ class ObjectOptimizer:
         values; only the forearms and hands are read), contact_prob (B, 2) the model's per-hand
         contact prediction (left, right), or None (no offhand switching)."""
         state.frame += 1
-        world = torch.as_tensor(world)
+        if not isinstance(world, torch.Tensor):
+            world = torch.as_tensor(world)
         b = world.shape[0]
         flags: list[list[str]] = [[] for _ in range(b)]
         if contact_prob is not None and not (state.uniform and len(state.sides) == 2):
@@ -341,32 +389,39 @@ class ObjectOptimizer:
         if state.sides:
             wk = self._workspace(state, list(state.sides), state.uniform)
             g = world.reshape(b, -1).index_select(1, wk.gather).to(self.dtype)
-            finite = torch.isfinite(g).all(1)
-            hold = state.holding
-            if not bool(finite.all()):
-                g = torch.where(finite[:, None], g, wk.safe)
-                hold = hold & finite[:, None]
-                for i in torch.nonzero(~finite)[:, 0].tolist():
-                    flags[i].append("nan_input")
-                sides = [s for s in (0, 1) if bool(hold[:, s].any())]
-                wk = self._workspace(state, sides, False) if sides else None
-            if wk is not None:
-                iterations, energies, strained, fallback = self._solve(state, wk, g, hold)
-                for i in strained:
-                    flags[i].append("grasp_strained")
+            iterations, energies, out = self._solve(state, wk, g, state.holding)
+            if out is not None:  # something was not finite: the input (flagged, kept) or the solve
+                bad_input, fallback = out
+                if bad_input:
+                    for i in bad_input:
+                        flags[i].append("nan_input")
+                    hold = state.holding.clone()
+                    hold[bad_input] = False
+                    sides = [s for s in (0, 1) if bool(hold[:, s].any())]
+                    if sides:  # solve again without them (they keep their last pose and fingers)
+                        g = torch.where(hold.any(1)[:, None], g, wk.safe)
+                        wk = self._workspace(state, sides, False, hold)
+                        iterations, energies, out = self._solve(state, wk, g, hold)
+                        fallback = [] if out is None else out[1]
                 for i in fallback:
                     flags[i].append("solver_fallback")
+            for i in state.strained:
+                flags[i].append("grasp_strained")
         for i in range(b):
-            flags[i].extend(sorted(state.persistent[i]))
-            if not state.sides or not bool(state.holding[i].any()):
+            if state.persistent[i]:
+                flags[i].extend(sorted(state.persistent[i]))
+            if not state.held[i]:
                 flags[i].append("not_held")
         return FrameResult(object_pose=state.object_pose.to(torch.float32, copy=True),
-                           fingers=state.fingers.reshape(b, 30, 3, 3).to(torch.float32, copy=True),
+                           fingers=state.fingers[..., :3, :3].to(torch.float32, copy=True).view(b, 30, 3, 3),
                            holding=state.holding.clone(), flags=flags, energies=_LazyEnergies(energies, b),
                            iterations=iterations)
 
     def _solve(self, state: OptimizerState, wk: _Work, g: torch.Tensor, hold: torch.Tensor):
-        dt, w, rig = self.dtype, self.weights, self.rig
+        """One frame for the samples holding with `wk`'s hands. Returns iterations, the lazy
+        energies, and None, or (rows with non-finite input, rows whose solve failed); in the first
+        case nothing was written to the state."""
+        dt, w, c = self.dtype, self.weights, self._c
         b, n, na, sel = g.shape[0], wk.n, self.num_axes, wk.sel
         lin, gm = state.lin, state.grasp
         wstack = g[:, :wk.split].view(b, n, -1, 4)  # (B, n, 4F, 4): the fixed joints' W^T, stacked
@@ -384,33 +439,28 @@ class ObjectOptimizer:
         if wk.mask is not None:
             pose0 = torch.where(hold[:, sel].any(1)[:, None, None], pose0, pose_prev)
         # the linearised hands and the finger Jacobian stay fresh (see the module docstring)
+        x_now = None
         if n == 2 or wk.mask is not None:
-            x_now = hand_w[..., :3, :3].transpose(-1, -2) @ pose0[:, None, :3, :3]
+            x_now = hand_w[..., :3, :3].mT @ pose0[:, None, :3, :3]
             dr = torch.stack([(wk.offset - lin.theta[:, sel]).abs().amax(), (x_now - lin.x[:, sel]).abs().amax()])
-            state.drift = dr.tolist()
-        else:
-            x_now = wk.attach[..., :3, :3]
+            state.drift = torch.nan_to_num(dr, nan=0.0).tolist()
         if state.drift[0] > self.relinearise_angle or state.drift[1] > self.rejacobian_angle:
-            self._refresh_lin(state, sel, x_now, relinearise=state.drift[0] > self.relinearise_angle)
-            wk = self._workspace(state, [s for s in (0, 1) if (n == 2 or s == sel.start)], wk.mask is None)
-        # 2. Gauss-Newton (z: the hand vertices in the object's frame, homogeneous)
-        inv0 = torch.linalg.inv_ex(pose0)[0]
-        z = z_first = (wk.qh @ (wstack @ inv0.mT[:, None])).unsqueeze(-1).unsqueeze(-1)  # (B, n, V, 4, 1, 1)
+            if x_now is None:
+                x_now = wk.attach[..., :3, :3]
+            self._refresh_lin(state, wk, x_now, relinearise=state.drift[0] > self.relinearise_angle)
+        # 2. Gauss-Newton; z: the hand vertices in the object's frame (homogeneous), g_obj: E_r's
+        # gradient (object frame), from inv(pose) @ pose_prev = [R^T R_prev | -R^T (T - T_prev)]
+        inv = torch.linalg.inv_ex(pose0)[0]
+        nv, k = wk.qh.shape[2], wk.dh_flat.shape[2]
+        z = z_first = (wk.qh @ (wstack @ inv.mT.unsqueeze(1))).view(b, n, nv, 4, 1, 1)
+        g_obj = (inv @ pose_prev).flatten(1) @ c["er"]
         c0, c1, c2, c3 = wk.c
-        k = wk.dh_flat.shape[2]
-        big = 6 + n * k
-        r_prev, t_prev = pose_prev[:, :3, :3], pose_prev[:, :3, 3]
-        r0, t0 = pose0[:, :3, :3], pose0[:, :3, 3]
-        # E_r's gradient at the start (object frame): the rotation and translation since the last frame
-        g_obj = torch.cat([(r_prev.mT @ r0).flatten(1) @ _VEE.to(dt), ((t0 - t_prev)[:, None] @ r0)[:, 0]], 1)
-        lam_r = w.lambda_r
-        nk = n * k
-        theta, step_acc, iterations, turned = None, None, 0, 0.0
+        nk, big, lam_r = n * k, 6 + n * k, w.lambda_r
+        theta, step_acc, iterations, turned, mx = None, None, 0, 0.0, [0.0]
         for it in range(self.iterations):
             iterations += 1
-            # [W[z]x | -W | W(z - m)], written into the Jacobian buffer
-            obj = torch.addcmul(c3, c0, z[..., 0, :, :], out=wk.jac_obj)
-            obj.addcmul_(c1, z[..., 1, :, :]).addcmul_(c2, z[..., 2, :, :])
+            z0, z1, z2, _ = z.unbind(-3)
+            torch.addcmul(c3, c0, z0, out=wk.jac_obj).addcmul_(c1, z1).addcmul_(c2, z2)  # [W[z]x | -W | W(z - m)]
             jac = wk.jac.view(b, n, -1, 7 + k)
             hh = jac.mT @ jac
             hf = hh[:, 0] if n == 1 else self._assemble(hh, b, k)
@@ -419,7 +469,7 @@ class ObjectOptimizer:
             chol = torch.linalg.cholesky_ex(hf[:, :big, :big] + wk.lam_eye)[0]
             delta = torch.cholesky_solve(grad.unsqueeze(-1), chol).squeeze(-1).neg_()  # [fingers | omega | v]
             if it == 0:
-                e_pred = hf[:, big, big] + (grad * delta).sum(1)  # the Gauss-Newton model after the step
+                e_pred = hf[:, big, big] + torch.linalg.vecdot(grad, delta)  # the Gauss-Newton model after the step
                 mx = torch.cat([delta.abs().amax(0), e_pred]).tolist()  # one synchronisation
                 e_list = mx[-b:]
             else:
@@ -431,31 +481,35 @@ class ObjectOptimizer:
             if it + 1 == self.iterations or rot_step < self.tolerance or not math.isfinite(sum(mx)):
                 break
             # the rotation is the one nonlinearity left (translation and fingers enter linearly)
-            inc = _compose(rodrigues(delta[:, nk:nk + 3]), delta[:, nk + 3:])
+            inc = rodrigues4(delta[:, nk:nk + 3], c)
+            inc[:, :3, 3] = delta[:, nk + 3:]
             step_acc = inc if step_acc is None else step_acc @ inc
             pose_it = pose0 @ step_acc
-            r_it, t_it = pose_it[:, :3, :3], pose_it[:, :3, 3]
-            g_obj = torch.cat([(r_prev.mT @ r_it).flatten(1) @ _VEE.to(dt), ((t_it - t_prev)[:, None] @ r_it)[:, 0]], 1)
-            hand_off = (theta[:, :, None] @ wk.dh_flat).view(b, n, -1, 3) @ hand_w[..., :3, :3].mT
-            h = wk.qh @ wstack[..., :3] + hand_off
             inv = torch.linalg.inv_ex(pose_it)[0]
-            zz = h @ inv[:, None, :3, :3].mT + inv[:, None, None, :3, 3]
-            z = torch.cat([zz, torch.ones_like(zz[..., :1])], -1).unsqueeze(-1).unsqueeze(-1)
+            g_obj = (inv @ pose_prev).flatten(1) @ c["er"]
+            off = (theta.unsqueeze(2) @ wk.dh_flat).view(b, n, nv, 3) @ hand_w[..., :3, :3].mT  # fingers, world
+            h = torch.cat([wk.qh @ wstack[..., :3] + off, c["one"].expand(b, n, nv, 1)], -1)
+            z = (h @ inv.mT.unsqueeze(1)).view(b, n, nv, 4, 1, 1)
+        if not math.isfinite(sum(mx)):
+            bad_in = (~torch.isfinite(g).all(1)).nonzero()[:, 0].tolist()
+            if bad_in:
+                return iterations, None, (bad_in, [])
         # 3. finger bounds; the last object increment and the fingers, in one exponential
-        if self.max_finger_step is not None:
-            theta = theta.clamp(-self.max_finger_step, self.max_finger_step)
-        if self.max_finger_offset is not None:
-            theta = (wk.offset + theta).clamp(-self.max_finger_offset, self.max_finger_offset) - wk.offset
-        if na == 1:
-            phi = theta.view(b, n * 15, 1) * wk.axes
-        else:
-            phi = (theta.view(b, n * 15, na, 1) * wk.axes).sum(2)
-        rots = rodrigues(torch.cat([delta[:, None, nk:nk + 3], phi], 1))  # (B, 1 + 15n, 3, 3)
-        inc = _compose(rots[:, 0], delta[:, nk + 3:])
+        clamped = False
+        bound = self.max_finger_step
+        if bound is not None and max(mx[:nk], default=0.0) * iterations > bound:
+            theta, clamped = theta.clamp(-bound, bound), True
+        bound = self.max_finger_offset
+        if bound is not None and state.offset_max + (self.max_finger_step or math.inf) > bound:
+            theta, clamped = (wk.offset + theta).clamp(-bound, bound) - wk.offset, True
+        if theta is not d_th or clamped:  # the finger part of the step changed: rebuild it
+            delta = torch.cat([theta.flatten(1), delta[:, nk:]], 1)
+        rots = rodrigues_step(delta, wk)  # (B, 1 + 15n, 4, 4): [object increment, finger joints]
+        inc = rots[:, 0]
         step_acc = inc if step_acc is None else step_acc @ inc
-        d = wk.fingers @ rots[:, 1:].view(b, n, 15, 3, 3)
+        d = wk.fingers @ rots[:, 1:].reshape(b, n, 15, 4, 4)
         pose = pose0 @ step_acc
-        attach = wk.attach @ step_acc[:, None] if n == 1 else _rigid_inverse(hand_w) @ pose[:, None]
+        attach = wk.attach @ step_acc.unsqueeze(1) if n == 1 else _rigid_inverse(hand_w) @ pose.unsqueeze(1)
         fallback = []
         if not math.isfinite(sum(mx)):  # a failed solve: the closed-form start
             bad = ~torch.isfinite(torch.cat([step_acc.flatten(1), theta.flatten(1)], 1)).all(1)
@@ -476,23 +530,31 @@ class ObjectOptimizer:
         wk.fingers.copy_(d)
         wk.attach.copy_(attach)
         wk.offset.add_(theta)
-        wk.qh_hand.add_((theta.unsqueeze(2) @ wk.dh_flat).view(b, n, -1, 3))
-        # bounds on how far the linearisation has drifted (the single-hand fast path reads them)
-        moved = min(self.max_finger_step or math.inf, max(mx[:nk], default=0.0) * iterations)
-        state.drift = [state.drift[0] + moved, state.drift[1] + turned]
+        wk.qh_hand.add_((theta.unsqueeze(2) @ wk.dh_flat).view(b, n, nv, 3))
+        # bounds on how far the linearisation has drifted, and on the finger offsets (python floats)
+        step = self.max_finger_step or math.inf
+        dd = state.dof_drift
+        if len(dd) != nk:
+            dd = state.dof_drift = [0.0] * nk
+        moved = 0.0
+        for i in range(nk):
+            dd[i] += min(step, mx[i] * iterations)
+            moved = max(moved, dd[i])
+        state.drift = [moved, state.drift[1] + turned]
+        state.offset_max += min(step, max(mx[:nk], default=0.0) * iterations)
         # grasp strain, from the Gauss-Newton model's energy (no extra evaluation)
-        nv = wk.qh.shape[2]
         counts = [n] * b if wk.mask is None else hold[:, sel].sum(1).tolist()
         limit = w.lambda_d * self.strain_rms ** 2 * nv * self.object_vertices.shape[0]
-        strained = [i for i, (e, c) in enumerate(zip(e_list, counts)) if c and e > limit * c]
+        state.strained = [i for i, (e, cnt) in enumerate(zip(e_list, counts)) if cnt and e > limit * cnt]
         mask, dh_flat = wk.mask, wk.dh_flat
+        r0 = pose0[:, :3, :3]
 
         def energies():  # the hands at the new fingers, in the new object frame, from the first z
             off = (theta.unsqueeze(2) @ dh_flat).view(b, n, -1, 3) @ (hand_w[..., :3, :3].mT @ r0[:, None])
             zz = (z_first[..., :3, 0, 0] + off - step_acc[:, None, None, :3, 3]) @ step_acc[:, None, :3, :3]
-            return self._energies(gm, sel, zz, pose, r_prev, t_prev, theta, mask)
+            return self._energies(gm, sel, zz, pose, pose_prev[:, :3, :3], pose_prev[:, :3, 3], theta, mask)
 
-        return iterations, energies, strained, fallback
+        return iterations, energies, (None if not fallback else ([], fallback))
 
     def _energies(self, gm: GraspModel, sel, zz, pose, r_prev, t_prev, theta, mask):
         """zz (B, n, V, 3): the hand vertices in the object's frame."""
@@ -503,19 +565,22 @@ class ObjectOptimizer:
         e_r = (rot * rot).sum(-1) + ((tt - t_prev) ** 2).sum(-1) + (theta ** 2).flatten(1).sum(1)
         return {"E_d": e_d, "E_c": e_c, "E_r": e_r, "E": w.lambda_d * e_d + w.lambda_c * e_c + w.lambda_r * e_r}
 
-    def _refresh_lin(self, state: OptimizerState, sel, x_now: torch.Tensor, relinearise: bool) -> None:
-        """Re-take the hands' linearisation (finger FK + skinning) and/or the whitened finger Jacobian,
-        into new tensors (earlier frames' lazy energies keep theirs)."""
-        lin = state.lin
+    def _refresh_lin(self, state: OptimizerState, wk: _Work, x_now: torch.Tensor, relinearise: bool) -> None:
+        """Re-take the hands' linearisation (finger FK + skinning) and/or the whitened finger
+        Jacobian, and point the workspace at them. The linearisation goes into new tensors, so that
+        earlier frames' lazy energies keep theirs."""
+        lin, sel, k = state.lin, wk.sel, state.lin.dh.shape[2]
         if relinearise:
-            qh, dh = self.rig.hand_frame_eval(state.hand_rest, _homogeneous(state.fingers[:, sel]), sel)
-            lin.qh, lin.dh, lin.theta = lin.qh.clone(), lin.dh.clone(), lin.theta.clone()
+            qh, dh = self.rig.hand_frame_eval(state.hand_rest, state.fingers[:, sel], sel)
+            lin.qh, lin.dh = lin.qh.clone(), lin.dh.clone()
             lin.qh[:, sel], lin.dh[:, sel], lin.theta[:, sel] = qh, dh, state.finger_offset[:, sel]
-        lin.jf, lin.x = lin.jf.clone(), lin.x.clone()
-        lin.jf[:, sel] = self._whiten_fingers(lin.dh[:, sel], state.grasp.whiten[:, sel], x_now)
-        lin.x[:, sel] = x_now
+            hs = 4 * self.rig.hand_slot
+            wk.qh, wk.qh_hand, wk.dh_flat = lin.qh[:, sel], lin.qh[:, sel, :, hs:hs + 3], lin.dh[:, sel].flatten(3)
+            state.dof_drift = [0.0] * len(state.dof_drift)
+        jf = self._whiten_fingers(lin.dh[:, sel], state.grasp.whiten[:, sel], x_now)
+        lin.jf[:, sel], lin.x[:, sel] = jf, x_now
+        wk.jac[..., :k] = jf if wk.mask is None else jf * wk.mask[..., None, None, None]
         state.drift = [0.0 if relinearise else state.drift[0], 0.0]
-        state.version += 1
 
     def _assemble(self, hh: torch.Tensor, b: int, k: int) -> torch.Tensor:
         """Two hands' (B, 2, q, q) systems over [fingers K | object 6 | residual] -> the joint one
@@ -606,13 +671,39 @@ def _grasp_energies(gm: GraspModel, sel, z: torch.Tensor, wts: torch.Tensor | No
     return e_d.sum(1), e_c.sum(1)
 
 
-def rodrigues(phi: torch.Tensor) -> torch.Tensor:
-    """Rotation vectors (..., 3) -> rotation matrices (..., 3, 3), in few tensor operations:
+def _constants(dtype: torch.dtype) -> dict:
+    """Small constant tensors of the solver, in its dtype."""
+    skew4 = torch.zeros(3, 16, dtype=torch.float64)  # phi @ skew4 = the 4 x 4 [[phi]_x, 0; 0, 0], flattened
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        skew4[j, 4 * i + k], skew4[k, 4 * i + j] = 1.0, -1.0
+    er = torch.zeros(16, 6, dtype=torch.float64)  # flat(inv(P) @ P_prev) @ er = [vee(R_prev^T R), R^T (T - T_prev)]
+    for r, col, k, sgn in ((2, 1, 0, -0.5), (1, 2, 0, 0.5), (0, 2, 1, -0.5), (2, 0, 1, 0.5), (1, 0, 2, -0.5), (0, 1, 2, 0.5)):
+        er[4 * r + col, k] = sgn
+    for i in range(3):
+        er[4 * i + 3, 3 + i] = -1.0
+    return {"skew4": skew4.to(dtype), "eye4": torch.eye(4, dtype=dtype), "er": er.to(dtype),
+            "one": torch.ones(1, 1, 1, 1, dtype=dtype)}
+
+
+def rodrigues4(phi: torch.Tensor, c: dict) -> torch.Tensor:
+    """Rotation vectors (..., 3) -> homogeneous rotations (..., 4, 4), in few tensor operations:
     R = I + sinc(t) K + (1/2) sinc(t/2)^2 K^2, K = [phi]_x, t = |phi| (stable at t = 0)."""
-    th = phi.norm(dim=-1)[..., None, None] * (1.0 / torch.pi)
-    kx = skew(phi)
-    half = torch.sinc(0.5 * th)
-    return torch.eye(3, dtype=phi.dtype) + torch.sinc(th) * kx + (0.5 * half * half) * (kx @ kx)
+    t = torch.linalg.vector_norm(phi, dim=-1, keepdim=True).unsqueeze(-1).mul_(1.0 / math.pi)
+    kx = (phi @ c["skew4"]).unflatten(-1, (4, 4))
+    half = torch.sinc(t * 0.5).square_().mul_(0.5)
+    return torch.addcmul(c["eye4"], torch.sinc(t), kx).addcmul_(half, kx @ kx)
+
+
+def rodrigues_step(delta: torch.Tensor, wk) -> torch.Tensor:
+    """The frame's step [fingers nK | omega | v] (B, nK + 6) -> the object's increment and the
+    finger joints' rotations, homogeneous (B, 1 + 15n, 4, 4), by `rodrigues4`'s formula."""
+    b = delta.shape[0]
+    d = delta.unsqueeze(1)
+    t = torch.linalg.vector_norm((d @ wk.ax).view(b, -1, 3), dim=-1, keepdim=True).unsqueeze(-1).mul_(1.0 / math.pi)
+    kx = (d @ wk.axs).view(b, -1, 4, 4)
+    base = torch.baddbmm(wk.eye, d, wk.base).view(b, -1, 4, 4)
+    half = torch.sinc(t * 0.5).square_().mul_(0.5)
+    return torch.addcmul(base, torch.sinc(t), kx).addcmul_(half, kx @ kx)
 
 
 def _homogeneous(r: torch.Tensor) -> torch.Tensor:
@@ -661,4 +752,4 @@ def _project_pose(pose: torch.Tensor) -> torch.Tensor:
     return _compose(r, t)
 
 
-__all__ = ["FrameResult", "HandLin", "ObjectOptimizer", "OptimizerState", "Weights", "rodrigues"]
+__all__ = ["FrameResult", "HandLin", "ObjectOptimizer", "OptimizerState", "Weights"]
