@@ -1435,6 +1435,10 @@ components:
         rig:
           type: string
           title: Rig
+        keyframe_fps:
+          type: number
+          title: Keyframe Fps
+          description: the rate of the model's keyframes (output frames are interpolated)
       type: object
       required:
       - name
@@ -1442,6 +1446,7 @@ components:
       - fingerprint
       - body_model
       - rig
+      - keyframe_fps
       title: ModelInfo
     MotionCreate:
       properties:

@@ -52,10 +52,11 @@ class ModelIdentity:
     fingerprint: str
     body_model: str
     rig: str
+    keyframe_fps: float = 0.0
 
     def as_dict(self) -> dict:
         return {"name": self.name, "version": self.version, "fingerprint": self.fingerprint,
-                "body_model": self.body_model, "rig": self.rig}
+                "body_model": self.body_model, "rig": self.rig, "keyframe_fps": self.keyframe_fps}
 
 
 @dataclass
@@ -155,7 +156,9 @@ class Engine:
                 self.identity = ModelIdentity(
                     name=str(self.synth.name), version=str(self.synth.version),
                     fingerprint=_fingerprint(getattr(self.synth, "manifest", {}) or {}),
-                    body_model=str(self.body.name), rig=str(self.body.rig))
+                    body_model=str(self.body.name), rig=str(self.body.rig),
+                    keyframe_fps=float(getattr(self.synth, "keyframe_fps", 0.0)
+                                       or (getattr(self.synth, "manifest", {}) or {}).get("keyframe_fps", 0.0)))
                 if self.settings.warmup:
                     self.state = "warming"
                     self.warmup()

@@ -47,6 +47,8 @@ def limits() -> dict[str, Any]:
         "num_samples": {"min": SAMPLES_MIN, "max": SAMPLES_MAX, "default": 1},
         "num_samples_x_keyframes": {"max": WORK_MAX},
         "seed": {"min": 0, "max": SEED_MAX},
+        "frames": {"note": "output frames per sample = floor((keyframes - 1) * fps / keyframe_fps) + 1, "
+                   "keyframe_fps being the model's (8 for the default model; GET /readyz)"},
         "object_position": {"length": 3, "min": -POSITION_BOUND, "max": POSITION_BOUND,
                             "note": "metres, relative to the character; must also be within reach"},
     }
@@ -220,6 +222,7 @@ class ModelInfo(BaseModel):
     fingerprint: str = Field(description="hash of the model bundle's manifest")
     body_model: str
     rig: str
+    keyframe_fps: float = Field(description="the rate of the model's keyframes (output frames are interpolated)")
 
 
 class MotionResponse(BaseModel):
