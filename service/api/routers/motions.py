@@ -128,6 +128,9 @@ def _respond(engine: Engine, request: Request, item: StoredMotion, *, cached: bo
         "Cache-Control": cache_control,
         "X-Cache": "hit" if cached else "miss",
     }
+    if fmt != "json":
+        spec = item.spec
+        headers["Content-Disposition"] = f'inline; filename="{spec["intent"]}-{spec["object"]}-{item.seed}.{fmt}"'
     if etag:
         headers["ETag"] = etag
     if vary:
