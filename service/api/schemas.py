@@ -55,8 +55,6 @@ def limits() -> dict[str, Any]:
 
 
 # ---- the request ----------------------------------------------------------------------------
-_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
-
 Shape = create_model(
     "Shape",
     __config__=ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={
