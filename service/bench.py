@@ -142,7 +142,7 @@ def bench_generate(bundle_dir: Path, repeats: int = 10, threads: int = 1) -> dic
 
 
 def run_all(bundle_dir: Path, repeats: int = 50, threads: int = 1, generate: bool = True,
-            optimizer: bool = True) -> dict:
+            optimizer: bool = True, http: bool = True) -> dict:
     out = bench_networks(bundle_dir, repeats, threads)
     if generate:
         out.update(bench_generate(bundle_dir, max(3, repeats // 5), threads))
@@ -155,6 +155,10 @@ def run_all(bundle_dir: Path, repeats: int = 50, threads: int = 1, generate: boo
             opt = run_benchmark()
             clash = set(opt) & set(out)
             out.update({(f"optimizer_{k}" if k in clash else k): v for k, v in opt.items()})
+    if http:  # POST /v1/motions over loopback to a real server
+        from service.http_bench import run_http_benchmark
+
+        out.update(run_http_benchmark())
     out["runtime_targets_met"] = bool(
         out["rollout_ms_p50"] <= TARGETS["rollout_ms_p50"]
         and out.get("parity_max_abs", float("inf")) <= TARGETS["parity_max_abs"]
@@ -170,6 +174,7 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=None, help="intra-op threads (default: IMOS_ORT_THREADS, 1)")
     parser.add_argument("--no-generate", action="store_true", help="skip the end-to-end request timing")
     parser.add_argument("--no-optimizer", action="store_true", help="skip the object optimizer's benchmark")
+    parser.add_argument("--no-http", action="store_true", help="skip the HTTP benchmark (starts a local server)")
 
 
 def run_bench(args: argparse.Namespace) -> int:
@@ -179,7 +184,7 @@ def run_bench(args: argparse.Namespace) -> int:
     bundle = args.bundle or settings.model_dir
     threads = args.threads or settings.ort_threads
     out = run_all(bundle, repeats=args.repeats, threads=threads, generate=not args.no_generate,
-                  optimizer=not args.no_optimizer)
+                  optimizer=not args.no_optimizer, http=not args.no_http)
     if args.json:
         print(json.dumps(out))
     else:

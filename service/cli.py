@@ -122,6 +122,10 @@ def build_parser() -> argparse.ArgumentParser:
               "model_export.export", "add_export_arguments", "run_export")
     _add_lazy(sub, "bench", "benchmarks (networks, rollout, optimizer, HTTP) as one JSON object",
               "service.bench", "add_bench_arguments", "run_bench")
+    _add_lazy(sub, "generate", "synthesise a motion into a .glb, .gltf or .json file (the API's code path)",
+              "service.api.commands", "add_generate_arguments", "run_generate")
+    _add_lazy(sub, "openapi", "write openapi.yaml from the app (--check: compare)",
+              "service.api.commands", "add_openapi_arguments", "run_openapi")
 
     serve = sub.add_parser("serve", help="run the REST service")
     serve.add_argument("--host", default="127.0.0.1")
