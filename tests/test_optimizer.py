@@ -406,3 +406,33 @@ def test_benchmark_report_keys():
             "contact_mm_p50", "penetration_mm_p95"}
     assert keys <= set(bench.REPORT_KEYS)
     assert np.isfinite(bench.TARGETS["optimizer_ms_p50"])
+
+
+def test_offhand_in_a_mixed_batch(body, landmarks, rest, cube, two_hand_pose):
+    """Two samples, only the first hands over: each follows its own hand, as when run alone."""
+    rot0, pose = two_hand_pose
+    frames = 9
+    rots = []
+    for t in range(frames):
+        r = rot0.clone()
+        if t > 4:
+            r[J["upperarm_r"]] = rot0[J["upperarm_r"]] @ _rot([0.0, 0.0, -0.1 * (t - 4)])
+        rots.append(r)
+    f = torch.arange(frames, dtype=torch.float32)
+    prob = torch.stack([torch.sigmoid(3.0 * (f - 2.5)), 1 - torch.sigmoid(3.0 * (f - 3.5))], 1)
+    scene = _scene(body, landmarks, rest, cube, torch.stack(rots), torch.zeros(frames, 3), pose, [False, True], prob)
+    opt = ObjectOptimizer(body, landmarks, cube[0], cube[1])
+    _, alone = bench.run_optimizer(scene, opt)
+    w = scene.world
+    state = opt.start(rest, w[:1].expand(2, -1, -1, -1), scene.grasp_fingers[None].expand(2, -1, -1, -1),
+                      scene.object_pose[None].expand(2, -1, -1), torch.tensor([[False, True]] * 2))
+    keep = torch.tensor([[0.05, 0.95]])
+    mixed = [opt.step(state, w[t:t + 1].expand(2, -1, -1, -1), torch.cat([prob[t:t + 1], keep])) for t in range(1, frames)]
+    for a, m in zip(alone, mixed):
+        assert (m.object_pose[0] - a.object_pose[0]).abs().max() < 1e-4
+        assert m.holding[0].tolist() == a.holding[0].tolist() and m.holding[1].tolist() == [False, True]
+        assert _finite(m)
+    assert alone[-1].holding[0].tolist() == [True, False]
+    hand_r = w[:, J["hand_r"]].double()
+    expected = hand_r[-1] @ torch.linalg.inv(hand_r[0]) @ scene.object_pose.double()
+    assert _pose_error(mixed[-1].object_pose[1], expected)[0] < 1e-3  # the second sample's cube went with the right hand

@@ -7,13 +7,16 @@ Per frame and sample (batched over B):
    attachments (rotation projected onto SO(3)) and the mean translation.
 2. Refinement by Gauss-Newton on the energy of `energy.py` (3 x ~300 whitened residuals per hand;
    analytic Jacobians for the object's rotation and translation and the finger DoF), a fixed small
-   iteration budget and an early stop once a step is below `tolerance` (what is left is then of
-   order tolerance^2). The finger update is bounded per frame and in total (`max_finger_step`,
-   `max_finger_offset`, radians from the grasp), so that a strained grasp cannot contort the hand.
+   iteration budget (`iterations`) and an early stop once the rotation step is below `tolerance`:
+   translation and fingers enter the model linearly, the rotation is the one nonlinearity, and the
+   step after one of size w would be ~2 w^2. Typically one iteration. The finger update is bounded
+   per frame and in total (`max_finger_step`, `max_finger_offset`, radians from the grasp), so that
+   a strained grasp cannot contort the hand.
 3. Offhand: hysteresis on the model's per-hand contact probability. When the other hand's
    probability is above `switch_high` and the holder's below `switch_low` for `switch_frames`
    frames in a row, the grasp moves to the receiving hand: its distances and contact pairs are
-   re-taken at the object's current pose, so the object's path stays continuous.
+   re-taken from the last frame (both hands still on the object, the object where it was), and the
+   frame is solved with the receiving hand, so the object's path stays continuous.
 
 Speed. A frame is ~70 small tensor operations (and ~70 views), so its cost is their dispatch, not
 arithmetic. What makes that possible:
@@ -180,13 +183,14 @@ class ObjectOptimizer:
     object_vertices (Vo, 3), object frame; object_faces (F, 3) (kept for the quality measures).
     weights: lambda_d, lambda_c, lambda_r (`Weights` or a dict); tau: contact threshold on the
     grasp-frame vertex distances (m); iterations: the Gauss-Newton budget per frame; tolerance:
-    early stop once the rotation step is below it (rad; the rest of the problem is linear);
+    early stop once the rotation step is below it (rad; the rest of the problem is linear, and the
+    next step would be ~2 tolerance^2);
     finger_dof: 'hinge' (one flexion angle per finger joint, 15 per hand) or 'full' (3 per joint).
     """
 
     def __init__(self, body: BodyModel, landmarks: Landmarks, object_vertices, object_faces=None, *,
                  weights: Weights | dict | None = None, tau: float = 0.02, iterations: int = 3,
-                 tolerance: float = 5e-3, finger_dof: str = "hinge", max_finger_step: float | None = 0.1,
+                 tolerance: float = 1e-2, finger_dof: str = "hinge", max_finger_step: float | None = 0.1,
                  max_finger_offset: float | None = 0.5, relinearise_angle: float = 0.08,
                  rejacobian_angle: float = 0.05, far_distance: float = 0.05, strain_rms: float = 0.005,
                  switch_high: float = 0.6, switch_low: float = 0.4, switch_frames: int = 2,
@@ -332,28 +336,34 @@ class ObjectOptimizer:
             bad = ~ok
             world = torch.where(bad[:, None, None, None], torch.eye(4, dtype=dt), world)
             fingers = torch.where(bad[:, None, None, None, None], torch.eye(3, dtype=dt), fingers)
+            pose = _compose(torch.nan_to_num(pose[:, :3, :3]), torch.nan_to_num(pose[:, :3, 3], posinf=0.0, neginf=0.0))
             holding &= ok[:, None]
             for i in torch.nonzero(bad)[:, 0].tolist():
                 persistent[i].add("nan_input")
-        pose = _project_pose(pose)
-        fingers = _homogeneous(_as_rotation(fingers))
+        rots = _as_rotation(torch.cat([pose[:, None, :3, :3], fingers.view(b, 30, 3, 3)], 1))  # rotations, or made so
+        if rots is not None:
+            pose = _compose(rots[:, 0], pose[:, :3, 3])
+            fingers = rots[:, 1:].reshape(b, 2, 15, 3, 3)
+        fingers = _homogeneous(fingers)
         hr, shape_key = self._expand_rest(rest, b)
         nv, k = self.rig.vertex_ids.shape[1], self.num_finger_dof
         hand_w = world[:, self.rig.hand_idx]  # (B, 2, 4, 4)
         attach = _rigid_inverse(hand_w) @ pose[:, None]
-        state = OptimizerState(frame=0, hand_rest=hr, object_pose=pose, fingers=fingers,
-                               finger_offset=torch.zeros(b, 2, k, dtype=dt), holding=holding, attach=attach,
-                               grasp=GraspModel.zeros(b, 2, nv, dt), lin=HandLin.zeros(b, nv, self.rig.num_fixed, k, dt),
-                               counter=torch.zeros(b, dtype=torch.long), persistent=persistent, shape_key=shape_key)
         held = [s for s in (0, 1) if bool(holding[:, s].any())]
         if held:
             sel = slice(None) if len(held) == 2 else slice(held[0], held[0] + 1)
             gm, qh, dh = self._take_grasp(hr, world, fingers[:, sel], pose, sel)
-            for f, v in vars(gm).items():
-                getattr(state.grasp, f)[:, sel] = v
-            lin = state.lin
-            lin.qh[:, sel], lin.dh[:, sel], lin.x[:, sel] = qh, dh, attach[:, sel, :3, :3]
-            lin.jf[:, sel] = self._whiten_fingers(dh, gm.whiten, attach[:, sel, :3, :3])
+            jf = self._whiten_fingers(dh, gm.whiten, attach[:, sel, :3, :3])
+            side = None if len(held) == 2 else held[0]
+            grasp = GraspModel(**{f: _both_sides(v, side) for f, v in vars(gm).items()})
+            lin = HandLin(qh=_both_sides(qh, side), dh=_both_sides(dh, side), theta=torch.zeros(b, 2, k, dtype=dt),
+                          jf=_both_sides(jf, side), x=_both_sides(attach[:, sel, :3, :3], side))
+        else:
+            grasp, lin = GraspModel.zeros(b, 2, nv, dt), HandLin.zeros(b, nv, self.rig.num_fixed, k, dt)
+        state = OptimizerState(frame=0, hand_rest=hr, object_pose=pose, fingers=fingers,
+                               finger_offset=torch.zeros(b, 2, k, dtype=dt), holding=holding, attach=attach,
+                               grasp=grasp, lin=lin, counter=torch.zeros(b, dtype=torch.long), persistent=persistent,
+                               shape_key=shape_key)
         state.refresh()
         state.prev_world = world
         self._grasp_flags(state, torch.ones(b, dtype=torch.bool))
@@ -547,10 +557,9 @@ class ObjectOptimizer:
         limit = w.lambda_d * self.strain_rms ** 2 * nv * self.object_vertices.shape[0]
         state.strained = [i for i, (e, cnt) in enumerate(zip(e_list, counts)) if cnt and e > limit * cnt]
         mask, dh_flat = wk.mask, wk.dh_flat
-        r0 = pose0[:, :3, :3]
 
         def energies():  # the hands at the new fingers, in the new object frame, from the first z
-            off = (theta.unsqueeze(2) @ dh_flat).view(b, n, -1, 3) @ (hand_w[..., :3, :3].mT @ r0[:, None])
+            off = (theta.unsqueeze(2) @ dh_flat).view(b, n, -1, 3) @ (hand_w[..., :3, :3].mT @ pose0[:, None, :3, :3])
             zz = (z_first[..., :3, 0, 0] + off - step_acc[:, None, None, :3, 3]) @ step_acc[:, None, :3, :3]
             return self._energies(gm, sel, zz, pose, pose_prev[:, :3, :3], pose_prev[:, :3, 3], theta, mask)
 
@@ -733,23 +742,26 @@ def _nearest_rotation(m: torch.Tensor) -> torch.Tensor:
     return (u * d[..., None, :]) @ vh
 
 
-def _as_rotation(r: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices as they are when they are ones, else projected onto SO(3) (identity if degenerate)."""
-    r = torch.nan_to_num(r)
-    err = (r.transpose(-1, -2) @ r - torch.eye(3, dtype=r.dtype)).abs().amax((-1, -2))
-    ok = (err < 1e-4) & (torch.linalg.det(r) > 0)
+def _both_sides(v: torch.Tensor, side: int | None) -> torch.Tensor:
+    """(B, 1, ...) of one hand -> (B, 2, ...) with zeros for the other; both hands given: as is."""
+    if side is None:
+        return v
+    z = torch.zeros_like(v)
+    return torch.cat([v, z] if side == 0 else [z, v], 1)
+
+
+def _as_rotation(r: torch.Tensor) -> torch.Tensor | None:
+    """None when r (..., 3, 3) are rotation matrices, else r projected onto SO(3) (a degenerate or
+    non-finite one becomes the identity)."""
+    err = (r.mT @ r - torch.eye(3, dtype=r.dtype)).abs().amax((-1, -2))
+    det = torch.linalg.det(r)
+    ok = (err < 1e-4) & (det > 0)
     if bool(ok.all()):
-        return r
-    good = torch.linalg.det(r).abs() > 1e-6
+        return None
+    r = torch.nan_to_num(r)
+    good = torch.isfinite(det) & (det.abs() > 1e-6)
     r = torch.where(good[..., None, None], r, torch.eye(3, dtype=r.dtype))
     return torch.where(ok[..., None, None], r, _nearest_rotation(r))
-
-
-def _project_pose(pose: torch.Tensor) -> torch.Tensor:
-    """Nearest rigid transform (rotation projected onto SO(3)); a degenerate one becomes identity."""
-    r = _as_rotation(pose[..., :3, :3])
-    t = torch.nan_to_num(pose[..., :3, 3], nan=0.0, posinf=0.0, neginf=0.0)
-    return _compose(r, t)
 
 
 __all__ = ["FrameResult", "HandLin", "ObjectOptimizer", "OptimizerState", "Weights"]
