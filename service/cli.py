@@ -122,6 +122,10 @@ def build_parser() -> argparse.ArgumentParser:
               "model_export.export", "add_export_arguments", "run_export")
     _add_lazy(sub, "bench", "benchmarks (networks, rollout, optimizer, HTTP) as one JSON object",
               "service.bench", "add_bench_arguments", "run_bench")
+    _add_lazy(sub, "train-classifier", "train the recognition classifier of the evaluation (FID, accuracy)",
+              "model_export.classifier", "add_classifier_arguments", "run_train_classifier")
+    _add_lazy(sub, "evaluate", "the paper's metrics, physical measures, ablations and baselines as a report",
+              "model_export.evaluate", "add_evaluate_arguments", "run_evaluate")
     _add_lazy(sub, "generate", "synthesise a motion into a .glb, .gltf or .json file (the API's code path)",
               "service.api.commands", "add_generate_arguments", "run_generate")
     _add_lazy(sub, "openapi", "write openapi.yaml from the app (--check: compare)",
