@@ -1,24 +1,32 @@
-"""Benchmark of the object optimizer against the authors' formulation (benchmark only).
+"""Benchmark of the object optimizer against the authors' formulation (the reference lives here only).
 
 Reference: `scipy.optimize.least_squares` on the 6-DoF (rotation vector, translation) distance
 residuals |h_i - o_j| - D0_ij of every hand-vertex x object-vertex pair, per frame, warm-started
 from the previous frame's solution, the fingers kept at the grasp (the authors fit the fingers
-afterwards with 160 Adam iterations a frame; that part is not timed here).
-Both solve the same inputs: 15 keyframes (the grasp + 14 generated frames) of a body whose arm
-moves (IK between two reach targets, interpolated, plus per-frame noise on the arm joints as a
-model would make), one sample, one thread. The optimizer's time includes `start` (taking the grasp).
+afterwards with 160 Adam iterations a frame; that part is not timed). Both solve the same inputs:
+15 keyframes (the grasp + 14 generated frames) of a body whose arms reach along a path of palm
+targets (IK per frame, warm-started) with per-frame noise on the arm joints, as a model would
+make, one sample, one thread. The optimizer's time is whole sequences: `start` (taking the grasp)
+and the 14 `step`s, with the inputs prepared beforehand.
 
-`run_benchmark()` returns:
-  optimizer_ms_p50       one 15-keyframe sequence, object pose and fingers, one thread
+Scenes: 'single' (the timed one: a water bottle in the right hand, lifted and tilted to drink; the
+wrist bends, so the hand is not rigid), 'two_handed' (a 12 cm cube between both palms, lifted, the
+hands drifting apart and jittering a little against each other) and 'offhand' (the cube passes from
+the right hand to the left, the switch driven by a contact-probability curve). Objects come from
+`service.objects` (`waterbottle`, `cubelarge`), or primitives of the same size without it.
+
+`run_benchmark()` returns, for 'single':
+  optimizer_ms_p50       one 15-keyframe sequence, object pose and fingers, one thread (wall clock)
+  optimizer_cpu_ms_p50   the same in process CPU time (what a busy machine's wall clock hides)
   least_squares_ms_p50   the reference on the same sequence
   optimizer_speedup      their ratio, same run
   optimizer_Ed, least_squares_Ed   mean exact E_d over the generated frames (m^2, the sum over all
                          hand-vertex x object-vertex pairs of the squared change in distance)
   contact_mm_p50         the holding hand's contact distance over the frames (median, mm)
-  penetration_mm_p95     hand vertices' penetration depth into the object (95th pct., mm)
-plus the same timings and energies for a two-handed sequence and an offhand transfer, and
-object jitter. Scenes are built from the body model and trimesh primitives (a bottle, a box),
-or from `service.objects` when the library provides the named objects.
+  penetration_mm_p95     the deepest hand vertex inside the object (95th percentile over frames, mm)
+and more (RMS distance change, jitter of the object and of the holding palm, iterations, flags),
+the same prefixed `two_handed_` and `offhand_` (no reference for 'offhand': it cannot hand over),
+`targets_met`, and the machine's load average (timings on a shared machine are noisy).
 """
 
 from __future__ import annotations
@@ -501,6 +509,12 @@ def run_benchmark(repeats: int = 20, ref_repeats: int = 1,
                                   and out["optimizer_speedup"] >= TARGETS["optimizer_speedup"]
                                   and out["optimizer_Ed"] <= out["least_squares_Ed"] * TARGETS["optimizer_Ed_ratio"])
     out["threads"] = torch.get_num_threads()
+    try:
+        import os
+
+        out["load_average_1min"] = round(os.getloadavg()[0], 2)
+    except OSError:  # pragma: no cover - not on every platform
+        pass
     return out
 
 

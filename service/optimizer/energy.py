@@ -280,8 +280,9 @@ class GraspModel:
     contact_c: torch.Tensor  # (B, n, V, 3) their mean position (object frame)
     contact_k: torch.Tensor  # (B, n) the constant of E_c: sum_i (sum_j |p_j|^2 - n_i |c_i|^2)
     whiten: torch.Tensor  # (B, n, V, 3, 3) W, W^T W = lambda_d M_i + lambda_c n_i I (upper Cholesky factor)
-    # (B, n, 4, V, 3, 7): C_3 + sum_j z_j C_j = [W [z]_x | -W | W (z - m)], m the vertex's optimum:
-    # the object-pose columns of the whitened Jacobian and the whitened residual, in three products.
+    # (B, n, 4, 7, 3, V): C_3 + sum_j z_j C_j = [W [z]_x | -W | W (z - m)]^T, m the vertex's optimum:
+    # the object-pose rows of the (transposed) whitened Jacobian and the whitened residual, in three
+    # products over the vertices (innermost, contiguous).
     whiten_obj: torch.Tensor
     min_distance: torch.Tensor  # (B, n) the closest hand-object vertex pair at the grasp (m)
     num_contacts: torch.Tensor  # (B, n) contact pairs at the grasp
@@ -293,7 +294,7 @@ class GraspModel:
     def zeros(b: int, n: int, v: int, dtype: torch.dtype) -> "GraspModel":
         z = lambda *s: torch.zeros(b, n, *s, dtype=dtype)  # noqa: E731
         return GraspModel(y=z(v, 3), metric_d=z(v, 3, 3), contact_n=z(v), contact_c=z(v, 3), contact_k=z(),
-                          whiten=z(v, 3, 3), whiten_obj=z(4, v, 3, 7), min_distance=z(), num_contacts=z())
+                          whiten=z(v, 3, 3), whiten_obj=z(4, 7, 3, v), min_distance=z(), num_contacts=z())
 
 
 def _cst_map() -> torch.Tensor:
@@ -345,7 +346,7 @@ def grasp_model(y: torch.Tensor, obj: torch.Tensor, *, tau: float, lambda_d: flo
     u = torch.linalg.solve_triangular(chol, rhs, upper=False)
     whiten = chol.mT
     packed = torch.cat([whiten.flatten(-2), u[..., 0]], -1)  # (B, n, V, 12)
-    cst = (packed @ _CST_MAP.to(dt)).unflatten(-1, (4, 3, 7)).movedim(-3, 2).contiguous()  # (B, n, 4, V, 3, 7)
+    cst = (packed @ _CST_MAP.to(dt)).unflatten(-1, (4, 3, 7)).permute(0, 1, 3, 5, 4, 2).contiguous()  # (B, n, 4, 7, 3, V)
     return GraspModel(y=y, metric_d=metric_d, contact_n=n, contact_c=c, contact_k=k, whiten=whiten,
                       whiten_obj=cst, min_distance=d2.amin((-1, -2)).sqrt().to(dt), num_contacts=num_contacts)
 

@@ -20,7 +20,7 @@ Per frame and sample (batched over B):
 
 Speed. A frame is ~70 small tensor operations (and ~70 views), so its cost is their dispatch, not
 arithmetic. What makes that possible:
-- Hand vertices are linear in the frame's fixed joint transforms (forearm, hand): h = qh @ W, with
+- Hand vertices are linear in the frame's fixed joint transforms (forearm, hand): h = W^T qh, with
   qh holding the finger subtree in the hand's frame. qh and the fingers' hand-frame Jacobian are
   re-taken (finger FK + skinning) only when a finger DoF has moved more than `relinearise_angle`
   since they were last taken; in between, vertices follow the fingers to first order (an error of
@@ -67,16 +67,17 @@ class Weights:
 class HandLin:
     """Per hand (B, 2, ...): the linearised hands (see the module docstring)."""
 
-    qh: torch.Tensor  # (B, 2, V, 4F) h = qh @ stack_c(W_c[:3, :]^T), at the current fingers (first order)
-    dh: torch.Tensor  # (B, 2, K, V, 3) d h / d theta in the hand joint's frame, at `theta`
+    # Vertex-innermost layouts (V last), so that the per-vertex products run over contiguous memory.
+    qh: torch.Tensor  # (B, 2, 4F, V): h^T = stack_c(W_c[:3, :]^T)^T @ qh, at the current fingers (first order)
+    dh: torch.Tensor  # (B, 2, K, 3, V) d h / d theta in the hand joint's frame, at `theta`
     theta: torch.Tensor  # (B, 2, K) the finger offset where qh, dh were taken
-    jf: torch.Tensor  # (B, 2, V, 3, K) whitened object-frame finger Jacobian W X^T dh
+    jf: torch.Tensor  # (B, 2, K, 3, V) whitened object-frame finger Jacobian W X^T dh
     x: torch.Tensor  # (B, 2, 3, 3) the object's rotation in the hand frame (X) where jf was formed
 
     @staticmethod
     def zeros(b: int, v: int, f: int, k: int, dtype: torch.dtype) -> "HandLin":
         z = lambda *s: torch.zeros(b, 2, *s, dtype=dtype)  # noqa: E731
-        return HandLin(qh=z(v, 4 * f), dh=z(k, v, 3), theta=z(k), jf=z(v, 3, k), x=z(3, 3))
+        return HandLin(qh=z(4 * f, v), dh=z(k, 3, v), theta=z(k), jf=z(k, 3, v), x=z(3, 3))
 
 
 @dataclass
@@ -163,9 +164,12 @@ class _Work:
     qh: torch.Tensor
     qh_hand: torch.Tensor  # the hand-frame position columns of qh
     dh_flat: torch.Tensor  # (B, n, K, 3V)
-    jac: torch.Tensor  # (B, n, V, 3, K + 7) Jacobian buffer [fingers K | object 6 | residual], fingers filled in
-    jac_obj: torch.Tensor  # the view of its object-pose and residual columns
-    c: tuple  # the four (B, n, V, 3, 7) whitened constants of the object columns (masked if not uniform)
+    # The joint system's Jacobian, transposed, (B, nK + 7, n, 3, V): rows [fingers of hand 0 | of hand 1
+    # | object 6 | residual], columns the hands' whitened residuals (a hand's finger rows are zero on
+    # the other hand's columns), so that J J^T is the whole Gauss-Newton system.
+    jac: torch.Tensor
+    jac_obj: torch.Tensor  # the view of its object-pose and residual rows (the finger rows are filled in)
+    c: tuple  # the four (B, 7, n, 3, V) whitened constants of the object rows (masked if not uniform)
     ax: torch.Tensor  # (B, 1, nK + 6) step -> the rotation vectors of [object, finger joints...] (B, 1, 3M)
     axs: torch.Tensor  # ... -> their skew matrices, 4 x 4, flattened (B, 1, 16M)
     base: torch.Tensor  # ... -> I + the object's translation step in its 4 x 4 (B, 1, 16M), with `eye`
@@ -190,7 +194,7 @@ class ObjectOptimizer:
 
     def __init__(self, body: BodyModel, landmarks: Landmarks, object_vertices, object_faces=None, *,
                  weights: Weights | dict | None = None, tau: float = 0.02, iterations: int = 3,
-                 tolerance: float = 1e-2, finger_dof: str = "hinge", max_finger_step: float | None = 0.1,
+                 tolerance: float = 1e-2, finger_dof: str = "hinge", max_finger_step: float | None = 0.05,
                  max_finger_offset: float | None = 0.5, relinearise_angle: float = 0.08,
                  rejacobian_angle: float = 0.05, far_distance: float = 0.05, strain_rms: float = 0.005,
                  switch_high: float = 0.6, switch_low: float = 0.4, switch_frames: int = 2,
@@ -244,13 +248,14 @@ class ObjectOptimizer:
         y = (h - pose[:, None, None, :3, 3]) @ pose[:, None, :3, :3]  # R^T (h - T), row vectors
         w = self.weights
         gm = grasp_model(y, self.object_vertices, tau=self.tau, lambda_d=w.lambda_d, lambda_c=w.lambda_c)
-        return gm, qh, dh
+        return gm, qh.mT.contiguous(), dh.transpose(-1, -2).contiguous()
 
     @staticmethod
     def _whiten_fingers(dh: torch.Tensor, wh: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        """W X^T dh: dh (B, n, K, V, 3) hand frame, wh (B, n, V, 3, 3), x (B, n, 3, 3) -> (B, n, V, 3, K)."""
-        d = (dh @ x[:, :, None]).permute(0, 1, 3, 4, 2)  # (B, n, V, 3, K): X^T dh
-        return wh[..., :, 0:1] * d[..., 0:1, :] + wh[..., :, 1:2] * d[..., 1:2, :] + wh[..., :, 2:3] * d[..., 2:3, :]
+        """W X^T dh: dh (B, n, K, 3, V) hand frame, wh (B, n, V, 3, 3), x (B, n, 3, 3) -> (B, n, K, 3, V)."""
+        d = x.mT.unsqueeze(2) @ dh  # X^T dh, (B, n, K, 3, V)
+        w = wh.permute(0, 1, 3, 4, 2).unsqueeze(2)  # (B, n, 1, 3 (row), 3 (col), V)
+        return w[..., 0, :] * d[..., 0:1, :] + w[..., 1, :] * d[..., 1:2, :] + w[..., 2, :] * d[..., 2:3, :]
 
     def _workspace(self, state: OptimizerState, sides: list[int], uniform: bool,
                    hold: torch.Tensor | None = None) -> _Work:
@@ -265,20 +270,18 @@ class ObjectOptimizer:
         b, n = state.fingers.shape[0], len(sides)
         sel = slice(sides[0], sides[0] + 1) if n == 1 else slice(None)
         mask = None if uniform else (state.holding if hold is None else hold)[:, sel].to(dt)
-        nv, k = lin.qh.shape[2], lin.dh.shape[2]
+        nv, k = lin.qh.shape[-1], lin.dh.shape[2]
         st = self._static(state, b, sides, k)
-        jac = torch.zeros(b, n, nv, 3, k + 7, dtype=dt)
-        jf = lin.jf[:, sel]
+        jac = torch.zeros(b, n * k + 7, n, 3, nv, dtype=dt)
         cst = gm.whiten_obj[:, sel]
         if mask is not None:
-            jf = jf * mask[..., None, None, None]
             cst = cst * mask[:, :, None, None, None, None]
-        jac[..., :k] = jf
+        self._fill_finger_rows(jac, lin.jf[:, sel], mask)
         hs = 4 * rig.hand_slot
         wk = _Work(key=key, sel=sel, n=n, gather=st["gather"], safe=st["safe"], split=st["split"],
                    fingers=state.fingers[:, sel], attach=state.attach[:, sel], offset=state.finger_offset[:, sel],
-                   qh=lin.qh[:, sel], qh_hand=lin.qh[:, sel, :, hs:hs + 3], dh_flat=lin.dh[:, sel].flatten(3),
-                   jac=jac, jac_obj=jac[..., k:], c=tuple(cst.unbind(2)), ax=st["ax"], axs=st["axs"],
+                   qh=lin.qh[:, sel], qh_hand=lin.qh[:, sel, hs:hs + 3], dh_flat=lin.dh[:, sel].flatten(3),
+                   jac=jac, jac_obj=jac[:, n * k:], c=tuple(cst.transpose(1, 3).unbind(2)), ax=st["ax"], axs=st["axs"],
                    base=st["base"], eye=st["eye"], lam_eye=st["lam_eye"], mask=mask,
                    sides=list(sides), hold=hold)
         if hold is None:
@@ -432,7 +435,7 @@ class ObjectOptimizer:
         energies, and None, or (rows with non-finite input, rows whose solve failed); in the first
         case nothing was written to the state."""
         dt, w, c = self.dtype, self.weights, self._c
-        b, n, na, sel = g.shape[0], wk.n, self.num_axes, wk.sel
+        b, n, sel = g.shape[0], wk.n, wk.sel
         lin, gm = state.lin, state.grasp
         wstack = g[:, :wk.split].view(b, n, -1, 4)  # (B, n, 4F, 4): the fixed joints' W^T, stacked
         hand_w = g[:, wk.split:].view(b, n, 4, 4)
@@ -442,18 +445,30 @@ class ObjectOptimizer:
         if n == 1:
             pose0 = cand[:, 0]
         else:
-            wts = hold[:, sel].to(dt)
-            r_m = _nearest_rotation((wts[..., None, None] * cand[..., :3, :3]).sum(1))
-            t_m = (wts[..., None] * cand[..., :3, 3]).sum(1) / wts.sum(1).clamp_min(1.0)[:, None]
-            pose0 = _compose(r_m, t_m)
+            if wk.mask is None:  # both hands hold: the mean of the two attachments
+                m = cand.mean(1)
+            else:  # the holding hand's, or the mean
+                wts = hold[:, sel].to(dt)
+                m = (wts[..., None, None] * cand).sum(1) / wts.sum(1).clamp_min(1.0)[:, None, None]
+            r_m = m[:, :3, :3]
+            for _ in range(3):  # Newton-Schulz: the nearest rotation to a mean of two close rotations
+                r_m = 0.5 * r_m @ (3.0 * self._c["eye3"] - r_m.mT @ r_m)
+            pose0 = _compose(r_m, m[:, :3, 3])
         if wk.mask is not None:
             pose0 = torch.where(hold[:, sel].any(1)[:, None, None], pose0, pose_prev)
         # the linearised hands and the finger Jacobian stay fresh (see the module docstring)
         x_now = None
         if n == 2 or wk.mask is not None:
             x_now = hand_w[..., :3, :3].mT @ pose0[:, None, :3, :3]
-            dr = torch.stack([(wk.offset - lin.theta[:, sel]).abs().amax(), (x_now - lin.x[:, sel]).abs().amax()])
-            state.drift = torch.nan_to_num(dr, nan=0.0).tolist()
+            orth = (pose0[:, :3, :3].mT @ pose0[:, :3, :3] - self._c["eye3"]).abs().amax()
+            dr = torch.stack([(wk.offset - lin.theta[:, sel]).abs().amax(), (x_now - lin.x[:, sel]).abs().amax(), orth])
+            dr = torch.nan_to_num(dr, nan=0.0).tolist()
+            state.drift = dr[:2]
+            if dr[2] > 1e-9 and n == 2:  # the hands disagree a lot: project exactly
+                pose0 = _compose(_nearest_rotation(m[:, :3, :3]), m[:, :3, 3])
+                if wk.mask is not None:
+                    pose0 = torch.where(hold[:, sel].any(1)[:, None, None], pose0, pose_prev)
+                x_now = hand_w[..., :3, :3].mT @ pose0[:, None, :3, :3]
         if state.drift[0] > self.relinearise_angle or state.drift[1] > self.rejacobian_angle:
             if x_now is None:
                 x_now = wk.attach[..., :3, :3]
@@ -461,19 +476,18 @@ class ObjectOptimizer:
         # 2. Gauss-Newton; z: the hand vertices in the object's frame (homogeneous), g_obj: E_r's
         # gradient (object frame), from inv(pose) @ pose_prev = [R^T R_prev | -R^T (T - T_prev)]
         inv = torch.linalg.inv_ex(pose0)[0]
-        nv, k = wk.qh.shape[2], wk.dh_flat.shape[2]
-        z = z_first = (wk.qh @ (wstack @ inv.mT.unsqueeze(1))).view(b, n, nv, 4, 1, 1)
+        nv, k = wk.qh.shape[-1], wk.dh_flat.shape[2]
+        z = z_first = ((inv.unsqueeze(1) @ wstack.mT) @ wk.qh).transpose(1, 2).reshape(b, 4, 1, n, 1, nv)
         g_obj = (inv @ pose_prev).flatten(1) @ c["er"]
         c0, c1, c2, c3 = wk.c
         nk, big, lam_r = n * k, 6 + n * k, w.lambda_r
         theta, step_acc, iterations, turned, mx = None, None, 0, 0.0, [0.0]
         for it in range(self.iterations):
             iterations += 1
-            z0, z1, z2, _ = z.unbind(-3)
+            z0, z1, z2, _ = z.unbind(1)  # inv(pose) h, homogeneous, (B, 1, n, 1, V) each
             torch.addcmul(c3, c0, z0, out=wk.jac_obj).addcmul_(c1, z1).addcmul_(c2, z2)  # [W[z]x | -W | W(z - m)]
-            jac = wk.jac.view(b, n, -1, 7 + k)
-            hh = jac.mT @ jac
-            hf = hh[:, 0] if n == 1 else self._assemble(hh, b, k)
+            jac = wk.jac.view(b, nk + 7, -1)
+            hf = jac @ jac.mT  # the joint system [J^T J | J^T r; r^T J | r^T r]
             gr = torch.nn.functional.pad(g_obj, (nk, 0)) if theta is None else torch.cat([theta.flatten(1), g_obj], 1)
             grad = torch.add(hf[:, :big, big], gr, alpha=lam_r)
             chol = torch.linalg.cholesky_ex(hf[:, :big, :big] + wk.lam_eye)[0]
@@ -497,9 +511,9 @@ class ObjectOptimizer:
             pose_it = pose0 @ step_acc
             inv = torch.linalg.inv_ex(pose_it)[0]
             g_obj = (inv @ pose_prev).flatten(1) @ c["er"]
-            off = (theta.unsqueeze(2) @ wk.dh_flat).view(b, n, nv, 3) @ hand_w[..., :3, :3].mT  # fingers, world
-            h = torch.cat([wk.qh @ wstack[..., :3] + off, c["one"].expand(b, n, nv, 1)], -1)
-            z = (h @ inv.mT.unsqueeze(1)).view(b, n, nv, 4, 1, 1)
+            off = hand_w[..., :3, :3] @ (theta.unsqueeze(2) @ wk.dh_flat).view(b, n, 3, nv)  # fingers, world
+            h = torch.cat([wstack[..., :3].mT @ wk.qh + off, c["one"].expand(b, n, 1, nv)], 2)
+            z = (inv.unsqueeze(1) @ h).transpose(1, 2).reshape(b, 4, 1, n, 1, nv)
         if not math.isfinite(sum(mx)):
             bad_in = (~torch.isfinite(g).all(1)).nonzero()[:, 0].tolist()
             if bad_in:
@@ -507,7 +521,7 @@ class ObjectOptimizer:
         # 3. finger bounds; the last object increment and the fingers, in one exponential
         clamped = False
         bound = self.max_finger_step
-        if bound is not None and max(mx[:nk], default=0.0) * iterations > bound:
+        if bound is not None and (iterations > 1 or max(mx[:nk], default=0.0) > bound):
             theta, clamped = theta.clamp(-bound, bound), True
         bound = self.max_finger_offset
         if bound is not None and state.offset_max + (self.max_finger_step or math.inf) > bound:
@@ -540,17 +554,19 @@ class ObjectOptimizer:
         wk.fingers.copy_(d)
         wk.attach.copy_(attach)
         wk.offset.add_(theta)
-        wk.qh_hand.add_((theta.unsqueeze(2) @ wk.dh_flat).view(b, n, nv, 3))
-        # bounds on how far the linearisation has drifted, and on the finger offsets (python floats)
+        wk.qh_hand.add_((theta.unsqueeze(2) @ wk.dh_flat).view(b, n, 3, nv))
+        # bounds on how far the linearisation has drifted (the single-hand path reads them instead of
+        # measuring; two hands measure every frame), and on the finger offsets (python floats)
         step = self.max_finger_step or math.inf
-        dd = state.dof_drift
-        if len(dd) != nk:
-            dd = state.dof_drift = [0.0] * nk
-        moved = 0.0
-        for i in range(nk):
-            dd[i] += min(step, mx[i] * iterations)
-            moved = max(moved, dd[i])
-        state.drift = [moved, state.drift[1] + turned]
+        if n == 1 and wk.mask is None:
+            dd = state.dof_drift
+            if len(dd) != nk:
+                dd = state.dof_drift = [0.0] * nk
+            moved = 0.0
+            for i in range(nk):
+                dd[i] += min(step, mx[i] * iterations)
+                moved = max(moved, dd[i])
+            state.drift = [moved, state.drift[1] + turned]
         state.offset_max += min(step, max(mx[:nk], default=0.0) * iterations)
         # grasp strain, from the Gauss-Newton model's energy (no extra evaluation)
         counts = [n] * b if wk.mask is None else hold[:, sel].sum(1).tolist()
@@ -559,8 +575,11 @@ class ObjectOptimizer:
         mask, dh_flat = wk.mask, wk.dh_flat
 
         def energies():  # the hands at the new fingers, in the new object frame, from the first z
-            off = (theta.unsqueeze(2) @ dh_flat).view(b, n, -1, 3) @ (hand_w[..., :3, :3].mT @ pose0[:, None, :3, :3])
-            zz = (z_first[..., :3, 0, 0] + off - step_acc[:, None, None, :3, 3]) @ step_acc[:, None, :3, :3]
+            x = hand_w[..., :3, :3].mT @ pose0[:, None, :3, :3]  # the object's rotation in the hand frame
+            off = x.mT @ (theta.unsqueeze(2) @ dh_flat).view(b, n, 3, -1)
+            z0 = z_first[:, :3, 0, :, 0].transpose(1, 2)  # (B, n, 3, V)
+            zz = step_acc[:, None, :3, :3].mT @ (z0 + off - step_acc[:, None, :3, 3:4])
+            zz = zz.mT  # (B, n, V, 3)
             return self._energies(gm, sel, zz, pose, pose_prev[:, :3, :3], pose_prev[:, :3, 3], theta, mask)
 
         return iterations, energies, (None if not fallback else ([], fallback))
@@ -582,25 +601,24 @@ class ObjectOptimizer:
         if relinearise:
             qh, dh = self.rig.hand_frame_eval(state.hand_rest, state.fingers[:, sel], sel)
             lin.qh, lin.dh = lin.qh.clone(), lin.dh.clone()
-            lin.qh[:, sel], lin.dh[:, sel], lin.theta[:, sel] = qh, dh, state.finger_offset[:, sel]
+            lin.qh[:, sel], lin.dh[:, sel], lin.theta[:, sel] = qh.mT, dh.transpose(-1, -2), state.finger_offset[:, sel]
             hs = 4 * self.rig.hand_slot
-            wk.qh, wk.qh_hand, wk.dh_flat = lin.qh[:, sel], lin.qh[:, sel, :, hs:hs + 3], lin.dh[:, sel].flatten(3)
+            wk.qh, wk.qh_hand, wk.dh_flat = lin.qh[:, sel], lin.qh[:, sel, hs:hs + 3], lin.dh[:, sel].flatten(3)
             state.dof_drift = [0.0] * len(state.dof_drift)
         jf = self._whiten_fingers(lin.dh[:, sel], state.grasp.whiten[:, sel], x_now)
         lin.jf[:, sel], lin.x[:, sel] = jf, x_now
-        wk.jac[..., :k] = jf if wk.mask is None else jf * wk.mask[..., None, None, None]
+        self._fill_finger_rows(wk.jac, jf, wk.mask)
         state.drift = [0.0 if relinearise else state.drift[0], 0.0]
 
-    def _assemble(self, hh: torch.Tensor, b: int, k: int) -> torch.Tensor:
-        """Two hands' (B, 2, q, q) systems over [fingers K | object 6 | residual] -> the joint one
-        over [fingers left K | fingers right K | object 6 | residual]."""
-        big = 6 + 2 * k
-        out = torch.zeros(b, big + 1, big + 1, dtype=hh.dtype)
-        gidx = torch.cat([torch.arange(2 * k).view(2, k), 2 * k + torch.arange(6)[None].expand(2, 6),
-                          torch.full((2, 1), big)], 1)
-        out.index_put_((torch.arange(b)[:, None, None, None], gidx[None, :, :, None], gidx[None, :, None, :]),
-                       hh, accumulate=True)
-        return out
+    @staticmethod
+    def _fill_finger_rows(jac: torch.Tensor, jf: torch.Tensor, mask: torch.Tensor | None) -> None:
+        """Write each hand's whitened finger Jacobian jf (B, n, K, 3, V) into its rows and columns of
+        the joint Jacobian (B, nK + 7, n, 3, V)."""
+        n, k = jf.shape[1], jf.shape[2]
+        if mask is not None:
+            jf = jf * mask[..., None, None, None]
+        for h in range(n):
+            jac[:, h * k:(h + 1) * k, h] = jf[:, h]
 
     # ---- offhand ------------------------------------------------------------------------------
     def _offhand(self, state: OptimizerState, world: torch.Tensor, prob: torch.Tensor, flags: list[list[str]]) -> None:
@@ -690,7 +708,7 @@ def _constants(dtype: torch.dtype) -> dict:
         er[4 * r + col, k] = sgn
     for i in range(3):
         er[4 * i + 3, 3 + i] = -1.0
-    return {"skew4": skew4.to(dtype), "eye4": torch.eye(4, dtype=dtype), "er": er.to(dtype),
+    return {"skew4": skew4.to(dtype), "eye4": torch.eye(4, dtype=dtype), "eye3": torch.eye(3, dtype=dtype), "er": er.to(dtype),
             "one": torch.ones(1, 1, 1, 1, dtype=dtype)}
 
 
