@@ -19,6 +19,8 @@ sample i does not depend on how many samples were asked for.
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import math
 import threading
 import time
@@ -38,6 +40,7 @@ HANDS = ("auto", "left", "right", "both")
 MAX_KEYFRAMES = 60
 MAX_SAMPLES = 16
 FPS_RANGE = (1.0, 120.0)
+GRASP_CACHE_SIZE = 256
 REACH_TOLERANCE = 0.02  # m: the grasp initialiser's hand may miss its target by at most this
 # Accepted object positions, relative to the rest pelvis (x, z) and its height h (y).
 REACH_X = (-0.35, 0.35)
@@ -349,6 +352,7 @@ class Synthesizer:
         from service.grasp import GraspInitialiser
 
         self.grasp = GraspInitialiser(body, landmarks)
+        self._grasps: OrderedDict = OrderedDict()
         self._trackers: dict[str, object] = {}
         self._lock = threading.Lock()
         self._text_encoder = None
@@ -398,6 +402,21 @@ class Synthesizer:
             return self._trackers[obj.name]
 
     # ---- validation ---------------------------------------------------------------------------
+    def cached_grasp(self, shape, rest, obj, placement, hands):
+        """The grasp initialiser is deterministic and the costliest stage: keep the recent grasps
+        (shape, object, placement, hands) so that repeated requests reuse them (read-only)."""
+        key = (tuple(round(float(v), 6) for v in shape), obj.name,
+               tuple(round(float(v), 6) for v in placement.position), placement.yaw, tuple(hands))
+        g = self._grasps.get(key)
+        if g is None:
+            g = self.grasp(rest, obj, placement, hands=hands)
+            self._grasps[key] = g
+            while len(self._grasps) > GRASP_CACHE_SIZE:
+                self._grasps.popitem(last=False)
+        else:
+            self._grasps.move_to_end(key)
+        return g
+
     def grasp_hands(self, req: MotionRequest, obj) -> tuple[str, ...]:
         """Which hands grasp at frame 0. `auto`: as the training data does it -- both hands for the
         object's two-handed actions (lift, pass, inspect of a two-handed object, and GRAB's two-handed
@@ -481,7 +500,7 @@ class Synthesizer:
         with torch.no_grad():
             rest = self.body.rest(shape)
             placement, accepted = self.placement(req, rest, hands)
-            g = self.grasp(rest, obj, placement, hands=hands)
+            g = self.cached_grasp(shape, rest, obj, placement, hands)
         if not g.reach_error <= REACH_TOLERANCE:
             raise UnreachableError(f"object_position {placement.position.tolist()} is out of reach for this body "
                                    f"shape (the hand misses by {100 * g.reach_error:.1f} cm); accepted: {accepted}")
