@@ -159,7 +159,8 @@ class BodyModel:
         w = self.skin_weights if vertex_ids is None else self.skin_weights[vertex_ids]
         v = rest.vertices if vertex_ids is None else rest.vertices[:, vertex_ids]
         v = v.reshape(v.shape[:1] + (1,) * (world.dim() - 4) + v.shape[1:])
-        blend = torch.einsum("vj,...jik->...vik", w, t)  # (B, ..., V', 3, 4)
+        # One GEMM per batch element: (V', J) @ (J, 12) blended transforms.
+        blend = (w @ t.reshape(*t.shape[:-3], t.shape[-3], 12)).reshape(*t.shape[:-3], w.shape[0], 3, 4)
         return (blend[..., :3] @ v[..., None])[..., 0] + blend[..., 3]
 
     def joint_positions(self, world: torch.Tensor) -> torch.Tensor:  # (..., J, 3)
