@@ -53,8 +53,12 @@ class ModelConfig:
     att_heads: int = 4
     attention: bool = True  # False: the no-attention ablation (past body joints flattened)
     decoupled: bool = True  # False: the no-decoupling ablation (one module for the whole body)
-    residual_arm: bool = True  # arm joints predicted as a residual on the previous frame
-    residual_body: bool = False  # body joints predicted absolute (as the authors)
+    # Joints predicted as a residual on the previous frame (arms: as the authors). Body joints too:
+    # the authors predict them absolute, but residual body joints gave a 20-25% lower validation
+    # rollout loss (body pose L1 0.054 / 0.051 vs 0.076 / 0.068, seeds 0 / 1) on a 400-sequence
+    # prefix of the synthetic dataset; absolute arm joints were worse (0.150 vs 0.141).
+    residual_arm: bool = True
+    residual_body: bool = True
 
     def to_dict(self) -> dict:
         return asdict(self)

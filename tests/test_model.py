@@ -185,8 +185,9 @@ def test_ablation_no_decoupling_has_one_module_for_the_whole_body():
     assert pose.shape == (B, 22, 6) and root.shape == (B, 3) and contact.shape == (B, 2)
     out = M.unroll(model, x["phi"], x["pose"], x["root"], x["obj"])
     assert out["pose"].shape == (B, T - 1, 22, 6)
-    # residual arm joints stay residual inside the whole-body module
-    assert model.body.residual[:6].all() and not model.body.residual[6:].any()
+    # arm and body joints keep their own residual settings inside the whole-body module
+    mixed = tiny("no-decoupling", residual_arm=True, residual_body=False)
+    assert mixed.body.residual[:6].all() and not mixed.body.residual[6:].any()
 
 
 def test_ablation_random_text_uses_fixed_random_vectors():
