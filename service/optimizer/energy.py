@@ -314,25 +314,34 @@ def _cst_map() -> torch.Tensor:
     return out.flatten(1)
 
 
-_CST_MAP = _cst_map()
+_CST_MAP = _cst_map()  # (12, 4 * 3 * 7), columns (j, row, col)
+_CST_MAP_T = _CST_MAP.view(12, 4, 3, 7).permute(1, 3, 2, 0).reshape(4 * 7 * 3, 12).contiguous()  # rows (j, col, row)
+
+
+def object_moments(obj: torch.Tensor) -> dict:
+    """The object's constants for `grasp_model` (float32): its vertices, their squared norms, and
+    the right factors [1, p, p p^T] and [1, p, |p|^2] of the pair moments."""
+    o32 = torch.as_tensor(obj).float()
+    one = torch.ones(len(o32), 1)
+    oo = (o32 * o32).sum(-1)
+    pp = (o32[:, :, None] * o32[:, None, :]).reshape(-1, 9)
+    return {"o_t": o32.T.contiguous(), "oo": oo, "w_factor": torch.cat([one, o32, pp], 1),
+            "c_factor": torch.cat([one, o32, oo[:, None]], 1)}
 
 
 def grasp_model(y: torch.Tensor, obj: torch.Tensor, *, tau: float, lambda_d: float, lambda_c: float,
-                min_pair_distance: float = 1e-3) -> GraspModel:
-    """y (B, n, V, 3) hand vertices in the object frame at the grasp; obj (Vo, 3) object vertices.
-    The ~V x Vo pair work is a few matrix products (float32; the moments are then float64); the
-    per-vertex 3 x 3 work is closed form."""
+                min_pair_distance: float = 1e-3, moments: dict | None = None) -> GraspModel:
+    """y (B, n, V, 3) hand vertices in the object frame at the grasp; obj (Vo, 3) object vertices
+    (or `moments`, `object_moments(obj)`, precomputed). The ~V x Vo pair work is a few matrix
+    products (float32; the moments are then float64); the per-vertex 3 x 3 work is closed form."""
     dt = y.dtype
-    y32, o32 = y.float(), obj.float()
-    oo = (o32 * o32).sum(-1)
-    d2 = torch.addmm((y32 * y32).sum(-1).reshape(-1, 1) + oo, y32.reshape(-1, 3), o32.T, alpha=-2.0)
+    om = moments if moments is not None else object_moments(obj)
+    y32 = y.float()
+    d2 = torch.addmm((y32 * y32).sum(-1).reshape(-1, 1) + om["oo"], y32.reshape(-1, 3), om["o_t"], alpha=-2.0)
     d2 = d2.clamp_min_(0.0).view(*y.shape[:-1], -1)  # (B, n, V, Vo) squared pair distances
     w = d2.clamp_min(min_pair_distance ** 2).reciprocal_()
     mask = torch.sign(tau * tau - d2).clamp_min_(0.0)  # 1 for the contact pairs (D0 < tau), else 0
-    one = torch.ones(len(o32), 1)
-    pp = (o32[:, :, None] * o32[:, None, :]).reshape(-1, 9)
-    moments = torch.cat([w @ torch.cat([one, o32, pp], 1), mask @ torch.cat([one, o32, oo[:, None]], 1)], -1)
-    moments = moments.to(dt)
+    moments = torch.cat([w @ om["w_factor"], mask @ om["c_factor"]], -1).to(dt)
     num_contacts = moments[..., 13].sum(-1)
     s0, s1, s2 = moments[..., 0], moments[..., 1:4], moments[..., 4:13].unflatten(-1, (3, 3))
     n, sum_p, sum_p2 = moments[..., 13], moments[..., 14:17], moments[..., 17]
@@ -346,7 +355,7 @@ def grasp_model(y: torch.Tensor, obj: torch.Tensor, *, tau: float, lambda_d: flo
     u = torch.linalg.solve_triangular(chol, rhs, upper=False)
     whiten = chol.mT
     packed = torch.cat([whiten.flatten(-2), u[..., 0]], -1)  # (B, n, V, 12)
-    cst = (packed @ _CST_MAP.to(dt)).unflatten(-1, (4, 3, 7)).permute(0, 1, 3, 5, 4, 2).contiguous()  # (B, n, 4, 7, 3, V)
+    cst = (_CST_MAP_T.to(dt) @ packed.mT).unflatten(-2, (4, 7, 3))  # (B, n, 4, 7, 3, V)
     return GraspModel(y=y, metric_d=metric_d, contact_n=n, contact_c=c, contact_k=k, whiten=whiten,
                       whiten_obj=cst, min_distance=d2.amin((-1, -2)).sqrt().to(dt), num_contacts=num_contacts)
 

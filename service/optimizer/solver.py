@@ -18,8 +18,8 @@ Per frame and sample (batched over B):
    re-taken from the last frame (both hands still on the object, the object where it was), and the
    frame is solved with the receiving hand, so the object's path stays continuous.
 
-Speed. A frame is ~70 small tensor operations (and ~70 views), so its cost is their dispatch, not
-arithmetic. What makes that possible:
+Speed. A typical frame is ~50 small tensor operations (and ~35 views), so its cost is their dispatch,
+not arithmetic. What makes that possible:
 - Hand vertices are linear in the frame's fixed joint transforms (forearm, hand): h = W^T qh, with
   qh holding the finger subtree in the hand's frame. qh and the fingers' hand-frame Jacobian are
   re-taken (finger FK + skinning) only when a finger DoF has moved more than `relinearise_angle`
@@ -51,7 +51,7 @@ import torch
 
 from service.body.landmarks import Landmarks
 from service.body.model import BodyModel, RestBody
-from service.optimizer.energy import GraspModel, HandRest, HandRig, _rigid_inverse, grasp_model
+from service.optimizer.energy import GraspModel, HandRest, HandRig, _rigid_inverse, grasp_model, object_moments
 
 SIDES = ("left", "right")
 
@@ -194,7 +194,7 @@ class ObjectOptimizer:
 
     def __init__(self, body: BodyModel, landmarks: Landmarks, object_vertices, object_faces=None, *,
                  weights: Weights | dict | None = None, tau: float = 0.02, iterations: int = 3,
-                 tolerance: float = 1e-2, finger_dof: str = "hinge", max_finger_step: float | None = 0.05,
+                 tolerance: float = 2e-2, finger_dof: str = "hinge", max_finger_step: float | None = 0.05,
                  max_finger_offset: float | None = 0.5, relinearise_angle: float = 0.08,
                  rejacobian_angle: float = 0.05, far_distance: float = 0.05, strain_rms: float = 0.005,
                  switch_high: float = 0.6, switch_low: float = 0.4, switch_frames: int = 2,
@@ -209,6 +209,10 @@ class ObjectOptimizer:
         self.body = body
         self.rig = HandRig(body, landmarks.hand_vertices_sparse, finger_dof=finger_dof, dtype=dtype)
         self.object_vertices = torch.as_tensor(object_vertices).to(dtype)
+        if self.object_vertices.ndim != 2 or self.object_vertices.shape[1] != 3 or len(self.object_vertices) == 0 \
+                or not bool(torch.isfinite(self.object_vertices).all()):
+            raise ValueError(f"object_vertices must be a finite (N, 3) array, got {tuple(self.object_vertices.shape)}")
+        self._moments = object_moments(self.object_vertices)
         self.object_faces = None if object_faces is None else torch.as_tensor(object_faces).long()
         self._needed = torch.unique(self.rig.fixed_idx.flatten())  # joints read from `world`
         self._rest_cache: dict[tuple, HandRest] = {}
@@ -247,7 +251,8 @@ class ObjectOptimizer:
         h = qh @ self.rig.stack_fixed(fixed)  # (B', n, V, 3)
         y = (h - pose[:, None, None, :3, 3]) @ pose[:, None, :3, :3]  # R^T (h - T), row vectors
         w = self.weights
-        gm = grasp_model(y, self.object_vertices, tau=self.tau, lambda_d=w.lambda_d, lambda_c=w.lambda_c)
+        gm = grasp_model(y, self.object_vertices, tau=self.tau, lambda_d=w.lambda_d, lambda_c=w.lambda_c,
+                         moments=self._moments)
         return gm, qh.mT.contiguous(), dh.transpose(-1, -2).contiguous()
 
     @staticmethod
