@@ -298,7 +298,7 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=cfg.plateau_factor, patience=cfg.plateau_patience)
     gen = torch.Generator().manual_seed(cfg.seed)
     state = {"epoch": 0, "best_val": float("inf"), "best_epoch": -1, "log": [], "train_seconds": 0.0,
-             "best_seconds": 0.0}
+             "best_seconds": 0.0, "cpu_seconds": 0.0}
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])
         opt.load_state_dict(ckpt["optimizer"])
@@ -339,6 +339,7 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
         if p_own >= 1.0:  # the rollout loss rises while the past turns into the model's own: wait for it
             sched.step(val["loss"])
         state["train_seconds"] = time.perf_counter() - t_start
+        state["cpu_seconds"] = state.get("cpu_seconds", 0.0) + time.process_time() - c0
         row = {"epoch": epoch, "p_own": round(p_own, 4), "lr": opt.param_groups[0]["lr"],
                **{f"train_{n}": v / n_batches for n, v in sums.items()}, **{f"val_{n}": v for n, v in val.items()},
                "epoch_seconds": round(time.perf_counter() - t0, 3),
@@ -359,6 +360,7 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
     bar.close()
 
     timing = {"train_seconds": round(state["train_seconds"], 2), "best_seconds": round(state["best_seconds"], 2),
+              "train_cpu_seconds": round(state.get("cpu_seconds", 0.0), 2),
               "epochs_done": state["epoch"], "best_epoch": state["best_epoch"], "best_val": state["best_val"],
               "seconds_per_epoch": round(state["train_seconds"] / max(state["epoch"], 1), 3)}
     run.update(timing)
