@@ -14,8 +14,8 @@ for `scipy.optimize.least_squares`: E_d's stiffness is then ~10^4 for the object
 ~10^2 for its rotation (per m, rad), so lambda_r = 0.005 keeps the object from drifting where E_d
 is flat but makes it lag a rigidly moving hand by under 1e-4 of a frame's motion.
 
-How it is made fast. In the object's frame a hand vertex sits at z_i = R^T (h_i - T); at the
-grasp it sat at y_i. E_d depends on z_i only, and to second order about y_i
+How it is made fast. In the object's frame (object vertices p_j) a hand vertex sits at
+z_i = R^T (h_i - T); at the grasp it sat at y_i. E_d depends on z_i only, and to second order about y_i
 
     sum_j (|z_i - p_j| - |y_i - p_j|)^2 = (z_i - y_i)^T M_i (z_i - y_i) + O(|z_i - y_i|^3 / D),
     M_i = sum_j u_ij u_ij^T,  u_ij = (y_i - p_j) / |y_i - p_j|,
@@ -27,9 +27,11 @@ n_i |z_i - c_i|^2 + const (c_i the mean of vertex i's contact partners). The sol
 runs Gauss-Newton on 3 x 300 residuals per hand instead of 90,000.
 The exact pair energies below are for evaluation and the benchmark.
 
-Hand kinematics. The hand vertices depend on the fingers: the solver redoes forward kinematics
-for the finger subtree only (from the hand joint's world transform, the fingers' rest local
-transforms and rotations) and skins only the sparse vertices, from their <= 4 influences.
+Hand kinematics (`HandRig`). The hand vertices depend on the fingers: forward kinematics for the
+finger subtree only (from the hand joint's transform, the fingers' rest local transforms and
+rotations) and skinning of the sparse vertices only, from their <= 4 influences, as a few batched
+matrix products; `hand_frame_eval` gives the vertices as a linear function of the frame's forearm
+and hand transforms plus their finger Jacobian, which the solver keeps between frames.
 """
 
 from __future__ import annotations
@@ -180,16 +182,17 @@ class HandRig:
 
     # ---- per evaluation -----------------------------------------------------------------------
     def finger_world(self, k_local: torch.Tensor, hand_world: torch.Tensor, fingers: torch.Tensor) -> torch.Tensor:
-        """k_local (B, n, 15, 4, 4), hand_world (B, n, 4, 4), fingers (B, n, 15, 3, 3) or, homogeneous,
-        (B, n, 15, 4, 4) -> (B, n, 15, 4, 4)."""
+        """k_local (B, n, 15, 4, 4), hand_world (B, n, 4, 4) (None: the hand frame), fingers
+        (B, n, 15, 3, 3) or, homogeneous, (B, n, 15, 4, 4) -> (B, n, 15, 4, 4)."""
         if fingers.shape[-1] == 4:
-            k = k_local @ fingers  # L_k [D_k | 0]
+            k = bmm(k_local, fingers)  # L_k [D_k | 0]
         else:
             k = k_local.clone()
             k[..., :3, :3] = k_local[..., :3, :3] @ fingers
-        w0 = hand_world[:, :, None] @ k[:, :, 0::3]
-        w1 = w0 @ k[:, :, 1::3]
-        w2 = w1 @ k[:, :, 2::3]
+        k = k.unflatten(2, (5, 3))  # (B, n, finger, level, 4, 4)
+        w0 = k[:, :, :, 0] if hand_world is None else hand_world[:, :, None] @ k[:, :, :, 0]
+        w1 = bmm(w0, k[:, :, :, 1])
+        w2 = bmm(w1, k[:, :, :, 2])
         return torch.stack([w0, w1, w2], 3).flatten(2, 3)  # (B, n, 5, 3, 4, 4) -> (B, n, 15, 4, 4)
 
     def evaluate(self, hr: HandRest, fixed_world: torch.Tensor, fingers: torch.Tensor, sides: list[int],
@@ -228,12 +231,10 @@ class HandRig:
         Returns qh (B, n, V, 4F) and dh (B, n, 15A, V, 3) with, for any frame,
             h = qh @ stack_c(W_c[:3, :]^T)   (the fixed joints' transforms, hand joint included)
             d h / d theta = dh @ R_hand^T."""
-        b, n = fingers.shape[:2]
-        eye = torch.eye(4, dtype=fingers.dtype).expand(b, n, 4, 4)
-        fw = self.finger_world(hr.k_local[:, sel], eye, fingers)  # finger transforms in the hand frame
+        fw = self.finger_world(hr.k_local[:, sel], None, fingers)  # finger transforms in the hand frame
         wv = hr.wv[:, sel]  # (B, n, C, V, 4)
         nf = self.num_fixed
-        g = wv[:, :, nf:] @ fw.transpose(-1, -2)  # (B, n, 15, V, 4), homogeneous
+        g = bmm(wv[:, :, nf:], fw.transpose(-1, -2))  # (B, n, 15, V, 4), homogeneous
         parts = [wv[:, :, c] for c in range(nf)]
         parts[self.hand_slot] = parts[self.hand_slot] + g.sum(2)
         qh = torch.stack(parts, 3).flatten(3)  # (B, n, V, 4F)
@@ -243,17 +244,25 @@ class HandRig:
         m0 = gf[:, :, :, 0] + m1
         m = torch.stack([m0, m1, m2], 3).flatten(2, 3)  # (B, n, 15, V, 3): subtree sums
         a = m - self.subtree_weight[sel][None, ..., None] * fw[:, :, :, None, :3, 3]
-        omega = (fw[:, :, :, None, :3, :3] @ hr.axes[:, sel, :, :, :, None])[..., 0]  # (B, n, 15, A, 3)
+        omega = bmm(hr.axes[:, sel], fw[..., :3, :3].mT)  # (B, n, 15, A, 3): the DoF's axes in the hand frame
         na = omega.shape[3]
         sk = skew(omega).flatten(2, 3)  # (B, n, 15A, 3, 3)
         if na > 1:
             a = a.repeat_interleave(na, dim=2)
-        return qh, a @ sk.transpose(-1, -2)
+        return qh, bmm(a, sk.transpose(-1, -2))
 
     @staticmethod
     def stack_fixed(fixed_world: torch.Tensor) -> torch.Tensor:
         """(B, n, F, 4, 4) -> (B, n, 4F, 3), the right factor of `hand_frame_eval`'s qh."""
         return fixed_world[..., :3, :].transpose(-1, -2).flatten(2, 3)
+
+
+def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """a (..., m, k) @ b (..., k, p) with equal leading dims, through torch.bmm (on a CPU,
+    torch.matmul on operands of 3+ dimensions costs ~20 us more per call)."""
+    lead = a.shape[:-2]
+    out = torch.bmm(a.reshape(-1, *a.shape[-2:]), b.reshape(-1, *b.shape[-2:]))
+    return out.view(*lead, *out.shape[-2:])
 
 
 def _rigid_inverse(t: torch.Tensor) -> torch.Tensor:

@@ -52,6 +52,7 @@ import torch
 from service.body.landmarks import Landmarks
 from service.body.model import BodyModel, RestBody
 from service.optimizer.energy import GraspModel, HandRest, HandRig, _rigid_inverse, grasp_model, object_moments
+from service.optimizer.energy import bmm as _bmm
 
 SIDES = ("left", "right")
 
@@ -106,6 +107,7 @@ class OptimizerState:
     strained: list = field(default_factory=list)  # samples whose grasp was strained this frame
     version: int = 0  # bumped whenever a state tensor is replaced (the views in `work` go stale)
     shape_key: tuple = ()  # the body shape (the optimizer's caches are keyed by it)
+    fingers33: torch.Tensor | None = None  # the rotation blocks of `fingers` (a view; `fingers` is updated in place)
 
     def refresh(self) -> None:
         h = self.holding.tolist()
@@ -157,7 +159,7 @@ class _Work:
     n: int
     gather: torch.Tensor  # (n*4F*4 + n*16,) flat indices into world.reshape(B, J*16)
     safe: torch.Tensor  # the gathered values of identity transforms (replaces non-finite input)
-    split: int
+    splits: list  # [4F * 4 * n, 16 * n]: the gathered values split into the stack and the hand transforms
     fingers: torch.Tensor  # views into the state ...
     attach: torch.Tensor
     offset: torch.Tensor
@@ -170,9 +172,9 @@ class _Work:
     jac: torch.Tensor
     jac_obj: torch.Tensor  # the view of its object-pose and residual rows (the finger rows are filled in)
     c: tuple  # the four (B, 7, n, 3, V) whitened constants of the object rows (masked if not uniform)
-    ax: torch.Tensor  # (B, 1, nK + 6) step -> the rotation vectors of [object, finger joints...] (B, 1, 3M)
-    axs: torch.Tensor  # ... -> their skew matrices, 4 x 4, flattened (B, 1, 16M)
-    base: torch.Tensor  # ... -> I + the object's translation step in its 4 x 4 (B, 1, 16M), with `eye`
+    ax: torch.Tensor  # (B, nK + 6, 3M) step -> the rotation vectors of [object, finger joints...] / pi
+    axs: torch.Tensor  # ... -> their skew matrices, 4 x 4, flattened (B, nK + 6, 16M)
+    base: torch.Tensor  # ... -> the object's translation step in its 4 x 4 (B, nK + 6, 16M), plus `eye`
     eye: torch.Tensor
     lam_eye: torch.Tensor
     mask: torch.Tensor | None  # (B, n) float, None when every sample holds with every hand in `sel`
@@ -283,7 +285,7 @@ class ObjectOptimizer:
             cst = cst * mask[:, :, None, None, None, None]
         self._fill_finger_rows(jac, lin.jf[:, sel], mask)
         hs = 4 * rig.hand_slot
-        wk = _Work(key=key, sel=sel, n=n, gather=st["gather"], safe=st["safe"], split=st["split"],
+        wk = _Work(key=key, sel=sel, n=n, gather=st["gather"], safe=st["safe"], splits=st["splits"],
                    fingers=state.fingers[:, sel], attach=state.attach[:, sel], offset=state.finger_offset[:, sel],
                    qh=lin.qh[:, sel], qh_hand=lin.qh[:, sel, hs:hs + 3], dh_flat=lin.dh[:, sel].flatten(3),
                    jac=jac, jac_obj=jac[:, n * k:], c=tuple(cst.transpose(1, 3).unbind(2)), ax=st["ax"], axs=st["axs"],
@@ -318,7 +320,8 @@ class ObjectOptimizer:
         tmap = torch.zeros(nk + 6, m_rot, 4, 4, dtype=dt)
         for i in range(3):
             tmap[nk + 3 + i, 0, i, 3] = 1.0
-        st = {"gather": gather, "safe": eye_flat[gather], "split": stack_idx.numel(), "ax": ax.flatten(2),
+        st = {"gather": gather, "safe": eye_flat[gather], "splits": [stack_idx.numel(), hand_idx.numel()],
+              "ax": ax.flatten(2) / math.pi,
               "axs": (ax @ self._c["skew4"]).flatten(2), "base": tmap.flatten(1).expand(b, -1, -1),
               "eye": torch.eye(4, dtype=dt).expand(m_rot, 4, 4).reshape(1, 1, -1),
               "lam_eye": (self.weights.lambda_r + 1e-9) * torch.eye(6 + nk, dtype=dt)}
@@ -373,6 +376,7 @@ class ObjectOptimizer:
                                grasp=grasp, lin=lin, counter=torch.zeros(b, dtype=torch.long), persistent=persistent,
                                shape_key=shape_key)
         state.refresh()
+        state.fingers33 = state.fingers[..., :3, :3]
         state.prev_world = world
         self._grasp_flags(state, torch.ones(b, dtype=torch.bool))
         return state
@@ -431,7 +435,7 @@ class ObjectOptimizer:
             if not state.held[i]:
                 flags[i].append("not_held")
         return FrameResult(object_pose=state.object_pose.to(torch.float32, copy=True),
-                           fingers=state.fingers[..., :3, :3].to(torch.float32, copy=True).view(b, 30, 3, 3),
+                           fingers=state.fingers33.to(torch.float32, copy=True).view(b, 30, 3, 3),
                            holding=state.holding.clone(), flags=flags, energies=_LazyEnergies(energies, b),
                            iterations=iterations)
 
@@ -442,14 +446,17 @@ class ObjectOptimizer:
         dt, w, c = self.dtype, self.weights, self._c
         b, n, sel = g.shape[0], wk.n, wk.sel
         lin, gm = state.lin, state.grasp
-        wstack = g[:, :wk.split].view(b, n, -1, 4)  # (B, n, 4F, 4): the fixed joints' W^T, stacked
-        hand_w = g[:, wk.split:].view(b, n, 4, 4)
+        # (multi-axis slicing x[:, a:b] costs ~3x narrow/select/x[..., a:b] in torch's indexing: avoided here)
+        wstack, hand_w = g.split(wk.splits, 1)
+        wstack = wstack.view(b, n, -1, 4)  # (B, n, 4F, 4): the fixed joints' W^T, stacked
+        hand_w = hand_w.view(b, n, 4, 4)
         pose_prev = state.object_pose
         # 1. closed-form start: rigid attachment to the holding hand(s) as at the end of the last frame
-        cand = hand_w @ wk.attach  # (B, n, 4, 4)
+        # (torch.matmul on 3+-D operands costs ~20 us more than torch.bmm on a CPU: bmm in the hot path)
         if n == 1:
-            pose0 = cand[:, 0]
+            pose0 = torch.bmm(hand_w.view(b, 4, 4), wk.attach.reshape(b, 4, 4))
         else:
+            cand = _bmm(hand_w, wk.attach)  # (B, n, 4, 4)
             if wk.mask is None:  # both hands hold: the mean of the two attachments
                 m = cand.mean(1)
             else:  # the holding hand's, or the mean
@@ -482,8 +489,12 @@ class ObjectOptimizer:
         # gradient (object frame), from inv(pose) @ pose_prev = [R^T R_prev | -R^T (T - T_prev)]
         inv = torch.linalg.inv_ex(pose0)[0]
         nv, k = wk.qh.shape[-1], wk.dh_flat.shape[2]
-        z = z_first = ((inv.unsqueeze(1) @ wstack.mT) @ wk.qh).transpose(1, 2).reshape(b, 4, 1, n, 1, nv)
-        g_obj = (inv @ pose_prev).flatten(1) @ c["er"]
+        if n == 1:
+            z = torch.bmm(torch.bmm(inv, wstack.view(b, -1, 4).mT), wk.qh.reshape(b, -1, nv)).view(b, 4, 1, 1, 1, nv)
+        else:
+            z = _bmm(_bmm(inv.unsqueeze(1).expand(b, n, 4, 4), wstack.mT), wk.qh).transpose(1, 2).reshape(b, 4, 1, n, 1, nv)
+        z_first = z
+        g_obj = torch.bmm(inv, pose_prev).view(b, 16) @ c["er"]
         c0, c1, c2, c3 = wk.c
         nk, big, lam_r = n * k, 6 + n * k, w.lambda_r
         theta, step_acc, iterations, turned, mx = None, None, 0, 0.0, [0.0]
@@ -492,30 +503,30 @@ class ObjectOptimizer:
             z0, z1, z2, _ = z.unbind(1)  # inv(pose) h, homogeneous, (B, 1, n, 1, V) each
             torch.addcmul(c3, c0, z0, out=wk.jac_obj).addcmul_(c1, z1).addcmul_(c2, z2)  # [W[z]x | -W | W(z - m)]
             jac = wk.jac.view(b, nk + 7, -1)
-            hf = jac @ jac.mT  # the joint system [J^T J | J^T r; r^T J | r^T r]
+            hf = torch.bmm(jac, jac.mT)  # the joint system [J^T J | J^T r; r^T J | r^T r]
             gr = torch.nn.functional.pad(g_obj, (nk, 0)) if theta is None else torch.cat([theta.flatten(1), g_obj], 1)
-            grad = torch.add(hf[:, :big, big], gr, alpha=lam_r)
-            chol = torch.linalg.cholesky_ex(hf[:, :big, :big] + wk.lam_eye)[0]
+            grad = torch.add(hf[..., :big, big], gr, alpha=lam_r)
+            chol = torch.linalg.cholesky_ex(hf[..., :big, :big] + wk.lam_eye)[0]
             delta = torch.cholesky_solve(grad.unsqueeze(-1), chol).squeeze(-1).neg_()  # [fingers | omega | v]
             if it == 0:
-                e_pred = hf[:, big, big] + torch.linalg.vecdot(grad, delta)  # the Gauss-Newton model after the step
+                e_pred = hf[..., big, big] + torch.linalg.vecdot(grad, delta)  # the Gauss-Newton model after the step
                 mx = torch.cat([delta.abs().amax(0), e_pred]).tolist()  # one synchronisation
                 e_list = mx[-b:]
             else:
                 mx = delta.abs().amax(0).tolist()
-            d_th = delta[:, :nk].view(b, n, k)
+            d_th = delta[..., :nk].view(b, n, k)
             theta = d_th if theta is None else theta + d_th
             rot_step = max(mx[nk:nk + 3])
             turned += rot_step
             if it + 1 == self.iterations or rot_step < self.tolerance or not math.isfinite(sum(mx)):
                 break
             # the rotation is the one nonlinearity left (translation and fingers enter linearly)
-            inc = rodrigues4(delta[:, nk:nk + 3], c)
-            inc[:, :3, 3] = delta[:, nk + 3:]
+            inc = rodrigues4(delta[..., nk:nk + 3], c)
+            inc[:, :3, 3] = delta[..., nk + 3:]
             step_acc = inc if step_acc is None else step_acc @ inc
             pose_it = pose0 @ step_acc
             inv = torch.linalg.inv_ex(pose_it)[0]
-            g_obj = (inv @ pose_prev).flatten(1) @ c["er"]
+            g_obj = torch.bmm(inv, pose_prev).view(b, 16) @ c["er"]
             off = hand_w[..., :3, :3] @ (theta.unsqueeze(2) @ wk.dh_flat).view(b, n, 3, nv)  # fingers, world
             h = torch.cat([wstack[..., :3].mT @ wk.qh + off, c["one"].expand(b, n, 1, nv)], 2)
             z = (inv.unsqueeze(1) @ h).transpose(1, 2).reshape(b, 4, 1, n, 1, nv)
@@ -532,13 +543,16 @@ class ObjectOptimizer:
         if bound is not None and state.offset_max + (self.max_finger_step or math.inf) > bound:
             theta, clamped = (wk.offset + theta).clamp(-bound, bound) - wk.offset, True
         if theta is not d_th or clamped:  # the finger part of the step changed: rebuild it
-            delta = torch.cat([theta.flatten(1), delta[:, nk:]], 1)
+            delta = torch.cat([theta.flatten(1), delta[..., nk:]], 1)
         rots = rodrigues_step(delta, wk)  # (B, 1 + 15n, 4, 4): [object increment, finger joints]
-        inc = rots[:, 0]
-        step_acc = inc if step_acc is None else step_acc @ inc
-        d = wk.fingers @ rots[:, 1:].reshape(b, n, 15, 4, 4)
-        pose = pose0 @ step_acc
-        attach = wk.attach @ step_acc.unsqueeze(1) if n == 1 else _rigid_inverse(hand_w) @ pose.unsqueeze(1)
+        inc = rots.select(1, 0)
+        step_acc = inc if step_acc is None else torch.bmm(step_acc, inc)
+        d = torch.bmm(wk.fingers.reshape(-1, 4, 4), rots.narrow(1, 1, 15 * n).reshape(-1, 4, 4)).view(b, n, 15, 4, 4)
+        pose = torch.bmm(pose0, step_acc)
+        if n == 1:
+            attach = torch.bmm(wk.attach.reshape(b, 4, 4), step_acc).view(b, 1, 4, 4)
+        else:
+            attach = _rigid_inverse(hand_w) @ pose.unsqueeze(1)
         fallback = []
         if not math.isfinite(sum(mx)):  # a failed solve: the closed-form start
             bad = ~torch.isfinite(torch.cat([step_acc.flatten(1), theta.flatten(1)], 1)).all(1)
@@ -559,7 +573,7 @@ class ObjectOptimizer:
         wk.fingers.copy_(d)
         wk.attach.copy_(attach)
         wk.offset.add_(theta)
-        wk.qh_hand.add_((theta.unsqueeze(2) @ wk.dh_flat).view(b, n, 3, nv))
+        wk.qh_hand.add_(torch.bmm(theta.reshape(b * n, 1, k), wk.dh_flat.reshape(b * n, k, -1)).view(b, n, 3, nv))
         # bounds on how far the linearisation has drifted (the single-hand path reads them instead of
         # measuring; two hands measure every frame), and on the finger offsets (python floats)
         step = self.max_finger_step or math.inf
@@ -731,11 +745,14 @@ def rodrigues_step(delta: torch.Tensor, wk) -> torch.Tensor:
     finger joints' rotations, homogeneous (B, 1 + 15n, 4, 4), by `rodrigues4`'s formula."""
     b = delta.shape[0]
     d = delta.unsqueeze(1)
-    t = torch.linalg.vector_norm((d @ wk.ax).view(b, -1, 3), dim=-1, keepdim=True).unsqueeze(-1).mul_(1.0 / math.pi)
-    kx = (d @ wk.axs).view(b, -1, 4, 4)
-    base = torch.baddbmm(wk.eye, d, wk.base).view(b, -1, 4, 4)
-    half = torch.sinc(t * 0.5).square_().mul_(0.5)
-    return torch.addcmul(base, torch.sinc(t), kx).addcmul_(half, kx @ kx)
+    t = torch.linalg.vector_norm(torch.bmm(d, wk.ax).view(b, -1, 3), dim=-1).view(b, -1, 1, 1, 1)  # |phi| / pi
+    a, h = torch.sinc(t * _HALF.to(t)).unbind(2)  # sinc(|phi|), sinc(|phi| / 2): (B, M, 1, 1) each
+    kx = torch.bmm(d, wk.axs).view(-1, 4, 4)
+    r = torch.addcmul(torch.baddbmm(wk.eye, d, wk.base).view(b, -1, 4, 4), a, kx.view(b, -1, 4, 4))
+    return r.addcmul_(h * h, torch.bmm(kx, kx).view(b, -1, 4, 4), value=0.5)
+
+
+_HALF = torch.tensor([[[1.0]], [[0.5]]], dtype=torch.float64)  # (2, 1, 1)
 
 
 def _homogeneous(r: torch.Tensor) -> torch.Tensor:
