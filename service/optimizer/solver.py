@@ -180,6 +180,8 @@ class _Work:
     mask: torch.Tensor | None  # (B, n) float, None when every sample holds with every hand in `sel`
     sides: list
     hold: torch.Tensor | None
+    theta_lin: torch.Tensor  # views of the linearisation's finger offsets and object rotations (in place)
+    x_lin: torch.Tensor
 
 
 class ObjectOptimizer:
@@ -290,7 +292,7 @@ class ObjectOptimizer:
                    qh=lin.qh[:, sel], qh_hand=lin.qh[:, sel, hs:hs + 3], dh_flat=lin.dh[:, sel].flatten(3),
                    jac=jac, jac_obj=jac[:, n * k:], c=tuple(cst.transpose(1, 3).unbind(2)), ax=st["ax"], axs=st["axs"],
                    base=st["base"], eye=st["eye"], lam_eye=st["lam_eye"], mask=mask,
-                   sides=list(sides), hold=hold)
+                   sides=list(sides), hold=hold, theta_lin=lin.theta[:, sel], x_lin=lin.x[:, sel])
         if hold is None:
             state.work = wk
         return wk
@@ -462,25 +464,25 @@ class ObjectOptimizer:
             else:  # the holding hand's, or the mean
                 wts = hold[:, sel].to(dt)
                 m = (wts[..., None, None] * cand).sum(1) / wts.sum(1).clamp_min(1.0)[:, None, None]
-            r_m = m[:, :3, :3]
+            r_m = m[..., :3, :3]
             for _ in range(3):  # Newton-Schulz: the nearest rotation to a mean of two close rotations
                 r_m = 0.5 * r_m @ (3.0 * self._c["eye3"] - r_m.mT @ r_m)
-            pose0 = _compose(r_m, m[:, :3, 3])
+            pose0 = _compose(r_m, m[..., :3, 3])
         if wk.mask is not None:
             pose0 = torch.where(hold[:, sel].any(1)[:, None, None], pose0, pose_prev)
         # the linearised hands and the finger Jacobian stay fresh (see the module docstring)
         x_now = None
         if n == 2 or wk.mask is not None:
-            x_now = hand_w[..., :3, :3].mT @ pose0[:, None, :3, :3]
-            orth = (pose0[:, :3, :3].mT @ pose0[:, :3, :3] - self._c["eye3"]).abs().amax()
-            dr = torch.stack([(wk.offset - lin.theta[:, sel]).abs().amax(), (x_now - lin.x[:, sel]).abs().amax(), orth])
+            x_now = hand_w[..., :3, :3].mT @ pose0[..., :3, :3].unsqueeze(1)
+            orth = (pose0[..., :3, :3].mT @ pose0[..., :3, :3] - self._c["eye3"]).abs().amax()
+            dr = torch.stack([(wk.offset - wk.theta_lin).abs().amax(), (x_now - wk.x_lin).abs().amax(), orth])
             dr = torch.nan_to_num(dr, nan=0.0).tolist()
             state.drift = dr[:2]
             if dr[2] > 1e-9 and n == 2:  # the hands disagree a lot: project exactly
-                pose0 = _compose(_nearest_rotation(m[:, :3, :3]), m[:, :3, 3])
+                pose0 = _compose(_nearest_rotation(m[..., :3, :3]), m[..., :3, 3])
                 if wk.mask is not None:
                     pose0 = torch.where(hold[:, sel].any(1)[:, None, None], pose0, pose_prev)
-                x_now = hand_w[..., :3, :3].mT @ pose0[:, None, :3, :3]
+                x_now = hand_w[..., :3, :3].mT @ pose0[..., :3, :3].unsqueeze(1)
         if state.drift[0] > self.relinearise_angle or state.drift[1] > self.rejacobian_angle:
             if x_now is None:
                 x_now = wk.attach[..., :3, :3]
