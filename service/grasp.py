@@ -105,7 +105,7 @@ def face_site_yaw(site, side: str, placement_pos: torch.Tensor, shoulder: torch.
     """Turn the object so the site's palm normal points the way the hand approaches."""
     n = torch.as_tensor(np.asarray(site.palm_normal, dtype=np.float32))
     if abs(float(n[1])) > 0.8:  # a top grasp: point the thumb toward the body's midline-forward
-        ref = torch.as_tensor(site.thumb_dir, dtype=torch.float32)
+        ref = torch.as_tensor(np.array(site.thumb_dir, dtype=np.float32))
         want = unit(torch.tensor([-LATERAL[side] * 0.6, 0.0, 0.8]))
     else:
         ref = n
@@ -184,9 +184,9 @@ class GraspInitialiser:
         for side, site in sites.items():
             consts = hand_constants(self.body, rest, self.landmarks, side)
             r_obj = t_obj[..., :3, :3]
-            n_w = r_obj @ torch.as_tensor(site.palm_normal, dtype=torch.float32)
-            t_w = r_obj @ torch.as_tensor(site.thumb_dir, dtype=torch.float32)
-            palm_w = t_obj[..., :3, 3] + r_obj @ torch.as_tensor(site.position, dtype=torch.float32)
+            n_w = r_obj @ torch.as_tensor(np.array(site.palm_normal, dtype=np.float32))
+            t_w = r_obj @ torch.as_tensor(np.array(site.thumb_dir, dtype=np.float32))
+            palm_w = t_obj[..., :3, 3] + r_obj @ torch.as_tensor(np.array(site.position, dtype=np.float32))
             h_rot = hand_rotation_for_site(consts, n_w, t_w)
             targets[side] = (palm_w - h_rot @ consts["palm"], h_rot, n_w)
         return targets

@@ -93,7 +93,7 @@ def signed_distance_dedup(query, local: torch.Tensor, tol: float = 2e-5) -> torc
 
 def semantic_ok(intent, obj, face, world, obj_t, obj_rot, held) -> bool:
     """Did the take do what its intent says (per-intent target reached)?"""
-    use = obj_t + (obj_rot @ torch.as_tensor(obj.points["use"], dtype=torch.float32))
+    use = obj_t + (obj_rot @ torch.as_tensor(np.array(obj.points["use"], dtype=np.float32)))
     mouth, eyes, chest = face[:, 0], 0.5 * (face[:, 1] + face[:, 2]), face[:, 5]
     ears = face[:, 3:5]
     rise = obj_t[:, 1] - obj_t[0, 1]

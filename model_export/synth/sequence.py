@@ -365,10 +365,10 @@ def other_site(obj, site, side: str):
 def hand_in_object_for_site(body, rest, landmarks, side: str, site) -> torch.Tensor:
     """The hand joint's transform in the object frame when its palm sits on the site."""
     consts = hand_constants(body, rest, landmarks, side)
-    n = torch.as_tensor(site.palm_normal, dtype=torch.float32)
-    th = torch.as_tensor(site.thumb_dir, dtype=torch.float32)
+    n = torch.as_tensor(np.array(site.palm_normal, dtype=np.float32))
+    th = torch.as_tensor(np.array(site.thumb_dir, dtype=np.float32))
     rot = hand_rotation_for_site(consts, n, th)
-    pos = torch.as_tensor(site.position, dtype=torch.float32) - rot @ consts["palm"]
+    pos = torch.as_tensor(np.array(site.position, dtype=np.float32)) - rot @ consts["palm"]
     out = torch.eye(4)
     out[:3, :3], out[:3, 3] = rot, pos
     return out
