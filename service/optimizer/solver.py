@@ -182,6 +182,10 @@ class _Work:
     hold: torch.Tensor | None
     theta_lin: torch.Tensor  # views of the linearisation's finger offsets and object rotations (in place)
     x_lin: torch.Tensor
+    gr: torch.Tensor  # (B, nK + 6) E_r's gradient, and views of its finger and object parts
+    gr_fingers: torch.Tensor
+    gr_obj: torch.Tensor
+    gr_dirty: bool = False  # the finger part holds a previous iteration's value
 
 
 class ObjectOptimizer:
@@ -282,6 +286,7 @@ class ObjectOptimizer:
         nv, k = lin.qh.shape[-1], lin.dh.shape[2]
         st = self._static(state, b, sides, k)
         jac = torch.zeros(b, n * k + 7, n, 3, nv, dtype=dt)
+        gr = torch.zeros(b, n * k + 6, dtype=dt)
         cst = gm.whiten_obj[:, sel]
         if mask is not None:
             cst = cst * mask[:, :, None, None, None, None]
@@ -292,7 +297,8 @@ class ObjectOptimizer:
                    qh=lin.qh[:, sel], qh_hand=lin.qh[:, sel, hs:hs + 3], dh_flat=lin.dh[:, sel].flatten(3),
                    jac=jac, jac_obj=jac[:, n * k:], c=tuple(cst.transpose(1, 3).unbind(2)), ax=st["ax"], axs=st["axs"],
                    base=st["base"], eye=st["eye"], lam_eye=st["lam_eye"], mask=mask,
-                   sides=list(sides), hold=hold, theta_lin=lin.theta[:, sel], x_lin=lin.x[:, sel])
+                   sides=list(sides), hold=hold, theta_lin=lin.theta[:, sel], x_lin=lin.x[:, sel],
+                   gr=gr, gr_fingers=gr[:, :n * k], gr_obj=gr[:, n * k:])
         if hold is None:
             state.work = wk
         return wk
@@ -489,29 +495,31 @@ class ObjectOptimizer:
             self._refresh_lin(state, wk, x_now, relinearise=state.drift[0] > self.relinearise_angle)
         # 2. Gauss-Newton; z: the hand vertices in the object's frame (homogeneous), g_obj: E_r's
         # gradient (object frame), from inv(pose) @ pose_prev = [R^T R_prev | -R^T (T - T_prev)]
-        inv = torch.linalg.inv_ex(pose0)[0]
         nv, k = wk.qh.shape[-1], wk.dh_flat.shape[2]
-        if n == 1:
-            z = torch.bmm(torch.bmm(inv, wstack.view(b, -1, 4).mT), wk.qh.reshape(b, -1, nv)).view(b, 4, 1, 1, 1, nv)
-        else:
-            z = _bmm(_bmm(inv.unsqueeze(1).expand(b, n, 4, 4), wstack.mT), wk.qh).transpose(1, 2).reshape(b, 4, 1, n, 1, nv)
+        z, g_obj = self._to_object_frame(pose0, wstack, wk, pose_prev, b, n, nv)
         z_first = z
-        g_obj = torch.bmm(inv, pose_prev).view(b, 16) @ c["er"]
         c0, c1, c2, c3 = wk.c
         nk, big, lam_r = n * k, 6 + n * k, w.lambda_r
         theta, step_acc, iterations, turned, mx = None, None, 0, 0.0, [0.0]
         for it in range(self.iterations):
             iterations += 1
-            z0, z1, z2, _ = z.unbind(1)  # inv(pose) h, homogeneous, (B, 1, n, 1, V) each
+            z0, z1, z2 = z.unbind(1)  # R^T (h - T), (B, 1, n, 1, V) each
             torch.addcmul(c3, c0, z0, out=wk.jac_obj).addcmul_(c1, z1).addcmul_(c2, z2)  # [W[z]x | -W | W(z - m)]
             jac = wk.jac.view(b, nk + 7, -1)
             hf = torch.bmm(jac, jac.mT)  # the joint system [J^T J | J^T r; r^T J | r^T r]
-            gr = torch.nn.functional.pad(g_obj, (nk, 0)) if theta is None else torch.cat([theta.flatten(1), g_obj], 1)
-            grad = torch.add(hf[..., :big, big], gr, alpha=lam_r)
+            wk.gr_obj.copy_(g_obj)  # E_r's gradient: [fingers moved this frame | object since last frame]
+            if theta is not None:
+                wk.gr_fingers.copy_(theta.view(b, nk))
+                wk.gr_dirty = True
+            elif wk.gr_dirty:
+                wk.gr_fingers.zero_()
+                wk.gr_dirty = False
+            grad = torch.add(hf[..., :big, big], wk.gr, alpha=lam_r)
             chol = torch.linalg.cholesky_ex(hf[..., :big, :big] + wk.lam_eye)[0]
-            delta = torch.cholesky_solve(grad.unsqueeze(-1), chol).squeeze(-1).neg_()  # [fingers | omega | v]
+            delta = torch.linalg.solve_triangular(  # [fingers | omega | v] = -H^-1 grad, H = L L^T
+                chol.mT, torch.linalg.solve_triangular(chol, grad.unsqueeze(-1), upper=False), upper=True).squeeze(-1).neg_()
             if it == 0:
-                e_pred = hf[..., big, big] + torch.linalg.vecdot(grad, delta)  # the Gauss-Newton model after the step
+                e_pred = hf[..., big, big] + (grad * delta).sum(1)  # the Gauss-Newton model after the step
                 mx = torch.cat([delta.abs().amax(0), e_pred]).tolist()  # one synchronisation
                 e_list = mx[-b:]
             else:
@@ -527,11 +535,8 @@ class ObjectOptimizer:
             inc[:, :3, 3] = delta[..., nk + 3:]
             step_acc = inc if step_acc is None else step_acc @ inc
             pose_it = pose0 @ step_acc
-            inv = torch.linalg.inv_ex(pose_it)[0]
-            g_obj = torch.bmm(inv, pose_prev).view(b, 16) @ c["er"]
             off = hand_w[..., :3, :3] @ (theta.unsqueeze(2) @ wk.dh_flat).view(b, n, 3, nv)  # fingers, world
-            h = torch.cat([wstack[..., :3].mT @ wk.qh + off, c["one"].expand(b, n, 1, nv)], 2)
-            z = (inv.unsqueeze(1) @ h).transpose(1, 2).reshape(b, 4, 1, n, 1, nv)
+            z, g_obj = self._to_object_frame(pose_it, wstack, wk, pose_prev, b, n, nv, off)
         if not math.isfinite(sum(mx)):
             bad_in = (~torch.isfinite(g).all(1)).nonzero()[:, 0].tolist()
             if bad_in:
@@ -598,12 +603,32 @@ class ObjectOptimizer:
         def energies():  # the hands at the new fingers, in the new object frame, from the first z
             x = hand_w[..., :3, :3].mT @ pose0[:, None, :3, :3]  # the object's rotation in the hand frame
             off = x.mT @ (theta.unsqueeze(2) @ dh_flat).view(b, n, 3, -1)
-            z0 = z_first[:, :3, 0, :, 0].transpose(1, 2)  # (B, n, 3, V)
+            z0 = z_first[:, :, 0, :, 0].transpose(1, 2)  # (B, n, 3, V)
             zz = step_acc[:, None, :3, :3].mT @ (z0 + off - step_acc[:, None, :3, 3:4])
             zz = zz.mT  # (B, n, V, 3)
             return self._energies(gm, sel, zz, pose, pose_prev[:, :3, :3], pose_prev[:, :3, 3], theta, mask)
 
         return iterations, energies, (None if not fallback else ([], fallback))
+
+    def _to_object_frame(self, pose, wstack, wk, pose_prev, b, n, nv, off=None):
+        """The hand vertices in the object's frame, z = R^T (h - T) (B, 3, 1, n, 1, V), with h from the
+        frame's joints (plus `off`, (B, n, 3, V) world, if given), and E_r's gradient in the object
+        frame (B, 6) = [vee(R_prev^T R), R^T (T - T_prev)], without a 4 x 4 inverse."""
+        rt = pose[..., :3, :3].mT
+        u = torch.bmm(rt, pose[..., :3, 3:]).neg_()  # -R^T T
+        w = wstack.mT  # (B, n, 4, 4F): rows of [W_c[:3, :] ...] and the homogeneous row
+        if n == 1 and off is None:
+            w = w.reshape(b, 4, -1)
+            m3 = torch.baddbmm(torch.bmm(u, w[:, 3:]), rt, w[:, :3])  # the top of inv(pose) @ W^T
+            z = torch.bmm(m3, wk.qh.reshape(b, -1, nv)).view(b, 3, 1, 1, 1, nv)
+        else:
+            h = _bmm(w[..., :3, :].contiguous(), wk.qh)  # world, (B, n, 3, V)
+            if off is not None:
+                h = h + off
+            z = (rt.unsqueeze(1) @ h + u.unsqueeze(1)).transpose(1, 2).reshape(b, 3, 1, n, 1, nv)
+        a = torch.bmm(rt, pose_prev[..., :3, :])  # [R^T R_prev | R^T T_prev]
+        a[..., 3:].add_(u)  # ... + [0 | -R^T T]
+        return z, a.view(b, 12) @ self._c["er3"]
 
     def _energies(self, gm: GraspModel, sel, zz, pose, r_prev, t_prev, theta, mask):
         """zz (B, n, V, 3): the hand vertices in the object's frame."""
@@ -729,7 +754,8 @@ def _constants(dtype: torch.dtype) -> dict:
         er[4 * r + col, k] = sgn
     for i in range(3):
         er[4 * i + 3, 3 + i] = -1.0
-    return {"skew4": skew4.to(dtype), "eye4": torch.eye(4, dtype=dtype), "eye3": torch.eye(3, dtype=dtype), "er": er.to(dtype),
+    er3 = er.view(4, 4, 6)[:3].reshape(12, 6)  # the same on the top 3 x 4 block
+    return {"skew4": skew4.to(dtype), "eye4": torch.eye(4, dtype=dtype), "eye3": torch.eye(3, dtype=dtype), "er": er.to(dtype), "er3": er3.to(dtype),
             "one": torch.ones(1, 1, 1, 1, dtype=dtype)}
 
 
