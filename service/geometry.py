@@ -14,32 +14,7 @@ import torch
 
 def closest_points_on_triangles(p: torch.Tensor, tri: torch.Tensor) -> torch.Tensor:
     """p (..., N, 3), tri (F, 3, 3) -> closest points (..., N, F, 3) (Ericson, RTCD 5.1.5)."""
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]  # (F, 3)
-    p = p[..., :, None, :]  # (..., N, 1, 3)
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
-    bp = p - b
-    d3, d4 = (ab * bp).sum(-1), (ac * bp).sum(-1)
-    cp = p - c
-    d5, d6 = (ab * cp).sum(-1), (ac * cp).sum(-1)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    eps = 1e-12
-    # Interior by default, then overwrite by the Voronoi region the point falls in.
-    denom = (va + vb + vc).clamp_min(eps)
-    v, w = vb / denom, vc / denom
-    out = a + ab * v[..., None] + ac * w[..., None]
-    t_bc = ((d4 - d3) / ((d4 - d3) + (d5 - d6)).clamp_min(eps)).clamp(0, 1)
-    out = torch.where(((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0))[..., None], b + (c - b) * t_bc[..., None], out)
-    t_ac = (d2 / (d2 - d6).clamp_min(eps)).clamp(0, 1)
-    out = torch.where(((vb <= 0) & (d2 >= 0) & (d6 <= 0))[..., None], a + ac * t_ac[..., None], out)
-    t_ab = (d1 / (d1 - d3).clamp_min(eps)).clamp(0, 1)
-    out = torch.where(((vc <= 0) & (d1 >= 0) & (d3 <= 0))[..., None], a + ab * t_ab[..., None], out)
-    out = torch.where(((d6 >= 0) & (d5 <= d6))[..., None], c.expand_as(out), out)
-    out = torch.where(((d3 >= 0) & (d4 <= d3))[..., None], b.expand_as(out), out)
-    out = torch.where(((d1 <= 0) & (d2 <= 0))[..., None], a.expand_as(out), out)
-    return out
+    return _closest_pairwise(p[..., :, None, :], tri[:, 0], tri[:, 1], tri[:, 2])
 
 
 def winding_number(p: torch.Tensor, tri: torch.Tensor) -> torch.Tensor:
@@ -149,7 +124,7 @@ class MeshQuery:
 
 
 def _closest_pairwise(p, a, b, c):
-    """Closest points on triangles (a, b, c), one per point p: all (N, 3)."""
+    """Closest points of p on triangles (a, b, c); all (..., 3) and broadcast together."""
     ab, ac, ap = b - a, c - a, p - a
     d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
     bp = p - b
@@ -159,14 +134,14 @@ def _closest_pairwise(p, a, b, c):
     va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
     eps = 1e-12
     denom = (va + vb + vc).clamp_min(eps)
-    out = a + ab * (vb / denom)[:, None] + ac * (vc / denom)[:, None]
+    out = a + ab * (vb / denom)[..., None] + ac * (vc / denom)[..., None]
     t_bc = ((d4 - d3) / ((d4 - d3) + (d5 - d6)).clamp_min(eps)).clamp(0, 1)
-    out = torch.where(((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0))[:, None], b + (c - b) * t_bc[:, None], out)
+    out = torch.where(((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0))[..., None], b + (c - b) * t_bc[..., None], out)
     t_ac = (d2 / (d2 - d6).clamp_min(eps)).clamp(0, 1)
-    out = torch.where(((vb <= 0) & (d2 >= 0) & (d6 <= 0))[:, None], a + ac * t_ac[:, None], out)
+    out = torch.where(((vb <= 0) & (d2 >= 0) & (d6 <= 0))[..., None], a + ac * t_ac[..., None], out)
     t_ab = (d1 / (d1 - d3).clamp_min(eps)).clamp(0, 1)
-    out = torch.where(((vc <= 0) & (d1 >= 0) & (d3 <= 0))[:, None], a + ab * t_ab[:, None], out)
-    out = torch.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
-    out = torch.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
-    out = torch.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
+    out = torch.where(((vc <= 0) & (d1 >= 0) & (d3 <= 0))[..., None], a + ab * t_ab[..., None], out)
+    out = torch.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
+    out = torch.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
+    out = torch.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
     return out

@@ -35,12 +35,12 @@ class RestBody:
 def _rest_local(poses: torch.Tensor, parents: tuple[int, ...]) -> torch.Tensor:
     parent_idx = torch.tensor([max(p, 0) for p in parents])
     parent = poses[:, parent_idx]
-    local = _rigid_inverse(parent) @ poses
+    local = rigid_inverse(parent) @ poses
     local[:, 0] = poses[:, 0]
     return local
 
 
-def _rigid_inverse(t: torch.Tensor) -> torch.Tensor:  # (..., 4, 4)
+def rigid_inverse(t: torch.Tensor) -> torch.Tensor:  # (..., 4, 4)
     r = t[..., :3, :3].transpose(-1, -2)
     out = torch.zeros_like(t)
     out[..., :3, :3] = r
@@ -147,7 +147,7 @@ class BodyModel:
 
     def skinning_transforms(self, rest: RestBody, world: torch.Tensor) -> torch.Tensor:
         """T_c = W_c P_c^-1: (B, ..., J, 4, 4)."""
-        inv = _rigid_inverse(rest.bone_poses)
+        inv = rigid_inverse(rest.bone_poses)
         inv = inv.reshape(inv.shape[:1] + (1,) * (world.dim() - 4) + inv.shape[1:])
         return world @ inv
 

@@ -418,18 +418,26 @@ def _time_optimizer(scene: Scene, repeats: int, **kwargs):
         state = opt.start(*args)
         return state, [opt.step(state, frames[t], probs[t]) for t in range(1, len(frames))]
 
-    for _ in range(3):  # warm-up
+    import gc
+
+    for _ in range(5):  # warm-up
         out = once()
     times, cpu = [], []
-    for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = once()
-        times.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
+    enabled = gc.isenabled()
+    gc.disable()  # as timeit does: the collector's pauses are not the optimizer's
+    try:
+        for _ in range(repeats):
+            t0, c0 = time.perf_counter(), time.process_time()
+            out = once()
+            times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
+    finally:
+        if enabled:
+            gc.enable()
     return times, cpu, out
 
 
-def evaluate_scene(scene: Scene, repeats: int = 20, ref_repeats: int = 1, reference: bool = True, **kwargs) -> dict:
+def evaluate_scene(scene: Scene, repeats: int = 50, ref_repeats: int = 1, reference: bool = True, **kwargs) -> dict:
     """Time the optimizer on a scene (p50 of `repeats` runs, wall clock and CPU time), measure what
     it reached (exact E_d, contact, penetration, jitter), and, with `reference`, the same for the
     least-squares reference."""
@@ -491,7 +499,7 @@ def evaluate_scene(scene: Scene, repeats: int = 20, ref_repeats: int = 1, refere
     return out
 
 
-def run_benchmark(repeats: int = 20, ref_repeats: int = 1,
+def run_benchmark(repeats: int = 50, ref_repeats: int = 1,
                   scenes: tuple[str, ...] = ("single", "two_handed", "offhand")) -> dict:
     """The benchmark's keys (module docstring) for the first scene ('single', the timed one), and
     the same measures prefixed by the scene's name for the others (the least-squares reference is

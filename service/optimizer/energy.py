@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import torch
 
 from service.body.model import BodyModel, RestBody
+from service.body.model import rigid_inverse as _rigid_inverse
 from service.body.skeleton import FINGER_JOINTS_L, FINGER_JOINTS_R, HAND_JOINT, SIDES
 
 FINGER_NAMES_BY_SIDE = {"left": FINGER_JOINTS_L, "right": FINGER_JOINTS_R}
@@ -263,15 +264,6 @@ def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     lead = a.shape[:-2]
     out = torch.bmm(a.reshape(-1, *a.shape[-2:]), b.reshape(-1, *b.shape[-2:]))
     return out.view(*lead, *out.shape[-2:])
-
-
-def _rigid_inverse(t: torch.Tensor) -> torch.Tensor:
-    r = t[..., :3, :3].transpose(-1, -2)
-    out = torch.zeros_like(t)
-    out[..., :3, :3] = r
-    out[..., :3, 3] = -(r @ t[..., :3, 3:4])[..., 0]
-    out[..., 3, 3] = 1.0
-    return out
 
 
 # ---------------------------------------------------------------------------------------------
