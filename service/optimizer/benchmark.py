@@ -18,6 +18,7 @@ the right hand to the left, the switch driven by a contact-probability curve). O
 `run_benchmark()` returns, for 'single':
   optimizer_ms_p50       one 15-keyframe sequence, object pose and fingers, one thread (wall clock)
   optimizer_cpu_ms_p50   the same in process CPU time (what a busy machine's wall clock hides)
+  optimizer_ms_min       the fastest of the runs (the least disturbed, on a shared machine)
   least_squares_ms_p50   the reference on the same sequence
   optimizer_speedup      their ratio, same run
   optimizer_Ed, least_squares_Ed   mean exact E_d over the generated frames (m^2, the sum over all
@@ -466,6 +467,7 @@ def evaluate_scene(scene: Scene, repeats: int = 50, ref_repeats: int = 1, refere
     out = {
         "optimizer_ms_p50": ms,
         "optimizer_cpu_ms_p50": 1000 * float(np.median(cpu)),
+        "optimizer_ms_min": 1000 * float(min(times)),  # the least disturbed run (shared machines)
         "optimizer_Ed": float(ed.mean()),
         "optimizer_Ed_rms_mm": 1000 * float((ed.mean() / n_pairs).sqrt()),
         "contact_mm_p50": 1000 * float(q["contact"].median()),
