@@ -402,6 +402,37 @@ class Synthesizer:
             return self._trackers[obj.name]
 
     # ---- validation ---------------------------------------------------------------------------
+    def _two_hand_grip(self, rest, g):
+        """The networks move the two arms independently; with both hands on the object, each arm
+        is re-solved (closed-form IK) so its hand keeps its grasp on the object as fitted."""
+        from service.grasp import elbow_pole
+        from service.ik import PoseBuilder
+
+        attach = {side: g.hands[side].hand_in_object for side in ("left", "right")}
+        arm_ids = {side: [self.body.joint(f"{n}_{side[0]}") for n in ("upperarm", "lowerarm", "hand")]
+                   for side in ("left", "right")}
+        rest_rot = rest.bone_poses[0, :, :3, :3]
+
+        def grip(world, object_pose, held, rot):
+            both = held.all(-1)  # (B,) samples that hold with both hands
+            if not bool(both.any()):
+                return rot
+            b = world.shape[0]
+            pb = PoseBuilder(self.body, rest, b)  # frames = samples
+            pb.G = world[..., :3, :3] @ rest_rot.transpose(-1, -2)
+            pb.root = world[:, 0, :3, 3].clone()
+            for side in ("left", "right"):
+                target = object_pose.float() @ attach[side]
+                pb.solve_arm(side, target[:, :3, 3], target[:, :3, :3], elbow_pole(side).expand(b, 3))
+            solved = pb.local_rotations().numpy()
+            out = rot.copy()
+            for side in ("left", "right"):
+                idx = arm_ids[side]
+                out[:, idx] = np.where(both.numpy()[:, None, None, None], solved[:, idx], rot[:, idx])
+            return out
+
+        return grip
+
     def cached_grasp(self, shape, rest, obj, placement, hands):
         """The grasp initialiser is deterministic and the costliest stage: keep the recent grasps
         (shape, object, placement, hands) so that repeated requests reuse them (read-only)."""
@@ -537,6 +568,7 @@ class Synthesizer:
         holding[:, 0] = holding0
         flags: list[list[str]] = [list(run_flags) for _ in range(b)]
         tracker = self._tracker(obj)
+        two_hand_grip = self._two_hand_grip(rest, g) if len(hands) == 2 else None
         rot0_t = torch.from_numpy(rot0)
         stage = {"networks": 0.0, "fk": 0.0, "optimizer": 0.0}
         with torch.no_grad():
@@ -564,6 +596,8 @@ class Synthesizer:
                 obj_pose[:, t] = pose_now
                 rot[:, self._finger_idx] = res.fingers.numpy()
                 holding[:, t] = res.holding.numpy()
+                if two_hand_grip is not None:  # keep both hands on a two-handed object
+                    rot[:] = two_hand_grip(world, res.object_pose, res.holding, rot)
                 for i, fl in enumerate(res.flags):
                     for f in fl:
                         if f not in flags[i]:
