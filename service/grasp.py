@@ -233,7 +233,9 @@ class GraspInitialiser:
         best = self.trunk_builder(rest, leans[i:i + 1], drop)
         for side, (wrist, h_rot) in targets.items():
             best.solve_arm(side, wrist[None], h_rot[None], elbow_pole(side)[None])
-        self.relax_idle_arms(best, [s for s in SIDES if s not in targets])
+        for side in SIDES:
+            if side not in targets:
+                relax_arm(best, side)
         return best, float(leans[i]), drop, float(err[i])
 
     def trunk_builder(self, rest: RestBody, leans: torch.Tensor, drop: float) -> PoseBuilder:
@@ -241,10 +243,6 @@ class GraspInitialiser:
         pb = PoseBuilder(self.body, rest, len(leans))
         pose_trunk(pb, lean=leans, drop=torch.full_like(leans, drop), hip_back=0.12 * torch.sin(leans))
         return pb
-
-    def relax_idle_arms(self, pb: PoseBuilder, sides: list[str]) -> None:
-        for side in sides:
-            relax_arm(pb, side)
 
     def open_hand_penetration(self, rest, world, obj, t_obj, sides) -> dict[str, float]:
         """Deepest penetration (m) of each open hand's vertices into the object."""

@@ -20,6 +20,7 @@ import trimesh
 
 from service.export import motion_to_gltf
 from service.motion import Motion
+from tests.helpers_browser import chromium
 
 REPO = Path(__file__).resolve().parents[1]
 VENDOR = REPO / "service" / "static" / "vendor" / "three"
@@ -27,20 +28,6 @@ PAGE = REPO / "tests" / "js" / "render_check.html"
 NUM_JOINTS, F, FPS = 53, 30, 30.0
 BACKGROUND = np.array([32, 32, 32])  # the page's #202020
 PROBE_JOINTS = ("Root", "head", "hand_l", "hand_r", "foot_r", "index_03_l")
-
-
-def in_ci() -> bool:
-    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
-
-
-def chromium() -> str:
-    exe = next((p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)
-    if exe is None:
-        msg = "chromium is missing; scripts/install_test_tools.sh installs it (apt-get install chromium)"
-        if in_ci():
-            pytest.fail(msg)
-        pytest.skip(msg)
-    return exe
 
 
 def make_motion(seed: int, shape: torch.Tensor) -> Motion:

@@ -22,21 +22,10 @@ import pytest
 
 from service.api.app import create_app
 from service.config import get_settings
+from tests.helpers_browser import chromium
 
 W, H = 800, 600
 BACKGROUND = np.array([32, 32, 32])  # the viewer's #202020
-
-
-def in_ci() -> bool:
-    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
-
-
-def chromium() -> str:
-    exe = next((p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)
-    if exe is None:
-        msg = "chromium is missing; scripts/install_test_tools.sh installs it (apt-get install chromium)"
-        pytest.fail(msg) if in_ci() else pytest.skip(msg)
-    return exe
 
 
 def free_port() -> int:

@@ -44,7 +44,6 @@ class SequenceMeasurer:
         """One sequence (arrays over frames) -> per-sequence measures."""
         rot = rot6d_to_matrix(torch.as_tensor(rot6d))[::frame_step]  # (F, J, 3, 3)
         root = torch.as_tensor(root)[::frame_step]
-        f = rot.shape[0]
         rest = self.body.rest(torch.as_tensor(shape))
         world = self.body.forward_kinematics(rest, rot[None], root[None])  # (1, F, J, 4, 4)
         obj_rot = rot6d_to_matrix(torch.as_tensor(obj_r6))[::frame_step]

@@ -9,8 +9,6 @@ N sequences of the full run and the same seed gives identical arrays.
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor

@@ -21,21 +21,6 @@ VIEWS = {"front": (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0,
          "side": (np.array([0, 0, 1.0]), np.array([0, 1.0, 0]), np.array([-1.0, 0, 0]))}
 
 
-def draw_mesh(ax, verts: np.ndarray, faces: np.ndarray, colour, view: str) -> None:
-    right, up, toward = VIEWS[view]  # toward = direction to the camera
-    tri = verts[faces]  # (F, 3, 3)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
-    facing = n @ toward > 0
-    tri, n = tri[facing], n[facing]
-    depth = tri.mean(1) @ toward
-    order = np.argsort(depth)
-    shade = 0.35 + 0.65 * np.clip(n[order] @ (0.5 * LIGHT + 0.5 * toward), 0, 1)
-    xy = np.stack([tri[order] @ right, tri[order] @ up], -1)
-    colours = np.clip(np.asarray(colour)[None] * shade[:, None], 0, 1)
-    ax.add_collection(PolyCollection(xy, facecolors=colours, edgecolors="none", antialiased=False))
-
-
 def contact_sheet(frames: list[dict], title: str, out: Path, columns_label: list[str] | None = None) -> Path:
     """frames: dicts with body_verts (V,3), body_faces, obj_verts, obj_faces -> one PNG."""
     n = len(frames)

@@ -73,18 +73,18 @@ class TakeBuilder:
         grasp_hands = take.hands if take.switch is None else (giver,)
         g = self.grasp(rest, obj, placement, hands=grasp_hands)
         f = len(times)
-        self._rest_height = float(rest.vertices[0, :, 1].max())
         pb = PoseBuilder(self.body, rest, f)
         self._trunk(pb, g, take, times, rng)
         obj_rot0 = g.object_pose[:3, :3]
         use = torch.as_tensor(obj.points["use"], dtype=torch.float32)
         centre = torch.as_tensor(obj.mesh.bounds.mean(0), dtype=torch.float32)
+        stature = float(rest.vertices[0, :, 1].max())
         # Pass 1 with the head looking ahead, then look at the object and recompute the path.
         anchors = self._anchors(pb, g)
-        path = self._object_path(take, anchors, g, obj_rot0, use, centre, times, style)
+        path = self._object_path(take, anchors, g, obj_rot0, use, centre, times, style, stature)
         self._head(pb, take, path, centre, times, style)
         anchors = self._anchors(pb, g)
-        path = self._object_path(take, anchors, g, obj_rot0, use, centre, times, style)
+        path = self._object_path(take, anchors, g, obj_rot0, use, centre, times, style, stature)
 
         holding = torch.zeros(f, 2, dtype=torch.bool)
         fingers = {}
@@ -156,9 +156,9 @@ class TakeBuilder:
                 "wrist_other": p[:, 5] + torch.tensor([0.0, -0.15, 0.0])}
 
     # ---- the object's path ----------------------------------------------------------------
-    def _object_path(self, take: Take, anchors, g: GraspPose, rot0, use, centre, t, style: Style):
+    def _object_path(self, take: Take, anchors, g: GraspPose, rot0, use, centre, t, style: Style, stature: float):
         # Offsets were written for a 1.62 m adult: scale them with the subject's stature.
-        scale = float(self._stature(g)) / 1.62
+        scale = stature / 1.62
         keys_p, keys_r = [], []
         for i, b in enumerate(take.beats):
             k = int(torch.argmin((t - min(1.0, b.at / style.speed) * DURATION).abs()))
@@ -197,9 +197,6 @@ class TakeBuilder:
                 rot = r @ rot
                 pos = c - rot @ centre
         return {"translation": pos, "rotation": rot}
-
-    def _stature(self, g: GraspPose) -> float:
-        return float(self._rest_height)
 
     # ---- arms -----------------------------------------------------------------------------
     def _follow(self, pb: PoseBuilder, side: str, path, hand_in_obj: torch.Tensor, style: Style,
@@ -347,19 +344,6 @@ def candidate_sites(obj, giver_site, side: str) -> list:
                            position=r @ np.asarray(giver_site.position), palm_normal=r @ np.asarray(giver_site.palm_normal),
                            thumb_dir=r @ np.asarray(giver_site.thumb_dir)))
     return out
-
-
-def other_site(obj, site, side: str):
-    """A site for the receiving hand: another site of the object, else the mirrored one."""
-    others = [s for s in obj.sites if s is not site and s.hand in (side, "any")]
-    if others:
-        return others[0]
-    from dataclasses import replace
-
-    flip = np.array([-1.0, 1.0, -1.0])
-    return replace(site, name=site.name + "_mirrored", hand=side,
-                   position=np.asarray(site.position) * flip, palm_normal=np.asarray(site.palm_normal) * flip,
-                   thumb_dir=np.asarray(site.thumb_dir) * flip)
 
 
 def hand_in_object_for_site(body, rest, landmarks, side: str, site) -> torch.Tensor:

@@ -207,16 +207,22 @@ class Engine:
         self._require_ready()
         return spec.motion_id(*self._identity_key())
 
-    def obtain(self, spec: MotionSpec) -> tuple[StoredMotion, bool, float]:
-        """The motion for a spec: from the store, else generated and stored.
-        Returns (motion, cached, store lookup ms)."""
-        motion_id = self.motion_id(spec)
+    def _lookup(self, motion_id: str) -> tuple[StoredMotion | None, float]:
+        """The stored motion (or None) and the lookup's ms; counts hits."""
         t = time.perf_counter()
         item = self.store.get(motion_id)
         store_ms = now_ms(t)
         self.metrics.stage("store_get", store_ms)
         if item is not None:
             self.metrics.store.labels("hit").inc()
+        return item, store_ms
+
+    def obtain(self, spec: MotionSpec) -> tuple[StoredMotion, bool, float]:
+        """The motion for a spec: from the store, else generated and stored.
+        Returns (motion, cached, store lookup ms)."""
+        motion_id = self.motion_id(spec)
+        item, store_ms = self._lookup(motion_id)
+        if item is not None:
             return item, True, store_ms
         self.metrics.store.labels("miss").inc()
         item = self._generate(spec, motion_id)
@@ -225,12 +231,8 @@ class Engine:
 
     def fetch(self, motion_id: str) -> tuple[StoredMotion, bool, float]:
         """A stored motion by id; on a miss, regenerated from its request record."""
-        t = time.perf_counter()
-        item = self.store.get(motion_id)
-        store_ms = now_ms(t)
-        self.metrics.stage("store_get", store_ms)
+        item, store_ms = self._lookup(motion_id)
         if item is not None:
-            self.metrics.store.labels("hit").inc()
             return item, True, store_ms
         record = self.store.get_record(motion_id)
         self.metrics.store.labels("miss").inc()
