@@ -52,8 +52,9 @@ class MeshQuery:
     A KD-tree over face centroids (of the mesh with long triangles split) gives an upper bound
     (the distance to the nearest centroid's face); only faces whose centroid lies within that
     bound plus the largest face radius can be closer, and those are tested exactly.
-    The sign comes from the normals of the face(s) the closest point lies on (faces tied at the
-    minimum, averaged) rather than a winding number. Not differentiable; used for grasp closing
+    The sign comes from the face normal where the closest point lies inside a face (exact there),
+    else from the winding number over the mesh as given: at an edge or a vertex the nearby faces'
+    normals can point either way. Not differentiable; used for grasp closing
     and the checks. `signed_distance` is the reference it is tested against.
     """
 
@@ -63,6 +64,8 @@ class MeshQuery:
 
         # Split long triangles (midpoint subdivision keeps the surface exactly) so that the
         # centroid bound is tight.
+        self.coarse_tri = verts.float()[faces]  # (F0, 3, 3) the mesh as given, for winding numbers
+        self.box = torch.stack([verts.float().min(0).values, verts.float().max(0).values])  # (2, 3)
         v, f = trimesh.remesh.subdivide_to_size(verts.double().numpy(), faces.numpy(), max_edge=max_edge)
         self.verts, self.faces = torch.as_tensor(v).float(), torch.as_tensor(f).long()
         self.tri = self.verts[self.faces]  # (F, 3, 3)
@@ -76,22 +79,23 @@ class MeshQuery:
     @torch.no_grad()
     def signed_distance(self, p: torch.Tensor, max_distance: float | None = None) -> torch.Tensor:
         """p (..., 3) -> (...,), negative inside. With `max_distance`, points proven farther than
-        that from the surface stop early: their value is only guaranteed beyond max_distance in
-        magnitude (sign from their nearest face)."""
+        that from the surface stop early: their magnitude is only guaranteed beyond max_distance
+        (the sign is always exact)."""
         shape = p.shape[:-1]
         q = p.reshape(-1, 3).float()
         # An upper bound from the face of the nearest centroid, then every face that could beat it.
         _, nearest = self.tree.query(q.numpy(), k=1)
         nearest = torch.as_tensor(nearest, dtype=torch.long).reshape(-1, 1)
-        sd, d_up = self._signed(q, nearest)
+        dist, face, closest = self._distance(q, nearest)
         todo = torch.arange(len(q))
+        far = torch.zeros(len(q), dtype=torch.bool)
         if max_distance is not None:
             centroid_d = (self.tri[nearest[:, 0]].mean(1) - q).norm(dim=-1)
             far = centroid_d - self.max_radius > max_distance
-            sd[far] = torch.sign(sd[far]) * (centroid_d[far] - self.max_radius)
+            dist[far] = centroid_d[far] - self.max_radius
             todo = todo[~far]
         if len(todo):
-            balls = self.tree.query_ball_point(q[todo].numpy(), (d_up[todo] + self.max_radius).numpy() + 1e-9)
+            balls = self.tree.query_ball_point(q[todo].numpy(), (dist[todo] + self.max_radius).numpy() + 1e-9)
             sizes = torch.tensor([len(b) for b in balls])
             for group in torch.split(torch.argsort(sizes), 256):
                 k = int(sizes[group].max())
@@ -100,27 +104,43 @@ class MeshQuery:
                     cand = balls[g]
                     idx[row, :len(cand)] = torch.as_tensor(cand)
                     idx[row, len(cand):] = cand[0]  # pad with a repeat (does not change the minimum)
-                sd[todo[group]] = self._signed(q[todo[group]], idx)[0]
-        return sd.reshape(shape)
+                rows = todo[group]
+                dist[rows], face[rows], closest[rows] = self._distance(q[rows], idx)
+        # Inside a face the normal decides; at edges, vertices and for far points the winding number.
+        by_normal = ~far & (dist > 1e-7) & _in_face_interior(closest, self.tri[face])
+        inside = ((q - closest) * self.normals[face]).sum(-1) < 0
+        outside_box = ((q < self.box[0]) | (q > self.box[1])).any(-1)
+        inside[outside_box] = False
+        rest = torch.nonzero(~by_normal & ~outside_box)[:, 0]
+        if len(rest):
+            inside[rest] = torch.cat([winding_number(c, self.coarse_tri) > 0.5 for c in q[rest].split(1024)])
+        return torch.where(inside, -dist, dist).reshape(shape)
 
-    def _signed(self, q: torch.Tensor, idx: torch.Tensor, chunk: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
-        """Signed distance of q (N, 3) over each point's candidate faces idx (N, K)."""
-        sds, dmins = [], []
+    def _distance(self, q: torch.Tensor, idx: torch.Tensor, chunk: int = 256):
+        """Over each point's candidate faces idx (N, K): distance (N,), face (N,) and closest
+        point (N, 3) of the nearest."""
+        dists, faces, points = [], [], []
         for s in range(0, len(q), chunk):
             x, ids = q[s:s + chunk], idx[s:s + chunk]
             tri = self.tri[ids]  # (n, K, 3, 3)
             n, k = ids.shape
             closest = _closest_pairwise(x[:, None].expand(n, k, 3).reshape(-1, 3),
                                         *tri.reshape(-1, 3, 3).unbind(1)).reshape(n, k, 3)
-            d = (closest - x[:, None]).norm(dim=-1)  # (n, K)
-            dmin, best = d.min(-1)
-            tied = (d - dmin[:, None]) < 1e-7 + 1e-4 * dmin[:, None]
-            normal = (self.normals[ids] * tied[..., None]).sum(1)
-            c = closest[torch.arange(n), best]
-            inside = ((x - c) * normal).sum(-1) < 0
-            sds.append(torch.where(inside, -dmin, dmin))
-            dmins.append(dmin)
-        return torch.cat(sds), torch.cat(dmins)
+            d, best = (closest - x[:, None]).norm(dim=-1).min(-1)
+            rows = torch.arange(n)
+            dists.append(d), faces.append(ids[rows, best]), points.append(closest[rows, best])
+        return torch.cat(dists), torch.cat(faces), torch.cat(points)
+
+
+def _in_face_interior(p: torch.Tensor, tri: torch.Tensor, eps: float = 1e-4) -> torch.Tensor:
+    """Whether points p (N, 3) on triangles tri (N, 3, 3) lie strictly inside them (barycentric)."""
+    v0, v1, v2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], p - tri[:, 0]
+    d00, d01, d11 = (v0 * v0).sum(-1), (v0 * v1).sum(-1), (v1 * v1).sum(-1)
+    d20, d21 = (v2 * v0).sum(-1), (v2 * v1).sum(-1)
+    den = (d00 * d11 - d01 * d01).clamp_min(1e-20)
+    v = (d11 * d20 - d01 * d21) / den
+    w = (d00 * d21 - d01 * d20) / den
+    return torch.minimum(torch.minimum(v, w), 1 - v - w) > eps
 
 
 def _closest_pairwise(p, a, b, c):

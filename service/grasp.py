@@ -27,6 +27,7 @@ LATERAL = {"left": 1.0, "right": -1.0}  # +X is the character's left
 FLEX_SHARE = (1.0, 1.15, 0.85)
 FLEX_MAX = math.radians(95)
 THUMB_FLEX_MAX = math.radians(60)
+EXTEND_MAX = math.radians(25)  # how far a finger may open back from straight
 
 
 @dataclass
@@ -264,7 +265,7 @@ class GraspInitialiser:
 
     # ---- fingers --------------------------------------------------------------------------
     def close_fingers(self, rest: RestBody, world: torch.Tensor, side: str, obj, t_obj: torch.Tensor,
-                      steps: int = 12) -> tuple[torch.Tensor, list[int]]:
+                      steps: int = 14) -> tuple[torch.Tensor, list[int]]:
         """Flex each finger until it touches the object: (15, 3, 3) local rotations, joint ids."""
         s = SIDE_SUFFIX[side]
         query = self.mesh_query(obj)
@@ -278,16 +279,20 @@ class GraspInitialiser:
             axes = [self.flex_axis(world[0], j, c, frame["normal"]) for j, c in zip(ids, ids[1:] + [None])]
             vert_ids = sparse[torch.isin(dominant, torch.tensor(ids))]  # this finger's share of the ~300
             theta_max = THUMB_FLEX_MAX if f == "thumb" else FLEX_MAX
-            # Candidate flexions at once (frames = candidates), keep the largest that does not penetrate.
-            thetas = torch.linspace(0.0, theta_max, steps)
+            # Candidate flexions at once (frames = candidates), from a little extension (a finger
+            # lying along a convex or thin object would otherwise start inside it) to full flexion;
+            # keep the largest before the first that penetrates (a finger cannot pass through).
+            thetas = torch.linspace(-EXTEND_MAX, theta_max, steps)
             rots = torch.stack([axis_rotation(a.expand(steps, 3), thetas * k) for a, k in zip(axes, FLEX_SHARE)], 1)
             pen = self._finger_penetration(rest, world, ids, rots, vert_ids, query, to_obj)
             free = pen > -1e-3
-            last = int(torch.nonzero(free)[-1, 0]) if free[0] else 0
-            # Stop at the first penetrating candidate (the finger cannot pass through the object).
             blocked = torch.nonzero(~free)
-            if len(blocked):
-                last = max(0, int(blocked[0, 0]) - 1)
+            if not free[0]:  # inside even when extended: the least penetrating candidate
+                last = int(torch.argmax(pen))
+            elif len(blocked):
+                last = int(blocked[0, 0]) - 1
+            else:
+                last = steps - 1
             # Refine between the last free and the first blocked candidate.
             lo, hi = float(thetas[last]), float(thetas[min(last + 1, steps - 1)])
             fine = torch.linspace(lo, hi, 8)

@@ -9,13 +9,17 @@ vector; the hand's twist is shared between forearm and wrist.
 
 from __future__ import annotations
 
+import math
+
 import roma
 import torch
 
 from service.body.model import BodyModel, RestBody
-from service.body.skeleton import JOINT_INDEX
+from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, joint_limit_deg
 
 SIDE_SUFFIX = {"left": "l", "right": "r"}
+LIMIT_MARGIN = math.radians(2.0)  # clamp a little inside the limits the dataset check counts
+CLAVICLE_REACH_MAX = math.radians(20.0)  # how far the shoulder girdle helps an arm that falls short
 
 
 def unit(v: torch.Tensor) -> torch.Tensor:
@@ -120,18 +124,60 @@ class PoseBuilder:
         self, side: str, wrist_target: torch.Tensor, hand_rot: torch.Tensor, pole: torch.Tensor,
         forearm_twist_share: float = 0.75,
     ) -> torch.Tensor:
-        """Wrist to wrist_target (F, 3), hand world rotation hand_rot (F, 3, 3)."""
+        """Wrist to wrist_target (F, 3), hand world rotation hand_rot (F, 3, 3), within the joint
+        limits: the shoulder girdle helps a short reach, forearm and wrist are clamped, so the hand
+        may end short of its target or turned less (the caller sees it in the achieved pose)."""
         s = SIDE_SUFFIX[side]
-        up, lo, hand = (JOINT_INDEX[f"{n}_{s}"] for n in ("upperarm", "lowerarm", "hand"))
+        clav, up, lo, hand = (JOINT_INDEX[f"{n}_{s}"] for n in ("clavicle", "upperarm", "lowerarm", "hand"))
+        self.reach_with_clavicle(clav, up, lo, hand, wrist_target)
         err = self.solve_two_bone(up, lo, hand, wrist_target, pole)
-        # Share the twist about the forearm axis between forearm and wrist.
+        # Share the twist about the forearm axis between forearm and wrist; where the wrist would
+        # pass its limit the forearm takes more of it (so solving for an achieved hand gives it back).
         pos = self.positions()
         axis = unit(pos[:, hand] - pos[:, lo])
         rel = hand_rot @ self.world_rotation(hand).transpose(-1, -2)  # world rotation still needed
         twist = _twist_angle(rel, axis)
-        self.rotate_subtree(lo, axis_rotation(axis, forearm_twist_share * twist))
+        g_hand = hand_rot @ self.P[hand].T  # the hand's world offset rotation wanted
+        wrist_limit = math.radians(joint_limit_deg(JOINT_NAMES[hand])) - LIMIT_MARGIN
+        share = torch.full_like(twist, 1.0)
+        for s_try in (1.0, 0.9, 0.8, forearm_twist_share):
+            g_lo = axis_rotation(axis, s_try * twist) @ self.G[:, lo]
+            ok = _angle(g_lo.transpose(-1, -2) @ g_hand) <= wrist_limit
+            share = torch.where(ok, torch.full_like(twist, s_try), share)
+        self.rotate_subtree(lo, axis_rotation(axis, share * twist))
+        self.clamp_joint(lo)
         self.rotate_subtree(hand, hand_rot @ self.world_rotation(hand).transpose(-1, -2))
+        self.clamp_joint(hand)
         return err
+
+    def reach_with_clavicle(self, clav: int, up: int, lo: int, end: int, target: torch.Tensor) -> None:
+        """Turn the clavicle so the shoulder moves toward a target the arm alone falls short of
+        (protraction when reaching ahead, depression when reaching low), up to CLAVICLE_REACH_MAX.
+        Starts from the clavicle at rest on its parent, so solving again gives the same pose."""
+        self.rotate_subtree(clav, self.G[:, self.body.parents[clav]] @ self.G[:, clav].transpose(-1, -2))
+        pos = self.positions()
+        length = (self.rest_pos[lo] - self.rest_pos[up]).norm() + (self.rest_pos[end] - self.rest_pos[lo]).norm()
+        excess = (target - pos[:, up]).norm(dim=-1) - 0.97 * length  # (F,)
+        if bool((excess <= 0).all()):
+            return
+        a, b = pos[:, up] - pos[:, clav], target - pos[:, clav]
+        full = torch.arccos((unit(a) * unit(b)).sum(-1).clamp(-1, 1))
+        angle = torch.minimum(torch.minimum(full, excess.clamp_min(0) / a.norm(dim=-1)),
+                              torch.full_like(full, CLAVICLE_REACH_MAX))
+        self.rotate_subtree(clav, axis_rotation(torch.linalg.cross(a, b), angle))
+        self.clamp_joint(clav)
+
+    def clamp_joint(self, joint: int) -> None:
+        """Scale the joint's rotation relative to its parent down to its limit, keeping the axis.
+        The parent-relative rotation has the same angle as the local rotation from rest."""
+        limit = math.radians(joint_limit_deg(JOINT_NAMES[joint])) - LIMIT_MARGIN
+        g_parent = self.G[:, self.body.parents[joint]]
+        v = roma.rotmat_to_rotvec(g_parent.transpose(-1, -2) @ self.G[:, joint])  # (F, 3)
+        scale = (limit / v.norm(dim=-1, keepdim=True).clamp_min(1e-9)).clamp(max=1.0)
+        if bool((scale >= 1).all()):
+            return
+        target = g_parent @ roma.rotvec_to_rotmat(v * scale)
+        self.rotate_subtree(joint, target @ self.G[:, joint].transpose(-1, -2))
 
     def solve_leg(self, side: str, ankle_target: torch.Tensor, foot_rot: torch.Tensor, pole: torch.Tensor) -> torch.Tensor:
         s = SIDE_SUFFIX[side]
@@ -139,6 +185,11 @@ class PoseBuilder:
         err = self.solve_two_bone(th, ca, ft, ankle_target, pole)
         self.rotate_subtree(ft, foot_rot @ self.world_rotation(ft).transpose(-1, -2))
         return err
+
+
+def _angle(rot: torch.Tensor) -> torch.Tensor:
+    """Rotation angle of rot (..., 3, 3)."""
+    return torch.arccos(((rot.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1))
 
 
 def _twist_angle(rot: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:

@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from service.body.landmarks import hand_frame
@@ -59,12 +60,15 @@ def test_taller_subject_still_reaches(body, landmarks):
         assert g.reach_error < 2e-3 and g.metrics["right_penetration_mm"] < 2.0
 
 
-def test_mesh_query_is_exact():
-    obj = get_object("mug")
+@pytest.mark.parametrize("name,spread", [("mug", 0.01), ("elephant", 0.03)])
+def test_mesh_query_is_exact(name, spread):
+    """Against brute force, near the surface and a few centimetres off it around concave parts
+    (the elephant's legs and trunk), where a nearby face's normal points the wrong way."""
+    obj = get_object(name)
     v = torch.as_tensor(obj.mesh.vertices, dtype=torch.float32)
     f = torch.as_tensor(obj.mesh.faces, dtype=torch.long)
     gen = torch.Generator().manual_seed(0)
-    p = v[torch.randint(len(v), (500,), generator=gen)] + 0.01 * torch.randn(500, 3, generator=gen)
+    p = v[torch.randint(len(v), (500,), generator=gen)] + spread * torch.randn(500, 3, generator=gen)
     ref = signed_distance(p, v, f)
     q = MeshQuery(v, f)
     assert (q.signed_distance(p) - ref).abs().max() < 1e-4
@@ -72,3 +76,6 @@ def test_mesh_query_is_exact():
     near = ref.abs() < 0.005
     assert (capped[near] - ref[near]).abs().max() < 1e-4
     assert (capped[~near].abs() >= 0.005 - 1e-6).all()
+    # Far points keep their true side of the surface: a far point reported inside would read
+    # as a deep penetration.
+    assert (torch.sign(capped[~near]) == torch.sign(ref[~near])).all()

@@ -13,24 +13,13 @@ import numpy as np
 import torch
 
 from service.body.rotations import rot6d_to_matrix
-from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, SIDES
+from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, SIDES, joint_limit_deg
 
-# Largest rotation from rest (degrees) per joint kind; beyond is a violation.
-JOINT_LIMITS_DEG = {
-    "pelvis": 60, "spine": 40, "neck_01": 50, "head": 50, "clavicle": 35, "upperarm": 160,
-    "lowerarm": 160, "hand": 100, "thigh": 100, "calf": 130, "foot": 45, "ball": 40,
-    "thumb": 110, "index": 110, "middle": 110, "ring": 110, "pinky": 110, "Root": 0.5,
-}
 FACE_TARGETS = {"drink": ("mouth", 0.12), "eat": ("mouth", 0.12), "brush": ("mouth", 0.12),
                 "see": ("eyes", 0.15), "takepicture": ("eyes", 0.15), "call": ("ear", 0.12)}
 
 
-def joint_limit(name: str) -> float:
-    key = name.split("_")[0] if not name.startswith(("neck", "Root")) else name
-    return JOINT_LIMITS_DEG.get(key, JOINT_LIMITS_DEG.get(name, 180))
-
-
-LIMITS_RAD = torch.tensor([math.radians(joint_limit(n)) for n in JOINT_NAMES])
+LIMITS_RAD = torch.tensor([math.radians(joint_limit_deg(n)) for n in JOINT_NAMES])
 
 
 class SequenceMeasurer:

@@ -76,7 +76,7 @@ def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand:
         turn = _u(rng, 25, 45) * a * (0.5 if two else 1.0)  # two hands turn a big object less
         wig.append(Wiggle(0.4, 1.0, "rotate", axis, turn, _u(rng, 0.8, 1.4)))
     elif intent == "pass":
-        reach = _u(rng, 0.58, 0.68)  # the object held out 0.5-0.7 m before the sternum
+        reach = _u(rng, 0.62, 0.72)  # the object held out at arm's length before the sternum
         beats += [Beat(_u(rng, 0.45, 0.55), "chest", (side * 0.08, -0.05, reach), look="receiver"),
                   Beat(1.0, "chest", (side * 0.08, -0.05, reach), look="receiver")]
         t.trunk_lean = _u(rng, 10, 18)

@@ -25,14 +25,20 @@ from service.body.rotations import matrix_to_rot6d
 from service.body.shape import PHENOTYPES
 from service.vocabulary import INTENTS, OBJECTS, PAIRS
 
-GENERATOR_VERSION = "1.0"
-# (gender, age, muscle, weight, height, proportions): a spread of adults.
+GENERATOR_VERSION = "1.1"
+# (gender, age, muscle, weight, height, proportions): a spread of adults, 1.53 m to 1.94 m tall
+# (statures in the comments; Anny's height parameter interacts with the others).
 SUBJECT_SHAPES = {
-    1: (0.15, 0.45, 0.45, 0.40, 0.35, 0.50), 2: (0.85, 0.50, 0.60, 0.55, 0.70, 0.50),
-    3: (0.30, 0.70, 0.40, 0.65, 0.30, 0.40), 4: (0.95, 0.40, 0.75, 0.45, 0.85, 0.60),
-    5: (0.05, 0.35, 0.50, 0.30, 0.55, 0.70), 6: (0.70, 0.85, 0.35, 0.70, 0.45, 0.40),
-    7: (0.50, 0.55, 0.50, 0.50, 0.50, 0.50), 8: (0.20, 0.60, 0.55, 0.80, 0.65, 0.45),
-    9: (0.90, 0.65, 0.45, 0.35, 0.95, 0.55), 10: (0.40, 0.45, 0.60, 0.60, 0.20, 0.60),
+    1: (0.15, 0.45, 0.45, 0.40, 0.46, 0.50),  # 1.56 m
+    2: (0.85, 0.50, 0.60, 0.55, 0.69, 0.50),  # 1.78 m
+    3: (0.30, 0.70, 0.40, 0.65, 0.26, 0.40),  # 1.60 m
+    4: (0.95, 0.40, 0.75, 0.45, 0.95, 0.60),  # 1.88 m
+    5: (0.05, 0.35, 0.50, 0.30, 0.69, 0.70),  # 1.66 m
+    6: (0.70, 0.85, 0.35, 0.70, 0.43, 0.40),  # 1.72 m
+    7: (0.50, 0.55, 0.50, 0.50, 0.50, 0.50),  # 1.69 m
+    8: (0.20, 0.60, 0.55, 0.80, 0.35, 0.45),  # 1.63 m
+    9: (0.90, 0.65, 0.45, 0.35, 0.67, 0.55),  # 1.94 m
+    10: (0.40, 0.45, 0.60, 0.60, 0.46, 0.60),  # 1.53 m
 }
 LEFT_HANDED = {4, 8}
 SPLIT_OF = {1: "val", 10: "test", **{s: "train" for s in range(2, 10)}}

@@ -87,17 +87,22 @@ class TakeBuilder:
         path = self._object_path(take, anchors, g, obj_rot0, use, centre, times, style, stature)
 
         holding = torch.zeros(f, 2, dtype=torch.bool)
-        fingers = {}
         if take.switch is None:
+            holds = {side: g.hands[side].hand_in_object for side in take.hands}
             for side in take.hands:
-                self._follow(pb, side, path, g.hands[side].hand_in_object, style)
                 holding[:, SIDES.index(side)] = True
-                fingers[side] = g.hands[side].finger_rotations
+
+            def solve(p):
+                for side in take.hands:
+                    self._follow(pb, side, p, holds[side])
+
+            path = self._agree(pb, path, solve, holds, holding.all(1), times)
+            fingers = {side: g.hands[side].finger_rotations for side in take.hands}
             for side in SIDES:
                 if side not in take.hands:
                     self._idle(pb, side, path, times, style, take.assisting, centre)
         else:
-            fingers = self._offhand(pb, rest, obj, g, take, path, times, style, holding)
+            fingers, path = self._offhand(pb, rest, obj, g, take, path, times, holding)
         rotations = pb.local_rotations()
         for side in SIDES:
             ids = finger_ids(side)
@@ -107,7 +112,7 @@ class TakeBuilder:
             else:
                 rotations[:, ids] = relaxed_fingers(self.body, rest, side)
         world = self.body.forward_kinematics(rest, rotations[None], pb.root[None])[0]
-        obj_pose = self._object_from_hands(world, g, take, holding, path)
+        obj_pose = self._object_from_hands(world, g, holding)
         return {"rotations": rotations, "root": pb.root.clone(), "object_pose": obj_pose,
                 "contact": holding.float(), "world": world, "grasp": g, "path": path}
 
@@ -199,11 +204,38 @@ class TakeBuilder:
         return {"translation": pos, "rotation": rot}
 
     # ---- arms -----------------------------------------------------------------------------
-    def _follow(self, pb: PoseBuilder, side: str, path, hand_in_obj: torch.Tensor, style: Style,
-                weight: torch.Tensor | None = None) -> None:
+    def _follow(self, pb: PoseBuilder, side: str, path, hand_in_obj: torch.Tensor) -> None:
         w_hand = world_hand(path, hand_in_obj)
-        pole = elbow_pole(side).expand(pb.frames, 3)
-        pb.solve_arm(side, w_hand[:, :3, 3], w_hand[:, :3, :3], pole)
+        pb.solve_arm(side, w_hand[:, :3, 3], w_hand[:, :3, :3], elbow_pole(side).expand(pb.frames, 3))
+
+    def _agree(self, pb: PoseBuilder, path, solve, holds: dict, both: torch.Tensor, t: torch.Tensor,
+               rounds: int = 6, tol: float = 5e-4, fade: float = 0.2):
+        """Pose the arms with solve(path); where both hands hold (both: (F,) bool) and they do not
+        both reach, move the object to the pose midway between where each achieved hand would have
+        it, and pose again, until the two agree within tol metres. The correction fades in and out
+        over `fade` seconds around the two-handed frames, so the path has no jump, and in from
+        the grasp (t = 0), which both hands reach by construction."""
+        for _ in range(rounds):
+            solve(path)
+            if len(holds) < 2 or not bool(both.any()):
+                return path
+            world = pb.world()
+            implied = [world[:, hand_joint(side)] @ torch.linalg.inv(h) for side, h in holds.items()]
+            gap = (implied[0][:, :3, 3] - implied[1][:, :3, 3]).norm(dim=-1)[both]
+            if float(gap.max()) < tol:
+                return path
+            mean = mean_pose(implied[0], implied[1])
+            # Weight 1 on the two-handed frames, falling to 0 within `fade` seconds of them.
+            near = (t[:, None] - t[both][None]).abs().min(1)
+            w = (1 - near.values / fade).clamp(0, 1) * (t / fade).clamp(0, 1)  # the grasp frame stays
+            src = torch.nonzero(both)[:, 0][near.indices]  # nearest two-handed frame
+            d_t = (mean[src, :3, 3] - path["translation"][src]) * w[:, None]
+            d_r = mean[src, :3, :3] @ path["rotation"][src].transpose(-1, -2)
+            q = roma.rotmat_to_unitquat(d_r)
+            d_r = roma.unitquat_to_rotmat(_slerp(torch.tensor([0.0, 0.0, 0.0, 1.0]).expand_as(q), q, w))
+            path = {"translation": path["translation"] + d_t, "rotation": d_r @ path["rotation"]}
+        solve(path)
+        return path
 
     def _idle(self, pb: PoseBuilder, side: str, path, t, style: Style, assisting: bool, centre) -> None:
         sway = style.sway * torch.stack([torch.sin(1.3 * t), 0.3 * torch.sin(0.9 * t + 1), torch.sin(0.7 * t + 2)], 1)
@@ -222,37 +254,38 @@ class TakeBuilder:
         h_rot = hand_rotation_for_site(consts, n, Y.expand_as(n))
         pb.solve_arm(side, wrist, h_rot, elbow_pole(side).expand(pb.frames, 3))
 
-    def _offhand(self, pb, rest, obj, g: GraspPose, take: Take, path, t, style, holding):
+    def _offhand(self, pb, rest, obj, g: GraspPose, take: Take, path, t, holding):
         giver, taker = take.hands
         both_from, release = (x * DURATION for x in take.switch)
         gi_site = g.hands[giver].site
         k_meet = int(torch.argmin((t - both_from).abs()))
         taker_site = self._taker_site(pb, obj, gi_site, taker, path, k_meet)
-        taker_in_obj = hand_in_object_for_site(self.body, rest, self.landmarks, taker, taker_site)
-        w_g = world_hand(path, g.hands[giver].hand_in_object)
-        w_t = world_hand(path, taker_in_obj)
+        holds = {giver: g.hands[giver].hand_in_object,
+                 taker: hand_in_object_for_site(self.body, rest, self.landmarks, taker, taker_site)}
         # Taker: idle, then reaches in before both_from; giver: holds, then withdraws after release.
         relax_arm(pb, taker)
         relax_arm(pb, giver)
-        idle_t = pb.world()[:, JOINT_INDEX[f"hand_{SIDE_SUFFIX[taker]}"]]
-        idle_g = pb.world()[:, JOINT_INDEX[f"hand_{SIDE_SUFFIX[giver]}"]]
-        a_t = min_jerk((t - (both_from - 0.35)) / 0.35)
-        a_g = 1 - min_jerk((t - release) / 0.35)
-        for side, held_w, idle_w, a in ((taker, w_t, idle_t, a_t), (giver, w_g, idle_g, a_g)):
-            wrist = idle_w[:, :3, 3] * (1 - a[:, None]) + held_w[:, :3, 3] * a[:, None]
-            qi, qh = roma.rotmat_to_unitquat(idle_w[:, :3, :3]), roma.rotmat_to_unitquat(held_w[:, :3, :3])
-            rot = roma.unitquat_to_rotmat(_slerp(qi, qh, a))
-            pb.solve_arm(side, wrist, rot, elbow_pole(side).expand(pb.frames, 3))
+        idle = {side: pb.world()[:, hand_joint(side)] for side in (taker, giver)}
+        reach = {taker: min_jerk((t - (both_from - 0.35)) / 0.35), giver: 1 - min_jerk((t - release) / 0.35)}
+
+        def solve(p):
+            for side in (taker, giver):
+                held_w, idle_w, a = world_hand(p, holds[side]), idle[side], reach[side]
+                wrist = idle_w[:, :3, 3] * (1 - a[:, None]) + held_w[:, :3, 3] * a[:, None]
+                qi, qh = roma.rotmat_to_unitquat(idle_w[:, :3, :3]), roma.rotmat_to_unitquat(held_w[:, :3, :3])
+                rot = roma.unitquat_to_rotmat(_slerp(qi, qh, a))
+                pb.solve_arm(side, wrist, rot, elbow_pole(side).expand(pb.frames, 3))
+
         holding[:, SIDES.index(giver)] = t < release
         holding[:, SIDES.index(taker)] = t >= both_from
+        path = self._agree(pb, path, solve, holds, holding.all(1), t)
         # Close the taker's fingers where its hand meets the object (at the handover).
-        k = int(torch.argmin((t - both_from).abs()))
-        world = pb.world()[k:k + 1]
+        world = pb.world()[k_meet:k_meet + 1]
         t_obj = torch.eye(4)
-        t_obj[:3, :3], t_obj[:3, 3] = path["rotation"][k], path["translation"][k]
+        t_obj[:3, :3], t_obj[:3, 3] = path["rotation"][k_meet], path["translation"][k_meet]
         fingers_t, _ = self.grasp.close_fingers(rest, world, taker, obj, t_obj)
-        g.hands[taker] = type(g.hands[giver])(taker, taker_site, taker_in_obj, fingers_t, finger_ids(taker))
-        return {giver: g.hands[giver].finger_rotations, taker: fingers_t}
+        g.hands[taker] = type(g.hands[giver])(taker, taker_site, holds[taker], fingers_t, finger_ids(taker))
+        return {giver: g.hands[giver].finger_rotations, taker: fingers_t}, path
 
     def _taker_site(self, pb: PoseBuilder, obj, giver_site, taker: str, path, k: int):
         """The receiving hand's site: among the object's other sites and the giver's site turned
@@ -272,18 +305,18 @@ class TakeBuilder:
             cost = cost + torch.arccos(((d.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1))
         return cands[int(torch.argmin(cost))]
 
-    def _object_from_hands(self, world, g: GraspPose, take: Take, holding, path) -> torch.Tensor:
-        """The object rigid in the achieved holding hand (the primary one when both hold)."""
-        f = world.shape[0]
-        out = torch.eye(4).expand(f, 4, 4).clone()
-        primary = take.hands[0] if take.switch is None else None
-        for k in range(f):
-            if primary is not None:
-                side = primary
-            else:  # offhand: the giver until it releases, then the taker
-                side = take.hands[0] if holding[k, SIDES.index(take.hands[0])] else take.hands[1]
-            hand = world[k, JOINT_INDEX[f"hand_{SIDE_SUFFIX[side]}"]]
-            out[k] = hand @ torch.linalg.inv(g.hands[side].hand_in_object)
+    def _object_from_hands(self, world, g: GraspPose, holding) -> torch.Tensor:
+        """The object rigid in the achieved holding hand; midway between the two when both hold."""
+        implied = {side: world[:, hand_joint(side)] @ torch.linalg.inv(g.hands[side].hand_in_object)
+                   for side in SIDES if side in g.hands}
+        sides = [s for s in SIDES if s in implied]
+        out = implied[sides[0]].clone()
+        if len(sides) == 2:
+            held_l, held_r = holding[:, 0], holding[:, 1]
+            out = torch.where(held_r[:, None, None] & ~held_l[:, None, None], implied["right"], implied["left"])
+            both = held_l & held_r
+            out[both] = mean_pose(implied["left"][both], implied["right"][both])
+        out[:, :3, :3] = roma.special_procrustes(out[:, :3, :3])  # exactly orthonormal after the products
         return out
 
 
@@ -291,6 +324,19 @@ def _slerp(q0: torch.Tensor, q1: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
     from service.body.rotations import slerp_quat
 
     return slerp_quat(q0, q1, s)
+
+
+def hand_joint(side: str) -> int:
+    return JOINT_INDEX[f"hand_{SIDE_SUFFIX[side]}"]
+
+
+def mean_pose(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """The rigid transform midway between a and b (..., 4, 4)."""
+    out = a.clone()
+    out[..., :3, 3] = 0.5 * (a[..., :3, 3] + b[..., :3, 3])
+    qa, qb = roma.rotmat_to_unitquat(a[..., :3, :3]), roma.rotmat_to_unitquat(b[..., :3, :3])
+    out[..., :3, :3] = roma.unitquat_to_rotmat(_slerp(qa, qb, torch.full(qa.shape[:-1], 0.5)))
+    return out
 
 
 def world_hand(path, hand_in_obj: torch.Tensor) -> torch.Tensor:

@@ -54,3 +54,17 @@ BODY_IDX = indices(BODY_JOINTS)
 FINGER_IDX = indices(FINGER_JOINTS)
 HAND_JOINT = {"left": "hand_l", "right": "hand_r"}
 SIDES = ("left", "right")
+
+
+# Largest rotation from rest (degrees) per joint kind: the IK clamps to these and the dataset
+# check counts anything beyond as a violation.
+JOINT_LIMITS_DEG = {
+    "pelvis": 60, "spine": 40, "neck_01": 50, "head": 50, "clavicle": 35, "upperarm": 160,
+    "lowerarm": 160, "hand": 100, "thigh": 100, "calf": 130, "foot": 45, "ball": 40,
+    "thumb": 110, "index": 110, "middle": 110, "ring": 110, "pinky": 110, "Root": 0.5,
+}
+
+
+def joint_limit_deg(name: str) -> float:
+    key = name.split("_")[0] if not name.startswith(("neck", "Root")) else name
+    return JOINT_LIMITS_DEG.get(key, JOINT_LIMITS_DEG.get(name, 180))

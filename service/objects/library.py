@@ -246,7 +246,8 @@ _RECIPES: dict[str, _Recipe] = {
                        top((0.04, 0.08, 0), "body")),
                       {"use": (-0.005, 0.088, 0.031), "lens": (-0.005, 0.042, -0.075)}),
     "binoculars": _Recipe(shapes.binoculars, "device", "power",
-                          (*pair((-0.034, 0.024, -0.03), (0.034, 0.024, -0.03), thumb=Z, name="barrel"),
+                          (_Aim("barrel_left", "left", (-0.034, 0.024, -0.03), -Y, X),  # a palm on each barrel,
+                           _Aim("barrel_right", "right", (0.034, 0.024, -0.03), -Y, -X),  # fingers along it
                            top((0, 0.04, -0.005), "bridge", thumb=-X)),
                           {"use": (0, 0.024, 0.062), "eyepiece_left": (-0.034, 0.024, 0.062),
                            "eyepiece_right": (0.034, 0.024, 0.062)}, two_handed=True),
