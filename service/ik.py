@@ -148,6 +148,10 @@ class PoseBuilder:
         self.clamp_joint(lo)
         self.rotate_subtree(hand, hand_rot @ self.world_rotation(hand).transpose(-1, -2))
         self.clamp_joint(hand)
+        # Back onto rotations: "set" steps multiply by G^T as the inverse, so float error would
+        # compound over repeated solves of the same arm.
+        chain = self.descendants(clav)
+        self.G[:, chain] = roma.special_procrustes(self.G[:, chain])
         return err
 
     def reach_with_clavicle(self, clav: int, up: int, lo: int, end: int, target: torch.Tensor) -> None:

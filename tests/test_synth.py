@@ -49,7 +49,7 @@ def test_dataset_format(small):
         assert np.isfinite(d["rot6d"]).all() and np.isfinite(d["obj_transl"]).all()
         # frame 0 is the grasp: the object upright, held by the grasping hand(s)
         up = d["obj_rot6d"][:, 0].reshape(n, 3, 2)[:, :, 1]
-        assert np.allclose(up, [0, 1, 0], atol=1e-3)  # two hands re-solved: within 0.06 degrees
+        assert np.allclose(up, [0, 1, 0], atol=1e-5)
         assert (d["contact"][:, 0].sum(1) >= 1).all()
         full = load_split(small, split, full=True)
         assert full["rot6d"].shape[1] == 53 and (full["fps"] == 30).all()

@@ -24,6 +24,7 @@ class Beat:
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # metres, body frame (x left, y up, z forward)
     tilt: tuple[tuple[float, float, float], float] | None = None  # (axis in body frame, degrees)
     face: bool = False  # turn the object so its use point faces the body
+    across: bool = False  # turn the object so its use point points sideways (a flute across the face)
     head_pitch: float = 0.0  # degrees, + looks up / tilts back
     look: str = "object"  # where the head looks: "object" | "forward" | "receiver"
 
@@ -134,7 +135,8 @@ def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand:
             beats += [Beat(0.5, "eyes", (0, 0, 0.06), face=True, look="forward"), Beat(1.0, "eyes", (0, -0.01, 0.02), face=True, look="forward")]
     elif intent == "play":
         if obj == "flute":
-            beats += [Beat(0.45, "mouth", (-0.02, 0, 0.05), tilt=((0, 1, 0), 90), look="forward"), Beat(1.0, "mouth", (-0.02, 0, 0.05), tilt=((0, 1, 0), 90), look="forward")]
+            beats += [Beat(0.45, "mouth", (0, -0.01, 0.03), across=True, look="forward"),
+                      Beat(1.0, "mouth", (0, -0.01, 0.03), across=True, look="forward")]
         elif obj == "gamecontroller":
             beats += [Beat(0.45, "chest", (0, -0.12, 0.28), face=True), Beat(1.0, "chest", (0, -0.12, 0.28), face=True)]
             wig.append(Wiggle(0.5, 1.0, "rotate", (1, 0, 0), 5.0, 2.0))

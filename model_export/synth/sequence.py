@@ -120,7 +120,7 @@ class TakeBuilder:
     def _trunk(self, pb: PoseBuilder, g: GraspPose, take: Take, t: torch.Tensor, rng) -> None:
         rise = min_jerk(t / (0.35 * DURATION))
         peak = math.radians(take.trunk_lean) * min_jerk((t - 0.2 * DURATION) / (0.35 * DURATION))
-        lean = g.lean * (1 - rise) + peak + math.radians(3.0)
+        lean = g.lean * (1 - rise) + peak + math.radians(3.0) * rise  # at t = 0 exactly the grasp posture
         drop = g.knee_drop * (1 - rise)
         shift_side = LATERAL[take.hands[0]] * 0.015 * min_jerk(t / DURATION)
         # Weight shifts a little toward the working side; the feet stay planted.
@@ -170,6 +170,8 @@ class TakeBuilder:
             rot = rot0
             if b.face:
                 rot = face_body(rot0, use)
+            if b.across:
+                rot = face_across(rot0, use)
             if b.tilt is not None:
                 axis, deg = b.tilt
                 rot = axis_rotation(torch.tensor(axis, dtype=torch.float32), torch.tensor(math.radians(deg))) @ rot
@@ -355,6 +357,16 @@ def face_body(rot0: torch.Tensor, use: torch.Tensor) -> torch.Tensor:
     turn = math.pi - yaw_now
     turn = math.atan2(math.sin(turn), math.cos(turn))
     turn = max(-math.pi / 2, min(math.pi / 2, turn))  # the wrist turns at most a quarter turn
+    return axis_rotation(Y, torch.tensor(turn)) @ rot0
+
+
+def face_across(rot0: torch.Tensor, use: torch.Tensor) -> torch.Tensor:
+    """Turn the object about +Y so that its use point points straight to the side it is on
+    (+X or -X): a flute held across the face, its mouthpiece at the lips."""
+    u = rot0 @ use
+    yaw_now = math.atan2(float(u[0]), float(u[2]))
+    want = math.pi / 2 if float(u[0]) >= 0 else -math.pi / 2
+    turn = math.atan2(math.sin(want - yaw_now), math.cos(want - yaw_now))
     return axis_rotation(Y, torch.tensor(turn)) @ rot0
 
 
