@@ -130,7 +130,11 @@ class PoseBuilder:
         s = SIDE_SUFFIX[side]
         clav, up, lo, hand = (JOINT_INDEX[f"{n}_{s}"] for n in ("clavicle", "upperarm", "lowerarm", "hand"))
         self.reach_with_clavicle(clav, up, lo, hand, wrist_target)
+        pole = self.pole_within_limit(up, lo, hand, wrist_target, pole)
         err = self.solve_two_bone(up, lo, hand, wrist_target, pole)
+        if bool((self.joint_angle(up) > math.radians(joint_limit_deg(JOINT_NAMES[up])) - LIMIT_MARGIN).any()):
+            self.clamp_joint(up)  # no elbow direction keeps it within its limit: the hand falls short
+            err = (self.positions()[:, hand] - wrist_target).norm(dim=-1)
         # Share the twist about the forearm axis between forearm and wrist; where the wrist would
         # pass its limit the forearm takes more of it (so solving for an achieved hand gives it back).
         pos = self.positions()
@@ -153,6 +157,37 @@ class PoseBuilder:
         chain = self.descendants(clav)
         self.G[:, chain] = roma.special_procrustes(self.G[:, chain])
         return err
+
+    def pole_within_limit(self, up: int, lo: int, end: int, target: torch.Tensor, pole: torch.Tensor,
+                          turns_deg=(-45.0, 45.0, -90.0, 90.0, -135.0, 135.0)) -> torch.Tensor:
+        """Where the elbow toward `pole` would turn the upper arm past its limit (hand high, by
+        the ear or overhead), swing the pole about the shoulder-target line to the nearest
+        direction that keeps the upper arm within it (else the one turning it least)."""
+        limit = math.radians(joint_limit_deg(JOINT_NAMES[up])) - LIMIT_MARGIN
+        saved = self.G.clone()
+        self.solve_two_bone(up, lo, end, target, pole)
+        best = self.joint_angle(up)
+        over = best > limit
+        if not bool(over.any()):
+            self.G = saved
+            return pole
+        axis = unit(target - self.positions()[:, up])
+        chosen = pole.clone()
+        for deg in turns_deg:
+            cand = axis_rotation(axis, torch.full(axis.shape[:-1], math.radians(deg))) @ pole[..., None]
+            self.G = saved.clone()
+            self.solve_two_bone(up, lo, end, target, cand[..., 0])
+            a = self.joint_angle(up)
+            better = over & (a < best)
+            chosen = torch.where(better[:, None], cand[..., 0], chosen)
+            best = torch.where(better, a, best)
+            over = over & (best > limit)
+        self.G = saved
+        return chosen
+
+    def joint_angle(self, joint: int) -> torch.Tensor:
+        """Angle (F,) of the joint's rotation relative to its parent (= its local angle from rest)."""
+        return _angle(self.G[:, self.body.parents[joint]].transpose(-1, -2) @ self.G[:, joint])
 
     def reach_with_clavicle(self, clav: int, up: int, lo: int, end: int, target: torch.Tensor) -> None:
         """Turn the clavicle so the shoulder moves toward a target the arm alone falls short of
