@@ -20,6 +20,7 @@ from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, joint_limit_deg
 SIDE_SUFFIX = {"left": "l", "right": "r"}
 LIMIT_MARGIN = math.radians(2.0)  # clamp a little inside the limits the dataset check counts
 CLAVICLE_REACH_MAX = math.radians(20.0)  # how far the shoulder girdle helps an arm that falls short
+ELBOW_FLEX_MAX = math.radians(150.0)  # elbow bend from straight
 
 
 def unit(v: torch.Tensor) -> torch.Tensor:
@@ -96,15 +97,20 @@ class PoseBuilder:
 
     # ---- limbs --------------------------------------------------------------------------
     def solve_two_bone(
-        self, upper: int, lower: int, end: int, target: torch.Tensor, pole: torch.Tensor
+        self, upper: int, lower: int, end: int, target: torch.Tensor, pole: torch.Tensor,
+        max_bend: float | None = None,
     ) -> torch.Tensor:
-        """Place `end` at target (F, 3) by rotating upper and lower; returns the reach error (F,)."""
+        """Place `end` at target (F, 3) by rotating upper and lower; returns the reach error (F,).
+        max_bend (radians from straight) keeps a target close to the root from folding the limb."""
         pos = self.positions()
         s = pos[:, upper]
         e0, w0, s0 = self.rest_pos[lower], self.rest_pos[end], self.rest_pos[upper]
         l1, l2 = (e0 - s0).norm(), (w0 - e0).norm()
         to = target - s
-        d = to.norm(dim=-1).clamp(min=(l1 - l2).abs() + 1e-3, max=0.995 * (l1 + l2))
+        d_min = (l1 - l2).abs() + 1e-3
+        if max_bend is not None:
+            d_min = torch.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(max_bend))
+        d = to.norm(dim=-1).clamp(min=float(d_min), max=0.995 * (l1 + l2))
         u = unit(to)
         a = (l1**2 - l2**2 + d**2) / (2 * d)
         r = (l1**2 - a**2).clamp_min(1e-8).sqrt()
@@ -131,7 +137,7 @@ class PoseBuilder:
         clav, up, lo, hand = (JOINT_INDEX[f"{n}_{s}"] for n in ("clavicle", "upperarm", "lowerarm", "hand"))
         self.reach_with_clavicle(clav, up, lo, hand, wrist_target)
         pole = self.pole_within_limit(up, lo, hand, wrist_target, pole)
-        err = self.solve_two_bone(up, lo, hand, wrist_target, pole)
+        err = self.solve_two_bone(up, lo, hand, wrist_target, pole, max_bend=ELBOW_FLEX_MAX)
         if bool((self.joint_angle(up) > math.radians(joint_limit_deg(JOINT_NAMES[up])) - LIMIT_MARGIN).any()):
             self.clamp_joint(up)  # no elbow direction keeps it within its limit: the hand falls short
             err = (self.positions()[:, hand] - wrist_target).norm(dim=-1)
@@ -142,12 +148,20 @@ class PoseBuilder:
         rel = hand_rot @ self.world_rotation(hand).transpose(-1, -2)  # world rotation still needed
         twist = _twist_angle(rel, axis)
         g_hand = hand_rot @ self.P[hand].T  # the hand's world offset rotation wanted
-        wrist_limit = math.radians(joint_limit_deg(JOINT_NAMES[hand])) - LIMIT_MARGIN
-        share = torch.full_like(twist, 1.0)
-        for s_try in (1.0, 0.9, 0.8, forearm_twist_share):
+        # (a hair above the clamp value, so that a clamped hand counts as within when solved again)
+        wrist_limit = math.radians(joint_limit_deg(JOINT_NAMES[hand])) - LIMIT_MARGIN + 1e-4
+        fore_limit = math.radians(joint_limit_deg(JOINT_NAMES[lo])) - LIMIT_MARGIN + 1e-4
+        g_upper = self.G[:, self.body.parents[lo]]
+        share = torch.zeros_like(twist)
+        found = torch.zeros_like(twist, dtype=torch.bool)  # both joints within their limits
+        fore_ok_any = torch.zeros_like(found)  # at least the forearm within its limit
+        for s_try in (forearm_twist_share, 0.85, 1.0, 0.6, 0.45, 0.3, 0.15, 0.0):  # by preference
             g_lo = axis_rotation(axis, s_try * twist) @ self.G[:, lo]
-            ok = _angle(g_lo.transpose(-1, -2) @ g_hand) <= wrist_limit
-            share = torch.where(ok, torch.full_like(twist, s_try), share)
+            fore_ok = _angle(g_upper.transpose(-1, -2) @ g_lo) <= fore_limit
+            both = fore_ok & (_angle(g_lo.transpose(-1, -2) @ g_hand) <= wrist_limit)
+            take = (both & ~found) | (fore_ok & ~found & ~fore_ok_any)
+            share = torch.where(take, torch.full_like(twist, s_try), share)
+            found, fore_ok_any = found | both, fore_ok_any | fore_ok
         self.rotate_subtree(lo, axis_rotation(axis, share * twist))
         self.clamp_joint(lo)
         self.rotate_subtree(hand, hand_rot @ self.world_rotation(hand).transpose(-1, -2))
@@ -191,19 +205,27 @@ class PoseBuilder:
 
     def reach_with_clavicle(self, clav: int, up: int, lo: int, end: int, target: torch.Tensor) -> None:
         """Turn the clavicle so the shoulder moves toward a target the arm alone falls short of
-        (protraction when reaching ahead, depression when reaching low), up to CLAVICLE_REACH_MAX.
-        Starts from the clavicle at rest on its parent, so solving again gives the same pose."""
+        (protraction when reaching ahead, depression when reaching low): the least turn that
+        brings it within reach, up to CLAVICLE_REACH_MAX. Starts from the clavicle at rest on its
+        parent, so solving again (or for the hand it achieved) gives the same pose."""
         self.rotate_subtree(clav, self.G[:, self.body.parents[clav]] @ self.G[:, clav].transpose(-1, -2))
         pos = self.positions()
         length = (self.rest_pos[lo] - self.rest_pos[up]).norm() + (self.rest_pos[end] - self.rest_pos[lo]).norm()
-        excess = (target - pos[:, up]).norm(dim=-1) - 0.97 * length  # (F,)
-        if bool((excess <= 0).all()):
+        reach = 0.99 * length  # inside the two-bone solver's own 0.995
+        short = (target - pos[:, up]).norm(dim=-1) > reach  # (F,)
+        if not bool(short.any()):
             return
-        a, b = pos[:, up] - pos[:, clav], target - pos[:, clav]
+        c = pos[:, clav]
+        a, b = pos[:, up] - c, target - c
+        axis = unit(torch.linalg.cross(a, b))
         full = torch.arccos((unit(a) * unit(b)).sum(-1).clamp(-1, 1))
-        angle = torch.minimum(torch.minimum(full, excess.clamp_min(0) / a.norm(dim=-1)),
-                              torch.full_like(full, CLAVICLE_REACH_MAX))
-        self.rotate_subtree(clav, axis_rotation(torch.linalg.cross(a, b), angle))
+        lo_t, hi_t = torch.zeros_like(full), full.clamp(max=CLAVICLE_REACH_MAX)
+        for _ in range(20):  # bisection: the distance to the target falls as the shoulder turns toward it
+            mid = 0.5 * (lo_t + hi_t)
+            shoulder = c + (roma.rotvec_to_rotmat(axis * mid[:, None]) @ a[..., None])[..., 0]
+            ok = (target - shoulder).norm(dim=-1) <= reach
+            hi_t, lo_t = torch.where(ok, mid, hi_t), torch.where(ok, lo_t, mid)
+        self.rotate_subtree(clav, axis_rotation(axis, torch.where(short, hi_t, torch.zeros_like(hi_t))))
         self.clamp_joint(clav)
 
     def clamp_joint(self, joint: int) -> None:

@@ -1,0 +1,71 @@
+"""The arm IK: joint limits, repeatability, and reach with the shoulder girdle."""
+
+import math
+
+import roma
+import torch
+
+from service.body.shape import shape_vector
+from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, joint_limit_deg
+from service.grasp import elbow_pole
+from service.ik import PoseBuilder, _angle
+
+ARM = ("clavicle", "upperarm", "lowerarm", "hand")
+
+
+def _targets(pb: PoseBuilder, side: str, n: int, seed: int = 0):
+    """n wrist targets around the shoulder (some beyond reach, some by the head) and random
+    hand orientations, many of them awkward."""
+    gen = torch.Generator().manual_seed(seed)
+    shoulder = pb.positions()[0, JOINT_INDEX[f"upperarm_{side[0]}"]]
+    d = torch.randn(n, 3, generator=gen)
+    d = d / d.norm(dim=-1, keepdim=True)
+    wrist = shoulder + d * torch.empty(n, 1).uniform_(0.15, 0.75, generator=gen)
+    rot = roma.random_rotmat(n, generator=gen)
+    return wrist, rot
+
+
+def test_arm_stays_within_its_joint_limits(body):
+    rest = body.rest(shape_vector({}))
+    for side in ("left", "right"):
+        pb = PoseBuilder(body, rest, 256)
+        wrist, rot = _targets(pb, side, 256)
+        pb.solve_arm(side, wrist, rot, elbow_pole(side).expand(256, 3))
+        local = pb.local_rotations()
+        for name in ARM:
+            j = JOINT_INDEX[f"{name}_{side[0]}"]
+            worst = math.degrees(float(_angle(local[:, j]).max()))
+            assert worst <= joint_limit_deg(JOINT_NAMES[j]) + 1e-3, (name, worst)
+
+
+def test_solving_for_the_achieved_hand_gives_it_back(body):
+    """What the generator relies on: a hand pose the IK produced is one it reproduces, so two
+    hands on one object can agree and the grasp frame stays the grasp."""
+    rest = body.rest(shape_vector({}))
+    pb = PoseBuilder(body, rest, 128)
+    wrist, rot = _targets(pb, "right", 128, seed=1)
+    pole = elbow_pole("right").expand(128, 3)
+    pb.solve_arm("right", wrist, rot, pole)
+    hand = JOINT_INDEX["hand_r"]
+    achieved = pb.world()[:, hand]
+    for _ in range(5):
+        pb.solve_arm("right", achieved[:, :3, 3], achieved[:, :3, :3], pole)
+    again = pb.world()[:, hand]
+    # within a millimetre and a few tenths of a degree, over awkward and out-of-reach targets
+    assert (again[:, :3, 3] - achieved[:, :3, 3]).norm(dim=-1).max() < 1e-3
+    assert _angle(again[:, :3, :3].transpose(-1, -2) @ achieved[:, :3, :3]).max() < 0.01
+    # and the rotations stay rotations however often the arm is solved again
+    g = pb.G
+    assert (g @ g.transpose(-1, -2) - torch.eye(3)).abs().max() < 1e-4
+
+
+def test_shoulder_girdle_extends_the_reach(body):
+    rest = body.rest(shape_vector({}))
+    pb = PoseBuilder(body, rest, 1)
+    p = rest.bone_poses[0, :, :3, 3]
+    up, lo, hand = (JOINT_INDEX[f"{n}_r"] for n in ("upperarm", "lowerarm", "hand"))
+    arm = float((p[lo] - p[up]).norm() + (p[hand] - p[lo]).norm())
+    ahead = p[up] + torch.tensor([0.0, 0.0, 1.0]) * (arm + 0.03)  # 3 cm beyond the straight arm
+    err = pb.solve_arm("right", ahead[None], torch.eye(3)[None], elbow_pole("right")[None])
+    assert float(err) < 0.01
+    assert math.degrees(float(_angle(pb.local_rotations()[0, JOINT_INDEX["clavicle_r"]]))) > 1.0
