@@ -84,6 +84,21 @@ class PoseBuilder:
             pos.append(pos[p] + (self.world_rotation(p) @ self.local_t[c]))
         return torch.stack(pos, 1)
 
+    def positions_of(self, *joints: int) -> list[torch.Tensor]:
+        """World positions (F, 3) of a few joints, walking only their ancestors (the same
+        arithmetic as `positions`, so the same numbers, for a fraction of the work)."""
+        parents = self.body.parents
+        chain: set[int] = set()
+        for j in joints:
+            while j > 0 and j not in chain:
+                chain.add(j)
+                j = parents[j]
+        pos = {0: self.root}
+        for c in sorted(chain):
+            p = parents[c]
+            pos[c] = pos[p] + (self.world_rotation(p) @ self.local_t[c])
+        return [pos[j] for j in joints]
+
     def local_rotations(self) -> torch.Tensor:
         """D (F, J, 3, 3) relative to rest."""
         parents = torch.tensor([max(p, 0) for p in self.body.parents])
@@ -102,8 +117,7 @@ class PoseBuilder:
     ) -> torch.Tensor:
         """Place `end` at target (F, 3) by rotating upper and lower; returns the reach error (F,).
         max_bend (radians from straight) keeps a target close to the root from folding the limb."""
-        pos = self.positions()
-        s = pos[:, upper]
+        (s,) = self.positions_of(upper)
         e0, w0, s0 = self.rest_pos[lower], self.rest_pos[end], self.rest_pos[upper]
         l1, l2 = (e0 - s0).norm(), (w0 - e0).norm()
         to = target - s
@@ -140,11 +154,11 @@ class PoseBuilder:
         err = self.solve_two_bone(up, lo, hand, wrist_target, pole, max_bend=ELBOW_FLEX_MAX)
         if bool((self.joint_angle(up) > math.radians(joint_limit_deg(JOINT_NAMES[up])) - LIMIT_MARGIN).any()):
             self.clamp_joint(up)  # no elbow direction keeps it within its limit: the hand falls short
-            err = (self.positions()[:, hand] - wrist_target).norm(dim=-1)
+            err = (self.positions_of(hand)[0] - wrist_target).norm(dim=-1)
         # Share the twist about the forearm axis between forearm and wrist; where the wrist would
         # pass its limit the forearm takes more of it (so solving for an achieved hand gives it back).
-        pos = self.positions()
-        axis = unit(pos[:, hand] - pos[:, lo])
+        p_lo, p_hand = self.positions_of(lo, hand)
+        axis = unit(p_hand - p_lo)
         rel = hand_rot @ self.world_rotation(hand).transpose(-1, -2)  # world rotation still needed
         twist = _twist_angle(rel, axis)
         g_hand = hand_rot @ self.P[hand].T  # the hand's world offset rotation wanted
@@ -185,7 +199,7 @@ class PoseBuilder:
         if not bool(over.any()):
             self.G = saved
             return pole
-        axis = unit(target - self.positions()[:, up])
+        axis = unit(target - self.positions_of(up)[0])
         chosen = pole.clone()
         for deg in turns_deg:
             cand = axis_rotation(axis, torch.full(axis.shape[:-1], math.radians(deg))) @ pole[..., None]
@@ -209,14 +223,13 @@ class PoseBuilder:
         brings it within reach, up to CLAVICLE_REACH_MAX. Starts from the clavicle at rest on its
         parent, so solving again (or for the hand it achieved) gives the same pose."""
         self.rotate_subtree(clav, self.G[:, self.body.parents[clav]] @ self.G[:, clav].transpose(-1, -2))
-        pos = self.positions()
+        c, shoulder0 = self.positions_of(clav, up)
         length = (self.rest_pos[lo] - self.rest_pos[up]).norm() + (self.rest_pos[end] - self.rest_pos[lo]).norm()
         reach = 0.99 * length  # inside the two-bone solver's own 0.995
-        short = (target - pos[:, up]).norm(dim=-1) > reach  # (F,)
+        short = (target - shoulder0).norm(dim=-1) > reach  # (F,)
         if not bool(short.any()):
             return
-        c = pos[:, clav]
-        a, b = pos[:, up] - c, target - c
+        a, b = shoulder0 - c, target - c
         axis = unit(torch.linalg.cross(a, b))
         full = torch.arccos((unit(a) * unit(b)).sum(-1).clamp(-1, 1))
         lo_t, hi_t = torch.zeros_like(full), full.clamp(max=CLAVICLE_REACH_MAX)
