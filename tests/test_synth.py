@@ -72,7 +72,9 @@ def test_check_reports_sound_motions(small):
                          capture_output=True, text=True, check=True)
     r = json.loads(out.stdout)
     assert r["sequences"] == 24 and r["intents"] >= 10
-    assert r["contact_ok_frac"] >= 0.9
-    assert r["penetration_p95_mm"] <= 8
+    # the dataset targets, on the first 24 takes (two-handed and offhand ones among them)
+    assert r["contact_ok_frac"] >= 0.98
+    assert r["penetration_p95_mm"] <= 5
     assert r["foot_slide_p95_cm"] <= 1
-    assert r["semantic_ok_frac"] >= 0.8
+    assert r["joint_limit_violations"] == 0
+    assert r["semantic_ok_frac"] >= 0.98
