@@ -45,6 +45,21 @@ def test_fk_and_skinning_equal_anny(body):
     assert (body.skin(rest, world) - ref_verts).abs().max() < 1e-5
 
 
+def test_chain_fk_equals_full_fk_on_the_chain(body):
+    """The runtime's per-frame numpy FK of the arms against the torch FK of the whole body."""
+    gen = torch.Generator().manual_seed(2)
+    rest = body.rest(torch.rand(6, generator=gen))
+    rot = roma.rotvec_to_rotmat(0.5 * torch.randn(4, 53, 3, generator=gen))
+    transl = 0.3 * torch.randn(4, 3, generator=gen)
+    chain = body.chain_closure([body.joint("hand_l"), body.joint("lowerarm_r"), body.joint("hand_r")])
+    assert chain[0] == 0 and body.joint("spine_03") in chain and body.joint("index_01_l") not in chain
+    full = body.forward_kinematics(rest, rot[None], transl[None])[0]
+    part = torch.from_numpy(body.forward_kinematics_chain(rest, rot.numpy(), transl.numpy(), chain))
+    assert (part[:, chain] - full[:, chain]).abs().max() < 1e-5
+    others = [j for j in range(53) if j not in chain]
+    assert torch.equal(part[:, others], torch.eye(4).expand(4, len(others), 4, 4))
+
+
 def test_fk_accepts_6d_and_quaternions_and_time_axis(body):
     gen = torch.Generator().manual_seed(1)
     rot = roma.rotvec_to_rotmat(0.4 * torch.randn(2, 5, 53, 3, generator=gen))  # (B, T, J, 3, 3)

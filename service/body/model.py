@@ -145,6 +145,36 @@ class BodyModel:
         bottom[..., 0, 3] = 1.0
         return torch.cat([top, bottom], -2)
 
+    def chain_closure(self, joints) -> list[int]:
+        """The joints and all their ancestors, parents first."""
+        out: set[int] = set()
+        for j in joints:
+            while j >= 0 and j not in out:
+                out.add(j)
+                j = self.parents[j]
+        return sorted(out)
+
+    def forward_kinematics_chain(self, rest: RestBody, rotations: np.ndarray, root_translation: np.ndarray,
+                                 chain: list[int]) -> np.ndarray:
+        """World transforms of a few joints for a small batch, in numpy: the per-frame path of the
+        runtime, which needs only the arms (on tiny arrays numpy's per-call cost is a fraction of
+        torch's). rest: one shape; rotations (B, J, 3, 3) local; root_translation (B, 3); chain:
+        from `chain_closure` (parents first). Returns (B, J, 4, 4) float32: the chain's joints as
+        `forward_kinematics` gives them, every other joint the identity."""
+        local = rest.local[0].numpy()  # (J, 4, 4)
+        b = rotations.shape[0]
+        out = np.broadcast_to(np.eye(4, dtype=np.float32), (b, self.num_joints, 4, 4)).copy()
+        for j in chain:
+            k_rot = local[j, :3, :3] @ rotations[:, j]  # (B, 3, 3)
+            p = self.parents[j]
+            if p < 0:
+                out[:, j, :3, :3], out[:, j, :3, 3] = k_rot, root_translation
+                continue
+            p_rot, p_t = out[:, p, :3, :3], out[:, p, :3, 3]
+            out[:, j, :3, :3] = p_rot @ k_rot
+            out[:, j, :3, 3] = p_rot @ local[j, :3, 3] + p_t
+        return out
+
     def skinning_transforms(self, rest: RestBody, world: torch.Tensor) -> torch.Tensor:
         """T_c = W_c P_c^-1: (B, ..., J, 4, 4)."""
         inv = rigid_inverse(rest.bone_poses)

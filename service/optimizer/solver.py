@@ -389,6 +389,11 @@ class ObjectOptimizer:
         self._grasp_flags(state, torch.ones(b, dtype=torch.bool))
         return state
 
+    @property
+    def world_joints(self) -> list[int]:
+        """The joints whose transforms `start` and `step` read from `world` (the others may be anything)."""
+        return self._needed.tolist()
+
     def _grasp_flags(self, state: OptimizerState, which: torch.Tensor) -> None:
         g, hold = state.grasp, state.holding
         no_pairs = ((g.num_contacts == 0) & hold).any(1)

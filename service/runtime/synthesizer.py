@@ -301,6 +301,7 @@ class RigidCarry:
         from service.body.skeleton import JOINT_INDEX
 
         self._hands = [JOINT_INDEX["hand_l"], JOINT_INDEX["hand_r"]]
+        self.world_joints = list(self._hands)  # the joints `step` reads from `world`
 
     def start(self, rest, grasp_world, grasp_fingers, object_pose, holding) -> _CarryState:
         hand = grasp_world[:, self._hands].float()
@@ -569,6 +570,9 @@ class Synthesizer:
         flags: list[list[str]] = [list(run_flags) for _ in range(b)]
         tracker = self._tracker(obj)
         two_hand_grip = self._two_hand_grip(rest, g) if len(hands) == 2 else None
+        # Per frame only the joints the optimizer (and the two-hand grip) read: the arms' chains.
+        arms = [self.body.joint(f"{n}_{s}") for n in ("upperarm", "lowerarm", "hand") for s in "lr"]
+        chain = self.body.chain_closure(list(tracker.world_joints) + arms)
         rot0_t = torch.from_numpy(rot0)
         stage = {"networks": 0.0, "fk": 0.0, "optimizer": 0.0}
         with torch.no_grad():
@@ -588,8 +592,7 @@ class Synthesizer:
                 rot[:, self._finger_idx] = rotations[:, t - 1][:, self._finger_idx]
                 rot[:, self._pose_idx] = rot6d_to_matrix_np(pose_t)
                 root_w[:, t] = root_t + offset
-                world = self.body.forward_kinematics(rest, torch.from_numpy(rot)[None],
-                                                     torch.from_numpy(root_w[:, t])[None])[0]
+                world = torch.from_numpy(self.body.forward_kinematics_chain(rest, rot, root_w[:, t], chain))
                 t2 = time.perf_counter()
                 res = tracker.step(state, world, torch.from_numpy(sigmoid(logits_t.astype(np.float64))))
                 pose_now = res.object_pose.numpy()
