@@ -3,8 +3,9 @@
 Order of construction (all batched over frames): trunk posture (lean from the grasp's reach
 back to upright, knees, weight shift) -> head look-at -> body anchors (mouth, eyes, ears, chest)
 -> the object's path (beats on minimum-jerk profiles + wiggles) -> the holding hand(s) follow
-the object rigidly (arm IK) -> the idle arm hangs and sways -> fingers (grasp closure, relaxed
-curl) -> the object pose is re-derived from the achieved hand, so it is rigid in the hand.
+the object rigidly (arm IK, within the joint limits) -> where two hands hold, the path moves to
+where both achieved hands agree -> the idle arm hangs and sways -> fingers (grasp closure,
+relaxed curl) -> the object pose is re-derived from the achieved hand(s), so it is rigid in them.
 """
 
 from __future__ import annotations
