@@ -128,6 +128,12 @@ class GraspInitialiser:
         self._backoff: dict[tuple, dict[str, float]] = {}
         self._fingers: dict[tuple, tuple[torch.Tensor, list[int]]] = {}
 
+    def clear_caches(self) -> None:
+        """Forget the back-offs and finger closures (they are reused across placements, so a
+        batch job that must not depend on its order clears them per item)."""
+        self._backoff.clear()
+        self._fingers.clear()
+
     def mesh_query(self, obj) -> MeshQuery:
         """Signed-distance queries in the object's own frame, built once per object."""
         if obj.name not in self._queries:

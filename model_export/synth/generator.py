@@ -25,7 +25,7 @@ from service.body.rotations import matrix_to_rot6d
 from service.body.shape import PHENOTYPES
 from service.vocabulary import INTENTS, OBJECTS, PAIRS
 
-GENERATOR_VERSION = "1.2"
+GENERATOR_VERSION = "1.3"
 # (gender, age, muscle, weight, height, proportions): a spread of adults, 1.53 m to 1.94 m tall
 # (statures in the comments; Anny's height parameter interacts with the others).
 SUBJECT_SHAPES = {
@@ -104,6 +104,10 @@ def generate_one(item: dict, base_seed: int) -> dict:
     from service.objects import get_object
 
     body, builder = _WORKER["body"], _WORKER["builder"]
+    # The grasp caches key on shape, object and sites, not on the placement: a worker's earlier
+    # takes would change this one's fingers. Each take starts from empty caches (same arrays
+    # whatever the worker count or order).
+    builder.grasp.clear_caches()
     rng = np.random.default_rng(item["seed"])
     subject = item["subject"]
     style = subject_style(subject, base_seed)
