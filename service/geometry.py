@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
 
@@ -84,26 +85,34 @@ class MeshQuery:
         shape = p.shape[:-1]
         q = p.reshape(-1, 3).float()
         # An upper bound from the face of the nearest centroid, then every face that could beat it.
-        _, nearest = self.tree.query(q.numpy(), k=1)
-        nearest = torch.as_tensor(nearest, dtype=torch.long).reshape(-1, 1)
-        dist, face, closest = self._distance(q, nearest)
-        todo = torch.arange(len(q))
-        far = torch.zeros(len(q), dtype=torch.bool)
+        # With max_distance the nearest-centroid search is bounded: a point with no centroid within
+        # max_distance + 2 r is at least max_distance + r from every face.
+        bound = np.inf if max_distance is None else max_distance + 2 * self.max_radius
+        _, nearest = self.tree.query(q.numpy(), k=1, distance_upper_bound=bound)
+        found = torch.from_numpy(nearest < self.tree.n)
+        nearest = torch.from_numpy(np.where(nearest < self.tree.n, nearest, 0)).long()
+        dist = torch.empty(len(q))
+        face = torch.zeros(len(q), dtype=torch.long)
+        closest = q.clone()
+        far = ~found
         if max_distance is not None:
-            centroid_d = (self.tri[nearest[:, 0]].mean(1) - q).norm(dim=-1)
-            far = centroid_d - self.max_radius > max_distance
-            dist[far] = centroid_d[far] - self.max_radius
-            todo = todo[~far]
+            centroid_d = (self.tri[nearest].mean(1) - q).norm(dim=-1)
+            far = far | (centroid_d - self.max_radius > max_distance)
+            dist[far] = torch.where(found, centroid_d - self.max_radius,
+                                    torch.tensor(max_distance + self.max_radius))[far]
+        todo = torch.nonzero(~far)[:, 0]
         if len(todo):
+            dist[todo], face[todo], closest[todo] = self._distance(q[todo], nearest[todo, None])
             balls = self.tree.query_ball_point(q[todo].numpy(), (dist[todo] + self.max_radius).numpy() + 1e-9)
-            sizes = torch.tensor([len(b) for b in balls])
-            for group in torch.split(torch.argsort(sizes), 256):
-                k = int(sizes[group].max())
-                idx = torch.zeros(len(group), k, dtype=torch.long)
-                for row, g in enumerate(group.tolist()):
-                    cand = balls[g]
-                    idx[row, :len(cand)] = torch.as_tensor(cand)
-                    idx[row, len(cand):] = cand[0]  # pad with a repeat (does not change the minimum)
+            sizes = np.fromiter(map(len, balls), dtype=np.int64, count=len(balls))
+            flat = np.concatenate(balls).astype(np.int64)
+            starts = np.cumsum(sizes) - sizes
+            for group in torch.split(torch.argsort(torch.from_numpy(sizes)), 256):
+                g = group.numpy()
+                k = int(sizes[g].max())
+                # Each row its candidates, padded with a repeat of its last (does not change the minimum).
+                cols = np.minimum(np.arange(k)[None], sizes[g, None] - 1)
+                idx = torch.from_numpy(flat[starts[g, None] + cols])
                 rows = todo[group]
                 dist[rows], face[rows], closest[rows] = self._distance(q[rows], idx)
         # Inside a face the normal decides; at edges, vertices and for far points the winding number.

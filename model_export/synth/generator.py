@@ -25,7 +25,7 @@ from service.body.rotations import matrix_to_rot6d
 from service.body.shape import PHENOTYPES
 from service.vocabulary import INTENTS, OBJECTS, PAIRS
 
-GENERATOR_VERSION = "1.3"
+GENERATOR_VERSION = "1.4"
 # (gender, age, muscle, weight, height, proportions): a spread of adults, 1.53 m to 1.94 m tall
 # (statures in the comments; Anny's height parameter interacts with the others).
 SUBJECT_SHAPES = {
