@@ -63,6 +63,9 @@ def test_resume_reaches_the_same_result(dataset, tmp_path, body):
     assert straight["best_val"] == resumed["best_val"]
     with pytest.raises(ValueError, match="another configuration"):
         train(dataset, tmp_path / "b", tiny_cfg(epochs=3, lr=1e-2), progress=False, body=body)
+    other = write_random_dataset(tmp_path / "other", n=40, seed=1, n_frames=T)
+    with pytest.raises(ValueError, match="trained on data"):
+        train(other, tmp_path / "b", tiny_cfg(epochs=3), progress=False, body=body)
 
 
 def test_the_seed_decides_the_run(dataset, tmp_path, body):

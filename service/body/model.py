@@ -164,16 +164,30 @@ class BodyModel:
         local = rest.local[0].numpy()  # (J, 4, 4)
         b = rotations.shape[0]
         out = np.broadcast_to(np.eye(4, dtype=np.float32), (b, self.num_joints, 4, 4)).copy()
-        for j in chain:
-            k_rot = local[j, :3, :3] @ rotations[:, j]  # (B, 3, 3)
-            p = self.parents[j]
-            if p < 0:
-                out[:, j, :3, :3], out[:, j, :3, 3] = k_rot, root_translation
-                continue
-            p_rot, p_t = out[:, p, :3, :3], out[:, p, :3, 3]
-            out[:, j, :3, :3] = p_rot @ k_rot
-            out[:, j, :3, 3] = p_rot @ local[j, :3, 3] + p_t
+        rot_w, t_w = out[..., :3, :3], out[..., :3, 3]  # views (B, J, 3, 3), (B, J, 3)
+        local_rot, local_t = local[:, :3, :3], local[:, :3, 3]
+        root, levels = self._chain_levels(tuple(chain))
+        rot_w[:, root] = local_rot[root] @ rotations[:, root]
+        t_w[:, root] = root_translation
+        for lvl, par in levels:  # one depth at a time: a few numpy calls per level, not per joint
+            p_rot = rot_w[:, par]  # (B, L, 3, 3)
+            rot_w[:, lvl] = p_rot @ (local_rot[lvl] @ rotations[:, lvl])
+            t_w[:, lvl] = (p_rot @ local_t[lvl][..., None])[..., 0] + t_w[:, par]
         return out
+
+    @lru_cache(maxsize=32)
+    def _chain_levels(self, chain: tuple[int, ...]) -> tuple[int, list[tuple[np.ndarray, np.ndarray]]]:
+        """A chain (parents first, one root) -> its root and, per depth below it, (joints, parents)."""
+        depth = {}
+        for j in chain:
+            p = self.parents[j]
+            depth[j] = 0 if p < 0 else depth[p] + 1
+        (root,) = [j for j in chain if depth[j] == 0]
+        levels = []
+        for d in range(1, max(depth.values()) + 1):
+            lvl = np.array([j for j in chain if depth[j] == d])
+            levels.append((lvl, np.array([self.parents[j] for j in lvl])))
+        return root, levels
 
     def skinning_transforms(self, rest: RestBody, world: torch.Tensor) -> torch.Tensor:
         """T_c = W_c P_c^-1: (B, ..., J, 4, 4)."""

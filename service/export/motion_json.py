@@ -46,11 +46,11 @@ def quat_continuity(q: np.ndarray) -> np.ndarray:
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
     if len(q) == 0:
         return q
-    q[0] = np.where(q[0, ..., 3:4] < 0, -q[0], q[0])
-    for t in range(1, len(q)):
-        flip = (q[t] * q[t - 1]).sum(-1, keepdims=True) < 0
-        q[t] = np.where(flip, -q[t], q[t])
-    return q
+    # Flipping q[t-1] flips the sign of its dot with q[t], so frame t's sign is the first frame's
+    # times the running product of the raw neighbour dots' signs (a zero dot keeps the sign).
+    step = np.where((q[1:] * q[:-1]).sum(-1, keepdims=True) < 0, -1.0, 1.0)  # (F-1, ..., 1)
+    first = np.where(q[:1, ..., 3:4] < 0, -1.0, 1.0)
+    return q * np.concatenate([first, first * np.cumprod(step, axis=0)])
 
 
 def node_local_rotations(motion: Motion, bind_quat: np.ndarray) -> np.ndarray:

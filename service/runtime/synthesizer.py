@@ -354,6 +354,7 @@ class Synthesizer:
 
         self.grasp = GraspInitialiser(body, landmarks)
         self._grasps: OrderedDict = OrderedDict()
+        self._relaxed: OrderedDict = OrderedDict()
         self._trackers: dict[str, object] = {}
         self._lock = threading.Lock()
         self._text_encoder = None
@@ -449,6 +450,17 @@ class Synthesizer:
             self._grasps.move_to_end(key)
         return g
 
+    def relaxed_fingers(self, shape, rest, side: str) -> torch.Tensor:
+        """The free hand's relaxed fingers for this shape (15, 3, 3), kept per shape and side: they
+        cost as much as a fifth of a one-sample request."""
+        key = (tuple(round(float(v), 6) for v in shape), side)
+        fingers = self._relaxed.get(key)
+        if fingers is None:
+            fingers = self._relaxed[key] = _relaxed_fingers(self.body, rest, side)
+            while len(self._relaxed) > GRASP_CACHE_SIZE:
+                self._relaxed.popitem(last=False)
+        return fingers
+
     def grasp_hands(self, req: MotionRequest, obj) -> tuple[str, ...]:
         """Which hands grasp at frame 0. `auto`: as the training data does it -- both hands for the
         object's two-handed actions (lift, pass, inspect of a two-handed object, and GRAB's two-handed
@@ -543,7 +555,7 @@ class Synthesizer:
         for side in ("left", "right"):
             if side not in hands:
                 ids = _finger_ids(side)
-                rot0[ids] = _relaxed_fingers(self.body, rest, side)
+                rot0[ids] = self.relaxed_fingers(shape, rest, side)
         rot0[0] = torch.eye(3)
         rot0 = rot0.numpy().astype(np.float32)
         root_w0 = g.root.detach().numpy().astype(np.float32)
