@@ -52,7 +52,7 @@ def _data_synth(args: argparse.Namespace) -> int:
 def _data_check(args: argparse.Namespace) -> int:
     from model_export.synth.check import check_dataset
 
-    report = check_dataset(args.dir, frame_step=args.frame_step)
+    report = check_dataset(args.dir, frame_step=args.frame_step, workers=args.workers)
     if args.json:
         print(json.dumps(report))
     else:
@@ -107,6 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("dir")
     check.add_argument("--json", action="store_true")
     check.add_argument("--frame-step", type=int, default=2, help="check every n-th full-rate frame")
+    check.add_argument("--workers", type=int, default=2, help="processes (default: 2)")
     check.set_defaults(func=_data_check)
     render = data.add_parser("render", help="contact-sheet PNGs")
     render.add_argument("dir")

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from model_export.dataset import load_meta, load_split
+from model_export.synth.check import check_dataset
 from model_export.synth.generator import HELDOUT_PAIRS, plan, synth
 
 
@@ -59,7 +60,9 @@ def test_dataset_format(small):
 
 
 def test_same_seed_gives_identical_arrays(small, tmp_path):
-    synth(tmp_path, seed=0, limit=6, workers=1)
+    # two workers take the items in another order than the fixture's one: a take must not depend on
+    # which takes its worker did before it
+    synth(tmp_path, seed=0, limit=6, workers=2)
     a, b = load_split(small, "train"), load_split(tmp_path, "train")
     idx = {int(i): k for k, i in enumerate(a["index"])}
     for k, i in enumerate(b["index"]):
@@ -78,3 +81,5 @@ def test_check_reports_sound_motions(small):
     assert r["foot_slide_p95_cm"] <= 1
     assert r["joint_limit_violations"] == 0
     assert r["semantic_ok_frac"] >= 0.98
+    # the CLI checked with two processes; one process gives the same report
+    assert json.loads(json.dumps(check_dataset(small, workers=1))) == r

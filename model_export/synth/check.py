@@ -120,23 +120,54 @@ def semantic_ok(intent, obj, face, world, obj_t, obj_rot, held) -> bool:
     return bool(moved.max() > 0.08)
 
 
-def check_dataset(folder, frame_step: int = 2) -> dict:
-    from model_export.dataset import SPLITS, load_meta, load_split
+_CHECK_WORKER: dict = {}
+
+
+def _check_init(folder: str, frame_step: int) -> None:
+    from model_export.dataset import SPLITS, load_split
     from service.body import load_body_model
     from service.body.landmarks import compute_landmarks
+
+    torch.set_num_threads(1)
+    body = load_body_model(progress=False)
+    data = {}
+    for split in SPLITS:
+        try:
+            data[split] = (load_split(folder, split), load_split(folder, split, full=True))
+        except FileNotFoundError:
+            continue
+    _CHECK_WORKER.update(measurer=SequenceMeasurer(body, compute_landmarks(body)), data=data, frame_step=frame_step)
+
+
+def _check_chunk(job: tuple[str, list[int], list[str], list[str]]) -> list[dict]:
+    """Measures of sequences `rows` of one split, in order."""
     from service.objects import get_object
 
+    split, rows, intents, objects = job
+    key, full = _CHECK_WORKER["data"][split]
+    m, step = _CHECK_WORKER["measurer"], _CHECK_WORKER["frame_step"]
+    return [m.measure(full["rot6d"][j], full["root_transl"][j], full["obj_transl"][j], full["obj_rot6d"][j],
+                      full["contact"][j], key["shape"][j], get_object(objects[key["object"][j]]),
+                      intents[key["intent"][j]], step) for j in rows]
+
+
+def check_dataset(folder, frame_step: int = 2, workers: int = 1) -> dict:
+    """The dataset's measures; `workers` processes share the sequences (same numbers, merged in
+    dataset order)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from model_export.dataset import SPLITS, load_meta, load_split
+
     meta = load_meta(folder)
-    body = load_body_model(progress=False)
-    m = SequenceMeasurer(body, compute_landmarks(body))
     intents, objects = meta["intents"], meta["objects"]
     per_intent = defaultdict(lambda: defaultdict(list))
     agg = defaultdict(list)
     report: dict = {"sequences": 0, "pairs": {}, "subjects": {}}
     seen_i, seen_o = set(), set()
+    jobs, labels = [], []
     for split in SPLITS:
         try:
-            key, full = load_split(folder, split), load_split(folder, split, full=True)
+            key = load_split(folder, split)
         except FileNotFoundError:
             continue
         n = len(key["intent"])
@@ -144,11 +175,20 @@ def check_dataset(folder, frame_step: int = 2) -> dict:
         pairs = {(intents[i], objects[o]) for i, o in zip(key["intent"], key["object"])}
         report["pairs"][split] = len(pairs)
         report["subjects"][split] = sorted({int(s) for s in key["subject"]})
-        for j in range(n):
-            intent, obj_name = intents[key["intent"][j]], objects[key["object"][j]]
-            seen_i.add(intent), seen_o.add(obj_name)
-            r = m.measure(full["rot6d"][j], full["root_transl"][j], full["obj_transl"][j], full["obj_rot6d"][j],
-                          full["contact"][j], key["shape"][j], get_object(obj_name), intent, frame_step)
+        for s in range(0, n, 16):
+            rows = list(range(s, min(n, s + 16)))
+            jobs.append((split, rows, intents, objects))
+            labels.append([intents[key["intent"][j]] for j in rows])
+            seen_i.update(intents[key["intent"][j]] for j in rows)
+            seen_o.update(objects[key["object"][j]] for j in rows)
+    if workers > 1:
+        with ProcessPoolExecutor(workers, initializer=_check_init, initargs=(str(folder), frame_step)) as pool:
+            results = list(pool.map(_check_chunk, jobs))
+    else:
+        _check_init(str(folder), frame_step)
+        results = [_check_chunk(job) for job in jobs]
+    for chunk, names in zip(results, labels):
+        for r, intent in zip(chunk, names):
             for k, v in r.items():
                 (agg[k].extend if isinstance(v, list) else agg[k].append)(v)
                 (per_intent[intent][k].extend if isinstance(v, list) else per_intent[intent][k].append)(v)
