@@ -55,18 +55,27 @@ class MeshQuery:
     bound plus the largest face radius can be closer, and those are tested exactly.
     The sign comes from the face normal where the closest point lies inside a face (exact there),
     else from the winding number over the mesh as given: at an edge or a vertex the nearby faces'
-    normals can point either way. Not differentiable; used for grasp closing
+    normals can point either way. A point proven farther than `max_distance` takes the side of its
+    nearest node of a 4 mm lattice (computed once per node). Not differentiable; used for grasp closing
     and the checks. `signed_distance` is the reference it is tested against.
     """
 
-    def __init__(self, verts: torch.Tensor, faces: torch.Tensor, k: int = 24, max_edge: float = 0.006) -> None:
+    def __init__(self, verts: torch.Tensor, faces: torch.Tensor, k: int = 24, max_edge: float = 0.006,
+                 node_step: float = 0.004) -> None:
         import trimesh.remesh
         from scipy.spatial import cKDTree
 
         # Split long triangles (midpoint subdivision keeps the surface exactly) so that the
         # centroid bound is tight.
         self.coarse_tri = verts.float()[faces]  # (F0, 3, 3) the mesh as given, for winding numbers
+        self._winding = _WindingTerms(self.coarse_tri)
         self.box = torch.stack([verts.float().min(0).values, verts.float().max(0).values])  # (2, 3)
+        # A lattice over the box whose nodes' inside/outside is filled in as queries reach them
+        # (-1: not yet known), for the sign of points far from the surface.
+        self.node_step = node_step
+        self.node_reach = node_step * math.sqrt(3) / 2 + 1e-4  # farthest a point is from its nearest node
+        self._nodes = ((self.box[1] - self.box[0]) / node_step).ceil().long() + 1  # (3,) nodes per axis
+        self._node_side = torch.full((int(self._nodes.prod()),), -1, dtype=torch.int8)
         v, f = trimesh.remesh.subdivide_to_size(verts.double().numpy(), faces.numpy(), max_edge=max_edge)
         self.verts, self.faces = torch.as_tensor(v).float(), torch.as_tensor(f).long()
         self.tri = self.verts[self.faces]  # (F, 3, 3)
@@ -120,10 +129,33 @@ class MeshQuery:
         inside = ((q - closest) * self.normals[face]).sum(-1) < 0
         outside_box = ((q < self.box[0]) | (q > self.box[1])).any(-1)
         inside[outside_box] = False
-        rest = torch.nonzero(~by_normal & ~outside_box)[:, 0]
+        need = ~by_normal & ~outside_box
+        if max_distance is not None and max_distance > self.node_reach:
+            # A far point is more than max_distance from the surface, its nearest lattice node less
+            # than node_reach from it: both lie on the same side (the segment between them stays
+            # clear of the surface), and the node's side is computed once per object.
+            grid = torch.nonzero(need & far)[:, 0]
+            if len(grid):
+                inside[grid] = self._node_inside(q[grid])
+                need[grid] = False
+        rest = torch.nonzero(need)[:, 0]
         if len(rest):
-            inside[rest] = torch.cat([winding_number(c, self.coarse_tri) > 0.5 for c in q[rest].split(1024)])
+            inside[rest] = torch.cat([self._winding(c) > 0.5 for c in q[rest].split(1024)])
         return torch.where(inside, -dist, dist).reshape(shape)
+
+    def _node_inside(self, q: torch.Tensor) -> torch.Tensor:
+        """Whether the lattice node nearest to each point (N, 3) of the box is inside the mesh."""
+        ijk = ((q - self.box[0]) / self.node_step).round().long()
+        ijk = torch.minimum(ijk.clamp_min(0), self._nodes - 1)
+        flat = (ijk[:, 0] * self._nodes[1] + ijk[:, 1]) * self._nodes[2] + ijk[:, 2]
+        todo = torch.unique(flat[self._node_side[flat] < 0])
+        if len(todo):
+            k = todo % self._nodes[2]
+            j = (todo // self._nodes[2]) % self._nodes[1]
+            i = todo // (self._nodes[2] * self._nodes[1])
+            nodes = self.box[0] + self.node_step * torch.stack([i, j, k], 1).float()
+            self._node_side[todo] = torch.cat([self._winding(c) > 0.5 for c in nodes.split(1024)]).to(torch.int8)
+        return self._node_side[flat] > 0
 
     def _distance(self, q: torch.Tensor, idx: torch.Tensor, chunk: int = 256):
         """Over each point's candidate faces idx (N, K): distance (N,), face (N,) and closest
@@ -139,6 +171,36 @@ class MeshQuery:
             rows = torch.arange(n)
             dists.append(d), faces.append(ids[rows, best]), points.append(closest[rows, best])
         return torch.cat(dists), torch.cat(faces), torch.cat(points)
+
+
+class _WindingTerms:
+    """`winding_number` for many points against one mesh, in float64, from per-face constants:
+    with a = v0 - p, b = v1 - p, c = v2 - p, every term of the solid-angle formula is a constant
+    of the face plus a dot product with p, so a batch of points costs a few (N, 3) @ (3, F)
+    products instead of (N, F, 3) temporaries."""
+
+    def __init__(self, tri: torch.Tensor) -> None:
+        v = tri.double()  # (F, 3, 3)
+        v0, v1, v2 = v.unbind(1)
+        self.verts = torch.cat([v0, v1, v2]).T.contiguous()  # (3, 3F)
+        self.sq = (v * v).sum(-1).T.contiguous()  # (3, F): |v0|^2, |v1|^2, |v2|^2
+        self.dots = torch.stack([(v0 * v1).sum(-1), (v1 * v2).sum(-1), (v2 * v0).sum(-1)])  # (3, F)
+        self.normal = torch.linalg.cross(v1 - v0, v2 - v0).T.contiguous()  # (3, F)
+        self.volume = (v0 * torch.linalg.cross(v1, v2)).sum(-1)  # (F,) det[v0 v1 v2]
+
+    def __call__(self, p: torch.Tensor) -> torch.Tensor:  # (N, 3) -> (N,)
+        p = p.double()
+        pp = (p * p).sum(-1, keepdim=True)  # (N, 1)
+        pa, pb, pc = (p @ self.verts).chunk(3, 1)  # (N, F) each: p . v0, p . v1, p . v2
+        la = (self.sq[0] - 2 * pa + pp).clamp_min(0).sqrt()
+        lb = (self.sq[1] - 2 * pb + pp).clamp_min(0).sqrt()
+        lc = (self.sq[2] - 2 * pc + pp).clamp_min(0).sqrt()
+        ab = self.dots[0] - pa - pb + pp
+        bc = self.dots[1] - pb - pc + pp
+        ca = self.dots[2] - pc - pa + pp
+        det = self.volume - p @ self.normal  # a . (b x c), affine in p
+        den = la * lb * lc + ab * lc + bc * la + ca * lb
+        return (torch.atan2(det, den).sum(-1) / (2 * math.pi)).float()
 
 
 def _in_face_interior(p: torch.Tensor, tri: torch.Tensor, eps: float = 1e-4) -> torch.Tensor:
