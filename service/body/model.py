@@ -164,20 +164,22 @@ class BodyModel:
         local = rest.local[0].numpy()  # (J, 4, 4)
         b = rotations.shape[0]
         out = np.broadcast_to(np.eye(4, dtype=np.float32), (b, self.num_joints, 4, 4)).copy()
-        rot_w, t_w = out[..., :3, :3], out[..., :3, 3]  # views (B, J, 3, 3), (B, J, 3)
-        local_rot, local_t = local[:, :3, :3], local[:, :3, 3]
-        root, levels = self._chain_levels(tuple(chain))
-        rot_w[:, root] = local_rot[root] @ rotations[:, root]
-        t_w[:, root] = root_translation
-        for lvl, par in levels:  # one depth at a time: a few numpy calls per level, not per joint
-            p_rot = rot_w[:, par]  # (B, L, 3, 3)
-            rot_w[:, lvl] = p_rot @ (local_rot[lvl] @ rotations[:, lvl])
-            t_w[:, lvl] = (p_rot @ local_t[lvl][..., None])[..., 0] + t_w[:, par]
+        root, levels, joints = self._chain_levels(tuple(chain))
+        # K_c = L_c @ [D_c | 0] for the whole chain at once, then one product per depth.
+        k = np.zeros((b, len(joints), 4, 4), np.float32)
+        k[..., :3, :3] = rotations[:, joints]
+        k[..., 3, 3] = 1.0
+        k = local[joints] @ k  # (B, C, 4, 4)
+        out[:, joints] = k
+        out[:, root, :3, 3] = root_translation
+        for lvl, par, pos in levels:  # one product per depth, not per joint
+            out[:, lvl] = out[:, par] @ k[:, pos]
         return out
 
     @lru_cache(maxsize=32)
-    def _chain_levels(self, chain: tuple[int, ...]) -> tuple[int, list[tuple[np.ndarray, np.ndarray]]]:
-        """A chain (parents first, one root) -> its root and, per depth below it, (joints, parents)."""
+    def _chain_levels(self, chain: tuple[int, ...]) -> tuple[int, list[tuple[np.ndarray, ...]], np.ndarray]:
+        """A chain (parents first, one root) -> its root, per depth below it (joints, their parents,
+        their positions in the sorted chain), and the sorted chain."""
         depth = {}
         for j in chain:
             p = self.parents[j]
@@ -187,7 +189,8 @@ class BodyModel:
         for d in range(1, max(depth.values()) + 1):
             lvl = np.array([j for j in chain if depth[j] == d])
             levels.append((lvl, np.array([self.parents[j] for j in lvl])))
-        return root, levels
+        joints = np.array(sorted(chain))
+        return root, [(lvl, par, joints.searchsorted(lvl)) for lvl, par in levels], joints
 
     def skinning_transforms(self, rest: RestBody, world: torch.Tensor) -> torch.Tensor:
         """T_c = W_c P_c^-1: (B, ..., J, 4, 4)."""

@@ -113,7 +113,8 @@ def rot6d_to_matrix_np(x: np.ndarray) -> np.ndarray:
     a = m[..., 0] / np.maximum(np.linalg.norm(m[..., 0], axis=-1, keepdims=True), 1e-12)
     b = m[..., 1] - (a * m[..., 1]).sum(-1, keepdims=True) * a
     b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-12)
-    return np.stack([a, b, np.cross(a, b)], -1).astype(np.float32)
+    c = a[..., [1, 2, 0]] * b[..., [2, 0, 1]] - a[..., [2, 0, 1]] * b[..., [1, 2, 0]]  # a x b (np.cross is slow)
+    return np.stack([a, b, c], -1).astype(np.float32)
 
 
 def matrix_to_rot6d_np(r: np.ndarray) -> np.ndarray:
