@@ -1,6 +1,6 @@
 """HTTP benchmark of the API: POST /v1/motions over loopback HTTP to a running server.
 
-    run_http_benchmark(url=None, repeats=7) -> dict
+    run_http_benchmark(url=None, repeats=21) -> dict
 
 With `url` None it starts a server (`uvicorn service.api.app:create_app --factory`, one process,
 an in-memory motion store) on a free loopback port, waits for /readyz, measures, and stops it.
@@ -68,7 +68,7 @@ def _p50(xs: list[float]) -> float:
     return round(statistics.median(xs), 2) if xs else float("nan")
 
 
-def measure(url: str, repeats: int = 7, seed0: int = 1_000_000) -> dict:
+def measure(url: str, repeats: int = 21, seed0: int = 1_000_000) -> dict:
     import httpx
 
     out: dict = {}
@@ -117,7 +117,7 @@ def measure(url: str, repeats: int = 7, seed0: int = 1_000_000) -> dict:
     return out
 
 
-def run_http_benchmark(url: str | None = None, repeats: int = 7, env: dict[str, str] | None = None) -> dict:
+def run_http_benchmark(url: str | None = None, repeats: int = 21, env: dict[str, str] | None = None) -> dict:
     """Benchmark a running server at `url`, or start one on a free loopback port for the run."""
     if url is not None:
         ready = wait_ready(url, timeout=60.0)
