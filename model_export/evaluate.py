@@ -228,7 +228,11 @@ def motion_take(m) -> dict[str, np.ndarray]:
 
 def request_fields(ctx: Context, i: int) -> dict:
     k, meta = ctx.key, ctx.meta
-    hands = np.asarray(k["hands"][i]) > 0.5
+    # The hands holding at the grasp frame: an offhand take uses both hands over the take but
+    # starts in one (the service refuses `both` for offhand).
+    hands = np.asarray(k["contact"][i, 0]) > 0.5
+    if not hands.any():
+        hands = np.asarray(k["hands"][i]) > 0.5
     hand = "both" if hands.all() else ("left" if hands[0] else "right")
     names = meta.get("shape_params") or ["gender", "age", "muscle", "weight", "height", "proportions"]
     return {"intent": meta["intents"][int(k["intent"][i])], "object": meta["objects"][int(k["object"][i])],
@@ -349,7 +353,7 @@ def evaluate_sequence(ctx: Context, i: int, rows: set[str] | None = None) -> dic
         t0, c0 = time.perf_counter(), time.process_time()
         try:
             keys, fulls, flags = generate(ctx, synth, i)
-        except RequestError as e:  # the service serves no placement of this sequence: excluded, counted
+        except RequestError as e:  # the service refuses every placement of this sequence: excluded, counted
             out["rows"][row] = {"error": str(e), "flags": ["unservable"], "wall_s": time.perf_counter() - t0,
                                 "cpu_s": time.process_time() - c0}
             continue
@@ -454,10 +458,12 @@ def aggregate(results: list[dict], recognizer: Recognizer, cfg: EvalConfig, inte
     """One evaluation set's table: rows -> metric -> {mean, ci95, n}, plus per-intent accuracy and
     semantic checks, flags and a few hand-to-mouth trajectories."""
     excluded = [r["index"] for r in results if any("error" in r["rows"].get(row, {}) for row in rows)]
+    reasons = {str(r["index"]): next(r["rows"][row]["error"] for row in rows if "error" in r["rows"].get(row, {}))
+               for r in results if r["index"] in set(excluded)}
     results = [r for r in results if r["index"] not in set(excluded)]
     n = len(results)
     if n == 0:
-        return {"n_sequences": 0, "excluded_unservable": excluded, "rows": {}, "per_intent_accuracy": {},
+        return {"n_sequences": 0, "excluded_unservable": excluded, "excluded_reasons": reasons, "rows": {}, "per_intent_accuracy": {},
                 "semantic_per_intent": {}, "flags": {}, "seconds_per_sequence": {}, "hand_mouth": []}
     labels = np.array([r["intent"] for r in results])
     label_names = [intents[c] for c in labels]
@@ -465,7 +471,7 @@ def aggregate(results: list[dict], recognizer: Recognizer, cfg: EvalConfig, inte
     gt = np.stack([r["rows"]["gt"]["joints"][0] for r in results])
     gt_feat, _ = recognizer(gt)
     boots = M.bootstrap_indices(n, cfg.repeats, cfg.seed)
-    table: dict = {"n_sequences": n, "excluded_unservable": excluded, "rows": {}, "per_intent_accuracy": {},
+    table: dict = {"n_sequences": n, "excluded_unservable": excluded, "excluded_reasons": reasons, "rows": {}, "per_intent_accuracy": {},
                    "semantic_per_intent": {}, "flags": {}, "seconds_per_sequence": {}}
     for row in rows:
         if any(row not in r["rows"] for r in results):

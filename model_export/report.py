@@ -225,8 +225,8 @@ def write_report(report: dict, out: Path) -> Path:
     for name, t in report["sets"].items():
         title = SET_TITLES.get(name, name)
         ex = t.get("excluded_unservable") or []
-        ex_s = (f" {len(ex)} more excluded from every row: the service served no placement for them "
-                f"(sequences {', '.join(map(str, ex))})." if ex else "")
+        ex_s = (f" {len(ex)} more excluded from every row: the service refused every placement tried for "
+                f"them (sequences {', '.join(map(str, ex))}; the reasons are in results.json)." if ex else "")
         lines += [f"## {title}", "", f"{t['n_sequences']} sequences.{ex_s}", "",
                   "### The paper's metrics (Table 2)", ""]
         lines += _table(t["rows"], TABLE_METRICS) + [""]

@@ -7,6 +7,7 @@ import json
 import pickle
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -145,6 +146,20 @@ def test_bundles_are_found_by_their_manifest(tmp_path):
     assert find_bundles(tmp_path / "main", [f"no-decoupling={tmp_path / 'abl1'}"])["no-decoupling"] == tmp_path / "abl1"
     with pytest.raises(SystemExit):
         find_bundles(tmp_path / "main", ["typo=x"])
+
+
+def test_an_offhand_take_is_requested_with_the_hand_it_starts_in():
+    """Both hands hold over an offhand take, one at its grasp frame: the request names that one
+    (the service refuses `both` for offhand)."""
+    contact = np.zeros((2, 15, 2), np.float32)
+    contact[0, :8, 0] = contact[0, 7:, 1] = 1.0  # offhand: left, then right
+    contact[1, :, :] = 1.0  # two-handed throughout
+    key = {"contact": contact, "hands": np.ones((2, 2), np.float32), "intent": np.array([1, 0]),
+           "object": np.array([0, 0]), "shape": np.zeros((2, 6), np.float32), "obj_transl": np.zeros((2, 15, 3)),
+           "rot6d": np.zeros((2, 15, 22, 6), np.float32)}
+    ctx = SimpleNamespace(key=key, meta={"intents": ["lift", "offhand"], "objects": ["mug"]}, fps=30.0)
+    assert request_fields(ctx, 0)["hands"] == "left"
+    assert request_fields(ctx, 1)["hands"] == "both"
 
 
 @pytest.mark.skipif(not (DEFAULT_BUNDLE / "manifest.json").is_file(), reason="no model bundle")
