@@ -365,7 +365,7 @@ def evaluate_sequence(ctx: Context, i: int, rows: set[str] | None = None) -> dic
 
 
 def cache_folder(cache: Path, cfg: EvalConfig, data_id: str) -> Path:
-    key = {"cfg": cfg.key(), "data": data_id, "version": 4}
+    key = {"cfg": cfg.key(), "data": data_id, "version": 5}  # 5: offhand takes requested with their starting hand
     return Path(cache) / hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
