@@ -407,3 +407,23 @@ def _hand_consts_from_builder(pb: PoseBuilder, side: str) -> dict[str, torch.Ten
     frame = {k: v[0] for k, v in hand_frame(pb.rest.bone_poses, side).items()}
     p = pb.P[hand]
     return {"normal": p.T @ frame["normal"], "thumb": p.T @ frame["thumb"]}
+
+
+def finger_ids(side: str) -> list[int]:
+    """The hand's 15 finger joints, in FINGER_JOINTS order (thumb to pinky, base to tip)."""
+    s = SIDE_SUFFIX[side]
+    return [JOINT_INDEX[f"{f}_{i:02d}_{s}"] for f in FINGER_NAMES for i in (1, 2, 3)]
+
+
+def relaxed_fingers(body: BodyModel, rest: RestBody, side: str, curl_deg: float = 18.0) -> torch.Tensor:
+    """A relaxed free hand, each finger joint curled a little toward the palm: (15, 3, 3) local
+    rotations in `finger_ids` order. The idle hand of the training data and of the runtime."""
+    world = rest.bone_poses[0]
+    normal = hand_frame(rest.bone_poses, side)["normal"][0]
+    out = []
+    for j in finger_ids(side):
+        child = j + 1 if j + 1 < len(body.parents) and body.parents[j + 1] == j else None
+        seg = world[child, :3, 3] - world[j, :3, 3] if child is not None else world[j, :3, 3] - world[body.parents[j], :3, 3]
+        axis = world[j, :3, :3].T @ unit(torch.linalg.cross(seg, normal))
+        out.append(axis_rotation(axis, torch.tensor(math.radians(curl_deg))))
+    return torch.stack(out)

@@ -20,10 +20,10 @@ import torch
 from model_export.synth.choreography import Beat, Take
 from service.body.landmarks import Landmarks
 from service.body.model import BodyModel, RestBody
-from service.body.skeleton import FINGER_NAMES, JOINT_INDEX, SIDES
+from service.body.skeleton import JOINT_INDEX, SIDES
 from service.grasp import (
-    LATERAL, SIDE_SUFFIX, GraspInitialiser, GraspPose, Placement, elbow_pole, hand_constants,
-    hand_rotation_for_site, pose_trunk, relax_arm,
+    LATERAL, SIDE_SUFFIX, GraspInitialiser, GraspPose, Placement, elbow_pole, finger_ids, hand_constants,
+    hand_rotation_for_site, pose_trunk, relax_arm, relaxed_fingers,
 )
 from service.ik import PoseBuilder, axis_rotation, unit
 
@@ -352,43 +352,24 @@ def world_hand(path, hand_in_obj: torch.Tensor) -> torch.Tensor:
 def face_body(rot0: torch.Tensor, use: torch.Tensor) -> torch.Tensor:
     """Turn the object about +Y so that its use point faces the body (-Z, toward the person)."""
     u = rot0 @ use
-    yaw_now = math.atan2(float(u[0]), float(u[2]))
     if abs(float(u[0])) + abs(float(u[2])) < 1e-4:
         return rot0
-    turn = math.pi - yaw_now
-    turn = math.atan2(math.sin(turn), math.cos(turn))
-    turn = max(-math.pi / 2, min(math.pi / 2, turn))  # the wrist turns at most a quarter turn
-    return axis_rotation(Y, torch.tensor(turn)) @ rot0
+    return _turn_use_to(rot0, u, math.pi, limit=math.pi / 2)  # the wrist turns at most a quarter turn
 
 
 def face_across(rot0: torch.Tensor, use: torch.Tensor) -> torch.Tensor:
     """Turn the object about +Y so that its use point points straight to the side it is on
     (+X or -X): a flute held across the face, its mouthpiece at the lips."""
     u = rot0 @ use
-    yaw_now = math.atan2(float(u[0]), float(u[2]))
-    want = math.pi / 2 if float(u[0]) >= 0 else -math.pi / 2
-    turn = math.atan2(math.sin(want - yaw_now), math.cos(want - yaw_now))
+    return _turn_use_to(rot0, u, math.pi / 2 if float(u[0]) >= 0 else -math.pi / 2)
+
+
+def _turn_use_to(rot0: torch.Tensor, u: torch.Tensor, want: float, limit: float = math.pi) -> torch.Tensor:
+    """rot0 turned about +Y so that the use direction u (world) has yaw `want` (at most `limit`)."""
+    turn = want - math.atan2(float(u[0]), float(u[2]))
+    turn = math.atan2(math.sin(turn), math.cos(turn))
+    turn = max(-limit, min(limit, turn))
     return axis_rotation(Y, torch.tensor(turn)) @ rot0
-
-
-def finger_ids(side: str) -> list[int]:
-    s = SIDE_SUFFIX[side]
-    return [JOINT_INDEX[f"{f}_{i:02d}_{s}"] for f in FINGER_NAMES for i in (1, 2, 3)]
-
-
-def relaxed_fingers(body: BodyModel, rest: RestBody, side: str, curl_deg: float = 18.0) -> torch.Tensor:
-    """A relaxed hand: each finger curled a little toward the palm (15, 3, 3)."""
-    from service.body.landmarks import hand_frame
-
-    world = rest.bone_poses[0]
-    normal = hand_frame(rest.bone_poses, side)["normal"][0]
-    out = []
-    for j in finger_ids(side):
-        child = j + 1 if j + 1 < len(body.parents) and body.parents[j + 1] == j else None
-        seg = world[child, :3, 3] - world[j, :3, 3] if child is not None else world[j, :3, 3] - world[body.parents[j], :3, 3]
-        axis = world[j, :3, :3].T @ unit(torch.linalg.cross(seg, normal))
-        out.append(axis_rotation(axis, torch.tensor(math.radians(curl_deg))))
-    return torch.stack(out)
 
 
 def candidate_sites(obj, giver_site, side: str) -> list:

@@ -457,7 +457,9 @@ class Synthesizer:
         key = (tuple(round(float(v), 6) for v in shape), side)
         fingers = self._relaxed.get(key)
         if fingers is None:
-            fingers = self._relaxed[key] = _relaxed_fingers(self.body, rest, side)
+            from service.grasp import relaxed_fingers
+
+            fingers = self._relaxed[key] = relaxed_fingers(self.body, rest, side)
             while len(self._relaxed) > GRASP_CACHE_SIZE:
                 self._relaxed.popitem(last=False)
         return fingers
@@ -551,11 +553,13 @@ class Synthesizer:
                                    f"shape (the hand misses by {100 * g.reach_error:.1f} cm); accepted: {accepted}")
         timings["grasp_ms"] = 1000 * (time.perf_counter() - t0)
 
+        from service.grasp import finger_ids
+
         # Frame 0: the grasp. Arms and body from it, fingers from it (relaxed on a free hand), Root at rest.
         rot0 = g.rotations.detach().clone()
         for side in ("left", "right"):
             if side not in hands:
-                ids = _finger_ids(side)
+                ids = finger_ids(side)
                 rot0[ids] = self.relaxed_fingers(shape, rest, side)
         rot0[0] = torch.eye(3)
         rot0 = rot0.numpy().astype(np.float32)
@@ -652,27 +656,3 @@ class Synthesizer:
         timings["total_ms"] = 1000 * (time.perf_counter() - t_start)
         return GenerationResult(motions=motions, seed=req.seed, timings=timings, keyframe_fps=self.keyframe_fps,
                                 keyframes=keyframes)
-
-
-def _finger_ids(side: str) -> list[int]:
-    from service.body.skeleton import FINGER_JOINTS_L, FINGER_JOINTS_R, JOINT_INDEX
-
-    return [JOINT_INDEX[n] for n in (FINGER_JOINTS_L if side == "left" else FINGER_JOINTS_R)]
-
-
-def _relaxed_fingers(body, rest, side: str, curl_deg: float = 18.0) -> torch.Tensor:
-    """A relaxed free hand, each finger joint curled a little toward the palm (15, 3, 3), in
-    FINGER_JOINTS order: the same rule as the synthetic training data's idle hand."""
-    from service.body.landmarks import hand_frame
-    from service.ik import axis_rotation, unit
-
-    world = rest.bone_poses[0]
-    normal = hand_frame(rest.bone_poses, side)["normal"][0]
-    out = []
-    for j in _finger_ids(side):
-        child = j + 1 if j + 1 < len(body.parents) and body.parents[j + 1] == j else None
-        seg = (world[child, :3, 3] - world[j, :3, 3]) if child is not None else (
-            world[j, :3, 3] - world[body.parents[j], :3, 3])
-        axis = world[j, :3, :3].T @ unit(torch.linalg.cross(seg, normal))
-        out.append(axis_rotation(axis, torch.tensor(math.radians(curl_deg))))
-    return torch.stack(out)
