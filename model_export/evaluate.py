@@ -457,10 +457,11 @@ def aggregate(results: list[dict], recognizer: Recognizer, cfg: EvalConfig, inte
               rows: list[str]) -> dict:
     """One evaluation set's table: rows -> metric -> {mean, ci95, n}, plus per-intent accuracy and
     semantic checks, flags and a few hand-to-mouth trajectories."""
-    excluded = [r["index"] for r in results if any("error" in r["rows"].get(row, {}) for row in rows)]
-    reasons = {str(r["index"]): next(r["rows"][row]["error"] for row in rows if "error" in r["rows"].get(row, {}))
-               for r in results if r["index"] in set(excluded)}
-    results = [r for r in results if r["index"] not in set(excluded)]
+    errors = {r["index"]: next((r["rows"][row]["error"] for row in rows if "error" in r["rows"].get(row, {})), None)
+              for r in results}
+    excluded = [i for i, e in errors.items() if e is not None]
+    reasons = {str(i): errors[i] for i in excluded}
+    results = [r for r in results if errors[r["index"]] is None]
     n = len(results)
     if n == 0:
         return {"n_sequences": 0, "excluded_unservable": excluded, "excluded_reasons": reasons, "rows": {}, "per_intent_accuracy": {},

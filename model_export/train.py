@@ -276,9 +276,9 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
     if ckpt is not None and ckpt["resume_key"] != json.loads(json.dumps(cfg.resume_key())):
         raise ValueError(f"{last_path} was trained with another configuration; use --restart to start over")
 
-    if ckpt is not None and ckpt["meta"]["train_data"] != data_id(data_dir):
+    if ckpt is not None and ckpt["meta"]["train_data"] != (this_data := data_id(data_dir)):
         raise ValueError(f"{last_path} was trained on data {ckpt['meta']['train_data']}, not on {data_dir} "
-                         f"({data_id(data_dir)}); use --restart to start over")
+                         f"({this_data}); use --restart to start over")
     splits, info = load_data(data_dir)
     train_d, val_d = splits["train"], splits["val"]
     if body is None:

@@ -98,8 +98,9 @@ class MeshQuery:
         # max_distance + 2 r is at least max_distance + r from every face.
         bound = np.inf if max_distance is None else max_distance + 2 * self.max_radius
         _, nearest = self.tree.query(q.numpy(), k=1, distance_upper_bound=bound)
-        found = torch.from_numpy(nearest < self.tree.n)
-        nearest = torch.from_numpy(np.where(nearest < self.tree.n, nearest, 0)).long()
+        found_np = nearest < self.tree.n
+        found = torch.from_numpy(found_np)
+        nearest = torch.from_numpy(np.where(found_np, nearest, 0)).long()
         dist = torch.empty(len(q))
         face = torch.zeros(len(q), dtype=torch.long)
         closest = q.clone()
@@ -145,15 +146,14 @@ class MeshQuery:
 
     def _node_inside(self, q: torch.Tensor) -> torch.Tensor:
         """Whether the lattice node nearest to each point (N, 3) of the box is inside the mesh."""
+        dims = tuple(self._nodes.tolist())
         ijk = ((q - self.box[0]) / self.node_step).round().long()
         ijk = torch.minimum(ijk.clamp_min(0), self._nodes - 1)
-        flat = (ijk[:, 0] * self._nodes[1] + ijk[:, 1]) * self._nodes[2] + ijk[:, 2]
+        flat = torch.from_numpy(np.ravel_multi_index(tuple(ijk.T.numpy()), dims))
         todo = torch.unique(flat[self._node_side[flat] < 0])
         if len(todo):
-            k = todo % self._nodes[2]
-            j = (todo // self._nodes[2]) % self._nodes[1]
-            i = todo // (self._nodes[2] * self._nodes[1])
-            nodes = self.box[0] + self.node_step * torch.stack([i, j, k], 1).float()
+            ijk_new = torch.from_numpy(np.stack(np.unravel_index(todo.numpy(), dims), 1))
+            nodes = self.box[0] + self.node_step * ijk_new.float()
             self._node_side[todo] = torch.cat([self._winding(c) > 0.5 for c in nodes.split(1024)]).to(torch.int8)
         return self._node_side[flat] > 0
 

@@ -17,11 +17,10 @@ import torch
 
 from service.body.landmarks import Landmarks, hand_frame
 from service.body.model import BodyModel, RestBody
-from service.body.skeleton import FINGER_NAMES, JOINT_INDEX, SIDES
+from service.body.skeleton import FINGER_JOINTS_L, FINGER_JOINTS_R, FINGER_NAMES, JOINT_INDEX, SIDE_SUFFIX, SIDES
 from service.geometry import MeshQuery
 from service.ik import PoseBuilder, align, axis_rotation, unit
 
-SIDE_SUFFIX = {"left": "l", "right": "r"}
 LATERAL = {"left": 1.0, "right": -1.0}  # +X is the character's left
 # Per-finger flexion share of the three joints, and the largest first-joint flexion (radians).
 FLEX_SHARE = (1.0, 1.15, 0.85)
@@ -411,8 +410,7 @@ def _hand_consts_from_builder(pb: PoseBuilder, side: str) -> dict[str, torch.Ten
 
 def finger_ids(side: str) -> list[int]:
     """The hand's 15 finger joints, in FINGER_JOINTS order (thumb to pinky, base to tip)."""
-    s = SIDE_SUFFIX[side]
-    return [JOINT_INDEX[f"{f}_{i:02d}_{s}"] for f in FINGER_NAMES for i in (1, 2, 3)]
+    return [JOINT_INDEX[n] for n in (FINGER_JOINTS_L if side == "left" else FINGER_JOINTS_R)]
 
 
 def relaxed_fingers(body: BodyModel, rest: RestBody, side: str, curl_deg: float = 18.0) -> torch.Tensor:

@@ -15,9 +15,8 @@ import roma
 import torch
 
 from service.body.model import BodyModel, RestBody
-from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, joint_limit_deg
+from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, SIDE_SUFFIX, joint_limit_deg
 
-SIDE_SUFFIX = {"left": "l", "right": "r"}
 LIMIT_MARGIN = math.radians(2.0)  # clamp a little inside the limits the dataset check counts
 CLAVICLE_REACH_MAX = math.radians(20.0)  # how far the shoulder girdle helps an arm that falls short
 ELBOW_FLEX_MAX = math.radians(150.0)  # elbow bend from straight
@@ -88,13 +87,8 @@ class PoseBuilder:
         """World positions (F, 3) of a few joints, walking only their ancestors (the same
         arithmetic as `positions`, so the same numbers, for a fraction of the work)."""
         parents = self.body.parents
-        chain: set[int] = set()
-        for j in joints:
-            while j > 0 and j not in chain:
-                chain.add(j)
-                j = parents[j]
         pos = {0: self.root}
-        for c in sorted(chain):
+        for c in self.body.chain_closure(joints)[1:]:  # parents first; the Root (0) is self.root
             p = parents[c]
             pos[c] = pos[p] + (self.world_rotation(p) @ self.local_t[c])
         return [pos[j] for j in joints]

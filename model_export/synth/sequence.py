@@ -20,9 +20,9 @@ import torch
 from model_export.synth.choreography import Beat, Take
 from service.body.landmarks import Landmarks
 from service.body.model import BodyModel, RestBody
-from service.body.skeleton import JOINT_INDEX, SIDES
+from service.body.skeleton import JOINT_INDEX, SIDE_SUFFIX, SIDES
 from service.grasp import (
-    LATERAL, SIDE_SUFFIX, GraspInitialiser, GraspPose, Placement, elbow_pole, finger_ids, hand_constants,
+    LATERAL, GraspInitialiser, GraspPose, Placement, elbow_pole, finger_ids, hand_constants,
     hand_rotation_for_site, pose_trunk, relax_arm, relaxed_fingers,
 )
 from service.ik import PoseBuilder, axis_rotation, unit

@@ -14,9 +14,8 @@ import torch
 
 from service.body.model import BodyModel, RestBody
 from service.body.shape import shape_vector
-from service.body.skeleton import FINGER_NAMES, JOINT_INDEX, SIDES
+from service.body.skeleton import FINGER_NAMES, JOINT_INDEX, SIDE_SUFFIX, SIDES
 
-SIDE_SUFFIX = {"left": "l", "right": "r"}
 SPARSE_HAND_VERTICES = 300
 
 

@@ -54,6 +54,7 @@ BODY_IDX = indices(BODY_JOINTS)
 FINGER_IDX = indices(FINGER_JOINTS)
 HAND_JOINT = {"left": "hand_l", "right": "hand_r"}
 SIDES = ("left", "right")
+SIDE_SUFFIX = {"left": "l", "right": "r"}  # joint-name suffix of each side
 
 
 # Largest rotation from rest (degrees) per joint kind: the IK clamps to these and the dataset

@@ -259,6 +259,11 @@ def _runner(session, outputs: list[str]):
     return lambda feeds: session.run(outputs, feeds)
 
 
+def _rounded(v) -> tuple[float, ...]:
+    """A cache key for a vector (shape parameters, a position)."""
+    return tuple(round(float(x), 6) for x in v)
+
+
 def _f32(x) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=np.float32)
 
@@ -350,6 +355,7 @@ class Synthesizer:
 
         self._pose_idx = np.array(ARM_IDX + BODY_IDX)
         self._finger_idx = np.array(FINGER_IDX)
+        self._arm_joints = [JOINT_INDEX[f"{n}_{s}"] for n in ("upperarm", "lowerarm", "hand") for s in "lr"]
         self._hand_joint = {"left": JOINT_INDEX["hand_l"], "right": JOINT_INDEX["hand_r"]}
         from service.grasp import GraspInitialiser
 
@@ -439,8 +445,7 @@ class Synthesizer:
     def cached_grasp(self, shape, rest, obj, placement, hands):
         """The grasp initialiser is deterministic and the costliest stage: keep the recent grasps
         (shape, object, placement, hands) so that repeated requests reuse them (read-only)."""
-        key = (tuple(round(float(v), 6) for v in shape), obj.name,
-               tuple(round(float(v), 6) for v in placement.position), placement.yaw, tuple(hands))
+        key = (_rounded(shape), obj.name, _rounded(placement.position), placement.yaw, tuple(hands))
         g = self._grasps.get(key)
         if g is None:
             g = self.grasp(rest, obj, placement, hands=hands)
@@ -454,7 +459,7 @@ class Synthesizer:
     def relaxed_fingers(self, shape, rest, side: str) -> torch.Tensor:
         """The free hand's relaxed fingers for this shape (15, 3, 3), kept per shape and side: they
         cost as much as a fifth of a one-sample request."""
-        key = (tuple(round(float(v), 6) for v in shape), side)
+        key = (_rounded(shape), side)
         fingers = self._relaxed.get(key)
         if fingers is None:
             from service.grasp import relaxed_fingers
@@ -588,8 +593,7 @@ class Synthesizer:
         tracker = self._tracker(obj)
         two_hand_grip = self._two_hand_grip(rest, g) if len(hands) == 2 else None
         # Per frame only the joints the optimizer (and the two-hand grip) read: the arms' chains.
-        arms = [self.body.joint(f"{n}_{s}") for n in ("upperarm", "lowerarm", "hand") for s in "lr"]
-        chain = self.body.chain_closure(list(tracker.world_joints) + arms)
+        chain = self.body.chain_closure(list(tracker.world_joints) + self._arm_joints)
         rot0_t = torch.from_numpy(rot0)
         stage = {"networks": 0.0, "fk": 0.0, "optimizer": 0.0}
         with torch.no_grad():
