@@ -25,14 +25,14 @@ RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin imos \
 
 WORKDIR /app
 # Only what the runtime needs (.dockerignore keeps out tests, model_export, data, .venv, .git).
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md requirements.lock ./
 COPY service ./service
 
-# The Makefile's steps: `pip install --upgrade pip`, `pip install torch==2.13.0` (the CPU wheel),
-# `pip install .` (non-editable here: the image has no source tree to edit).
+# The Makefile's steps, from the same lock: `pip install --upgrade pip`, the CPU torch wheel the lock
+# pins, then `pip install .` (non-editable here: the image has no source tree to edit).
 RUN pip install -q --upgrade pip \
- && pip install -q torch==2.13.0 --index-url "${TORCH_INDEX_URL}" \
- && pip install -q . \
+ && pip install -q -c requirements.lock torch --index-url "${TORCH_INDEX_URL}" \
+ && pip install -q -c requirements.lock . \
  && rm -rf /app/service /root/.cache
 
 USER imos
