@@ -56,7 +56,7 @@ def graph_specs(cfg: ModelConfig) -> dict[str, dict]:
     k, p, o = cfg.k, cfg.phi_dim, 9
     specs = {"condition_encoder": {
         "inputs": {"object_onehot": ["B", cfg.n_objects], "text_emb": ["B", cfg.text_dim],
-                   "shape": ["B", cfg.shape_dim]},
+                   "shape": ["B", cfg.shape_dim], **({"hands": ["B", 2]} if cfg.hands_input else {})},
         "outputs": {"phi": ["B", p]}}}
     if cfg.decoupled:
         specs["arm_step"] = {
@@ -172,7 +172,7 @@ def save_weights(model: IMoS, path: Path) -> None:
 
 def load_weights(path: Path, cfg: dict) -> IMoS:
     """The torch model back from a bundle's weights.npz and manifest['model_config']."""
-    model = IMoS(ModelConfig(**cfg))
+    model = IMoS(ModelConfig.from_dict(cfg))
     with np.load(path) as data:
         state = {name: torch.from_numpy(data[name].copy()) for name in data.files}
     model.load_state_dict(state)
@@ -199,8 +199,11 @@ def parity_inputs(cfg: ModelConfig, table: np.ndarray, n_frames: int, batch: int
     orv = torch.as_tensor(s * rng.normal(0, 0.6, (batch, 1, 3)), dtype=torch.float32)
     orot = roma.rotvec_to_rotmat(orv)[..., :, :2].reshape(batch, n_frames, 6).numpy()
     lat = (cfg.arm_latent if cfg.decoupled else 0) + cfg.body_latent
+    hands = np.eye(3, 2, dtype=np.float32)[rng.integers(0, 3, batch)]
+    hands[(hands.sum(-1) == 0)] = 1.0  # left, right or both
     return {
         "onehot": np.eye(cfg.n_objects, dtype=np.float32)[obj], "text": table[intent].astype(np.float32),
+        "hands": hands,
         "shape": shape, "pose0": pose0.astype(np.float32), "root0": root0,
         "obj": np.concatenate([transl, orot], -1).astype(np.float32),
         "noise": rng.standard_normal((batch, n_frames - 1, lat)).astype(np.float32),
@@ -213,7 +216,7 @@ def torch_rollout(model: IMoS, x: dict) -> dict[str, np.ndarray]:
     model.eval()
     n_frames = x["obj"].shape[1]
     t = {k: torch.from_numpy(v) for k, v in x.items()}
-    phi = model.encoder(t["onehot"], t["text"], t["shape"])
+    phi = model.encoder(t["onehot"], t["text"], t["shape"], t["hands"])
     pose = t["pose0"][:, None].expand(-1, n_frames, -1, -1).contiguous()
     root = t["root0"][:, None].expand(-1, n_frames, -1).contiguous()
     out = unroll(model, phi, pose, root, t["obj"], noise=t["noise"])
@@ -223,7 +226,7 @@ def torch_rollout(model: IMoS, x: dict) -> dict[str, np.ndarray]:
 
 def onnx_rollout(networks, x: dict) -> dict[str, np.ndarray]:
     """The service's numpy + onnxruntime rollout of the same inputs (frames 1..T-1)."""
-    phi = networks.encode(x["onehot"], x["text"], x["shape"])
+    phi = networks.encode(x["onehot"], x["text"], x["shape"], x["hands"])
     out = networks.rollout(phi, x["pose0"], x["root0"], x["obj"][:, 0], x["noise"], x["obj"].shape[1],
                            obj_traj=x["obj"])
     return {"phi": phi, "pose": out["pose"][:, 1:], "root": out["root"][:, 1:], "contact": out["contact"][:, 1:]}

@@ -1,5 +1,10 @@
 """The training loss: the paper's (0.001 KL + L1 pose + L1 velocity) plus L1 on joint positions
-through forward kinematics, and losses for the root translation and the hand contact."""
+through forward kinematics, and losses for the root translation and the hand contact.
+
+The KL has free bits (Kingma et al. 2016): each latent dimension's KL, averaged over the batch and
+frames, is not pushed below `free_bits / L` nats, so the posterior may carry up to `free_bits` nats a
+frame at no cost. Without them the first model's latent carried ~0.9 nats a frame over 132
+dimensions and sampled z changed the motion by under 0.1 mm."""
 
 from __future__ import annotations
 
@@ -11,12 +16,13 @@ import torch.nn.functional as F
 
 from service.body.model import BodyModel, RestBody
 from service.body.rotations import identity_6d
-from service.body.skeleton import ARM_IDX, BODY_IDX, JOINT_NAMES, PARENTS
+from service.body.skeleton import ARM_IDX, BODY_IDX, JOINT_INDEX, JOINT_NAMES, PARENTS
 
 # The joints the model predicts plus Root: fingers are leaves under the hands, so this set is closed
 # under parents and its forward kinematics equals the full body's for these joints.
 CORE_IDX: list[int] = sorted([0] + ARM_IDX + BODY_IDX)  # 23 joints, skeleton order
 _POSE_ORDER = ARM_IDX + BODY_IDX  # the model's pose columns
+HAND_COLUMNS = [CORE_IDX.index(JOINT_INDEX[n]) for n in ("hand_l", "hand_r")]
 
 
 @dataclass
@@ -27,6 +33,7 @@ class LossWeights:
     joints: float = 1.0  # metres
     root: float = 1.0  # metres
     contact: float = 0.1
+    free_bits: float = 8.0  # nats per frame over all latent dimensions (0: plain KL)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -49,12 +56,20 @@ class JointPositions:
         # column of each core joint in [Root identity | pose columns]
         self.columns = torch.tensor([0 if j == 0 else 1 + _POSE_ORDER.index(j) for j in CORE_IDX])
 
-    def __call__(self, rest_idx: torch.Tensor, pose: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
-        """rest_idx (B,), pose (B,T,22,6), root (B,T,3) -> positions (B,T,23,3)."""
+    def world(self, rest_idx: torch.Tensor, pose: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
+        """rest_idx (B,), pose (B,T,22,6), root (B,T,3) -> world transforms (B,T,23,4,4)."""
         ident = identity_6d(*pose.shape[:2], 1).to(pose)
         rot = torch.cat([ident, pose], 2)[:, :, self.columns]
         rest = RestBody(shape=None, bone_poses=None, local=self.local[rest_idx], vertices=None)
-        return self.fk.forward_kinematics(rest, rot, root)[..., :3, 3]
+        return self.fk.forward_kinematics(rest, rot, root)
+
+    def hands(self, rest_idx: torch.Tensor, pose: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
+        """-> the hands' world transforms (B,T,2,4,4) [left, right]."""
+        return self.world(rest_idx, pose, root)[:, :, HAND_COLUMNS]
+
+    def __call__(self, rest_idx: torch.Tensor, pose: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
+        """rest_idx (B,), pose (B,T,22,6), root (B,T,3) -> positions (B,T,23,3)."""
+        return self.world(rest_idx, pose, root)[..., :3, 3]
 
 
 def imos_loss(out: dict, batch: dict, weights: LossWeights, joints: JointPositions | None):
@@ -67,13 +82,22 @@ def imos_loss(out: dict, batch: dict, weights: LossWeights, joints: JointPositio
         "velocity": ((out["pose"] - out["prev_pose"]) - gt_vel).abs().mean(),
         "root": (out["root"] - gt_root).abs().mean(),
         "contact": F.binary_cross_entropy_with_logits(out["contact"], batch["contact"][:, 1:]),
-        "kl": out["kl"].mean(),
+        "kl": free_bits_kl(out["kl"], weights.free_bits),
     }
     if joints is not None and weights.joints > 0:
         pos = joints(batch["rest_idx"], out["pose"], out["root"])
         terms["joints"] = (pos - batch["joints"][:, 1:]).abs().mean()
     total = sum(getattr(weights, name) * value for name, value in terms.items())
-    return total, {name: float(v.detach()) for name, v in terms.items()}
+    floats = {name: float(v.detach()) for name, v in terms.items()}
+    floats["kl_nats"] = float(out["kl"].detach().sum(-1).mean())  # the KL itself, per frame
+    return total, floats
+
+
+def free_bits_kl(kl: torch.Tensor, free_bits: float) -> torch.Tensor:
+    """kl (B, T, L) per dimension -> the KL term per frame, each dimension's mean KL floored at
+    free_bits / L (no gradient below the floor)."""
+    per_dim = kl.reshape(-1, kl.shape[-1]).mean(0)  # (L,)
+    return per_dim.clamp_min(free_bits / kl.shape[-1]).sum() if free_bits > 0 else per_dim.sum()
 
 
 def mpjpe(out: dict, batch: dict, joints: JointPositions) -> float:

@@ -1,6 +1,6 @@
 """The IMoS networks (Ghosh et al., Eurographics 2023): condition encoder, arm and body CVAEs.
 
-    ConditionEncoder  [object one-hot 51, text embedding E, shape 6] -> phi
+    ConditionEncoder  [object one-hot 51, text embedding E, shape 6, holding hands 2] -> phi
     ArmCVAE           phi, past k arm rotations, past object pose -> arm joints (latent 32)
     BodyCVAE          phi, joint self-attention over the past k frames' body joints, the arm pose,
                       past object pose, past root -> body joints, root translation, hand contact
@@ -10,7 +10,8 @@
 Per-frame inference is split into export-friendly step modules with plain tensor inputs; the noise
 z ~ N(0, 1) is an input and is scaled through the prior's mean and std inside the graph:
 
-    ConditionEncoder(object_onehot (B,51), text_emb (B,E), shape (B,6)) -> phi (B,P)
+    ConditionEncoder(object_onehot (B,51), text_emb (B,E), shape (B,6), hands (B,2)) -> phi (B,P)
+        hands: [left, right] holding at the grasp frame (1/0); absent in configs with hands_input=False
     ArmStep(phi, past_arm (B,k,6,6), past_obj (B,k,9), z (B,32)) -> arm (B,6,6)
     BodyStep(phi, past_body (B,k,16,6), arm (B,6,6), past_obj (B,k,9), past_root (B,k,3), z (B,100))
         -> body (B,16,6), root (B,3), contact_logits (B,2)
@@ -19,6 +20,10 @@ z ~ N(0, 1) is an input and is scaled through the prior's mean and std inside th
 Translations (root, object) are in the canonical frame: the grasp frame's root at the horizontal
 origin (x = z = 0), y up and absolute. Object pose = [translation 3, rotation 6D 6]. All rotations
 are 6D (service.body.rotations), local to the parent, relative to rest; outputs are re-orthonormalised.
+
+Normalisation is per sample (LayerNorm): a step computes the same function at every frame, in
+training and in serving. (BatchNorm, the first version's, normalised each of the 14 training steps
+by that frame's batch statistics but served one running average: frame 1 sat 0.64 running-std off.)
 """
 
 from __future__ import annotations
@@ -59,9 +64,17 @@ class ModelConfig:
     # prefix of the synthetic dataset; absolute arm joints were worse (0.150 vs 0.141).
     residual_arm: bool = True
     residual_body: bool = True
+    norm: str = "layer"  # "layer" | "batch" (bundles before LayerNorm)
+    hands_input: bool = True  # the holding hand(s) at the grasp are part of the condition
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ModelConfig":
+        """A stored config; fields it predates take the value they had then."""
+        legacy = {"norm": "batch", "hands_input": False}
+        return cls(**{**legacy, **d})
 
 
 PRESETS: dict[str, dict] = {
@@ -94,20 +107,23 @@ def sinusoid_table(n: int, d: int) -> torch.Tensor:  # (n, d), Vaswani et al.
     return table
 
 
-class Block(nn.Sequential):
-    """Linear -> BatchNorm -> LeakyReLU."""
+NORMS = {"layer": nn.LayerNorm, "batch": nn.BatchNorm1d}
 
-    def __init__(self, d_in: int, d_out: int) -> None:
-        super().__init__(nn.Linear(d_in, d_out), nn.BatchNorm1d(d_out), nn.LeakyReLU(0.2))
+
+class Block(nn.Sequential):
+    """Linear -> LayerNorm (or BatchNorm) -> LeakyReLU."""
+
+    def __init__(self, d_in: int, d_out: int, norm: str = "layer") -> None:
+        super().__init__(nn.Linear(d_in, d_out), NORMS[norm](d_out), nn.LeakyReLU(0.2))
 
 
 class SkipMLP(nn.Module):
     """x -> hidden, then `blocks` residual layers each seeing [h, x] (skip connections), -> out."""
 
-    def __init__(self, d_in: int, d_hidden: int, d_out: int, blocks: int) -> None:
+    def __init__(self, d_in: int, d_hidden: int, d_out: int, blocks: int, norm: str = "layer") -> None:
         super().__init__()
-        self.inp = Block(d_in, d_hidden)
-        self.blocks = nn.ModuleList(Block(d_hidden + d_in, d_hidden) for _ in range(blocks))
+        self.inp = Block(d_in, d_hidden, norm)
+        self.blocks = nn.ModuleList(Block(d_hidden + d_in, d_hidden, norm) for _ in range(blocks))
         self.out = nn.Linear(d_hidden, d_out)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:  # (B, d_in) -> (B, d_out)
@@ -135,10 +151,10 @@ def sample(mu: torch.Tensor, logvar: torch.Tensor, unit: torch.Tensor) -> torch.
 
 
 def kl_normal(mu_q, logvar_q, mu_p, logvar_p) -> torch.Tensor:
-    """KL(N(mu_q, var_q) || N(mu_p, var_p)) summed over the latent: (B, L) x 4 -> (B,)."""
+    """KL(N(mu_q, var_q) || N(mu_p, var_p)) per latent dimension: (B, L) x 4 -> (B, L)."""
     var_ratio = torch.exp(logvar_q - logvar_p)
     mahal = (mu_q - mu_p) ** 2 * torch.exp(-logvar_p)
-    return 0.5 * (var_ratio + mahal - 1.0 - (logvar_q - logvar_p)).sum(-1)
+    return 0.5 * (var_ratio + mahal - 1.0 - (logvar_q - logvar_p))
 
 
 def flat(x: torch.Tensor) -> torch.Tensor:  # (B, ...) -> (B, prod)
@@ -151,11 +167,14 @@ def flat(x: torch.Tensor) -> torch.Tensor:  # (B, ...) -> (B, prod)
 class ConditionEncoder(nn.Module):
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
-        self.net = nn.Sequential(Block(cfg.n_objects + cfg.text_dim + cfg.shape_dim, cfg.cond_hidden),
-                                 nn.Linear(cfg.cond_hidden, cfg.phi_dim))
+        self.hands_input = cfg.hands_input
+        d_in = cfg.n_objects + cfg.text_dim + cfg.shape_dim + (2 if cfg.hands_input else 0)
+        self.net = nn.Sequential(Block(d_in, cfg.cond_hidden, cfg.norm), nn.Linear(cfg.cond_hidden, cfg.phi_dim))
 
-    def forward(self, object_onehot, text_emb, shape) -> torch.Tensor:  # (B,51),(B,E),(B,6) -> (B,P)
-        return self.net(torch.cat([object_onehot, text_emb, shape], -1))
+    def forward(self, object_onehot, text_emb, shape, hands=None) -> torch.Tensor:
+        """(B,51), (B,E), (B,6), hands (B,2) -> phi (B,P)."""
+        parts = [object_onehot, text_emb, shape] + ([hands] if self.hands_input else [])
+        return self.net(torch.cat(parts, -1))
 
 
 # ---- arm synthesis -----------------------------------------------------------------------------
@@ -167,10 +186,10 @@ class ArmCVAE(nn.Module):
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
         k, h, lat = cfg.k, cfg.arm_hidden, cfg.arm_latent
-        self.cond = Block(cfg.phi_dim + k * N_ARM * 6 + k * OBJ_DIM, h)
+        self.cond = Block(cfg.phi_dim + k * N_ARM * 6 + k * OBJ_DIM, h, cfg.norm)
         self.prior = Gaussian(h, lat)
-        self.posterior = nn.Sequential(Block(h + N_ARM * 6, h), Gaussian(h, lat))
-        self.decoder = SkipMLP(lat + h, h, N_ARM * 6, cfg.arm_blocks)
+        self.posterior = nn.Sequential(Block(h + N_ARM * 6, h, cfg.norm), Gaussian(h, lat))
+        self.decoder = SkipMLP(lat + h, h, N_ARM * 6, cfg.arm_blocks, cfg.norm)
         self.residual = cfg.residual_arm
 
     def condition(self, phi, past_arm, past_obj) -> torch.Tensor:  # -> c (B, H)
@@ -237,11 +256,11 @@ class BodyCVAE(nn.Module):
         self.past = (JointAttention(self.n_joints, k, cfg.att_dim, cfg.att_heads) if cfg.attention
                      else FlattenPast(self.n_joints, k))
         d_arm = N_ARM * 6 if cfg.decoupled else 0
-        self.cond = Block(cfg.phi_dim + self.past.out_dim + d_arm + k * OBJ_DIM + k * 3, h)
+        self.cond = Block(cfg.phi_dim + self.past.out_dim + d_arm + k * OBJ_DIM + k * 3, h, cfg.norm)
         self.prior = Gaussian(h, lat)
         d_out = self.n_joints * 6 + 3 + 2
-        self.posterior = nn.Sequential(Block(h + d_out, h), Gaussian(h, lat))
-        self.decoder = SkipMLP(lat + h, h, d_out, cfg.body_blocks)
+        self.posterior = nn.Sequential(Block(h + d_out, h, cfg.norm), Gaussian(h, lat))
+        self.decoder = SkipMLP(lat + h, h, d_out, cfg.body_blocks, cfg.norm)
         residual = ([] if cfg.decoupled else [cfg.residual_arm] * N_ARM) + [cfg.residual_body] * N_BODY
         self.register_buffer("residual", torch.tensor(residual)[:, None])  # (J, 1) bool
         # Root steps are predicted in units of the training data's per-frame std (set before training).
@@ -280,8 +299,8 @@ class IMoS(nn.Module):
 
     def steps(self) -> dict[str, nn.Module]:
         """The export-friendly per-frame graphs, for inference: this puts the model in eval mode
-        (BatchNorm on its running statistics) and returns the steps in eval mode too, so that an
-        exporter restoring their mode leaves the shared layers in eval."""
+        (which matters only to legacy BatchNorm configs) and returns the steps in eval mode too, so
+        that an exporter restoring their mode leaves the shared layers in eval."""
         self.eval()
         if self.cfg.decoupled:
             steps = {"condition_encoder": self.encoder, "arm_step": ArmStep(self), "body_step": BodyStep(self)}
@@ -299,16 +318,18 @@ class IMoS(nn.Module):
     def step(self, phi, past_pose, past_obj, past_root, target=None, unit=None):
         """One frame. past_pose (B,k,22,6); target (pose (B,22,6), root (B,3), contact (B,2)) selects
         the posterior (training), else z comes from the prior; `unit` (B, L_arm + L_body) is the unit
-        noise (zeros if None). Returns pose (B,22,6), root (B,3), contact logits (B,2), kl (B,)."""
+        noise (zeros if None). Returns pose (B,22,6), root (B,3), contact logits (B,2) and the KL per
+        latent dimension (B, L_arm + L_body) (zeros from the prior)."""
         lat_a = self.cfg.arm_latent if self.arm is not None else 0
         if unit is None:
             unit = phi.new_zeros(phi.shape[0], lat_a + self.cfg.body_latent)
         last_pose, last_root = past_pose[:, -1], past_root[:, -1]
-        kl_a = 0.0
+        kls = []
         if self.arm is not None:  # the arm first, then the body given the arm
             c = self.arm.condition(phi, past_pose[:, :, :N_ARM], past_obj)
             tgt = None if target is None else target[0][:, :N_ARM]
             z, kl_a = _latent(self.arm, c, tgt, unit[:, :lat_a])
+            kls.append(kl_a)
             arm = self.arm.decode(z, c, last_pose[:, :N_ARM])
             c = self.body.condition(phi, past_pose[:, :, N_ARM:], arm, past_obj, past_root)
             prev = last_pose[:, N_ARM:]
@@ -320,17 +341,19 @@ class IMoS(nn.Module):
             pose_t, root_t, contact_t = target
             tgt = self.body.target(pose_t[:, N_POSE - self.body.n_joints:], root_t, contact_t, last_root)
         z, kl_b = _latent(self.body, c, tgt, unit[:, lat_a:])
+        kls.append(kl_b)
         pose, root, contact = self.body.decode(z, c, prev, last_root)
         if self.arm is not None:
             pose = torch.cat([arm, pose], 1)
-        return pose, root, contact, kl_a + kl_b + phi.new_zeros(phi.shape[0])
+        return pose, root, contact, torch.cat(kls, -1)
 
 
 def _latent(cvae, c, target, unit):
-    """z from the posterior given the target (training, with its KL to the prior), else the prior."""
+    """z from the posterior given the target (training, with its KL to the prior per dimension),
+    else from the prior (KL zeros)."""
     mu_p, lv_p = cvae.prior(c)
     if target is None:
-        return sample(mu_p, lv_p, unit), 0.0
+        return sample(mu_p, lv_p, unit), torch.zeros_like(mu_p)
     mu_q, lv_q = cvae.encode(c, target)
     return sample(mu_q, lv_q, unit), kl_normal(mu_q, lv_q, mu_p, lv_p)
 
@@ -341,42 +364,47 @@ def past_index(t: int, k: int) -> list[int]:
 
 
 def unroll(model: IMoS, phi, pose, root, obj, contact=None, p_own: float = 1.0, posterior: bool = False,
-           noise=None, generator=None):
+           noise=None, generator=None, carry=None):
     """Generate frames 1..T-1 from the grasp frame 0, autoregressively.
 
-    phi (B,P); pose (B,T,22,6), root (B,T,3), obj (B,T,9) [teacher-forced object], contact (B,T,2).
+    phi (B,P); pose (B,T,22,6), root (B,T,3), obj (B,T,9) [the object's given path], contact (B,T,2).
     Only frame 0 of pose/root is read unless posterior=True (training): then frame t is the posterior's
     target and, per sample and frame, the fed-back past is the ground truth with probability 1 - p_own
-    (scheduled sampling), the model's own (detached) prediction otherwise. noise (B,T-1,L) is the unit
-    noise (zeros: the prior mean; training draws it from `generator`).
+    (scheduled sampling), the model's own (detached) prediction otherwise. With `carry`
+    (t, pose_t (B,22,6), root_t (B,3)) -> object (B,9), the object fed back with the model's own
+    past is the one its predicted hands carry (closed loop, as served), else the given path.
+    noise (B,T-1,L) is the unit noise (zeros: the prior mean; training draws it from `generator`).
     Returns pose (B,T-1,22,6), root (B,T-1,3), contact logits (B,T-1,2), prev pose/root fed before
-    each frame (B,T-1,...), kl (B,T-1).
+    each frame (B,T-1,...), kl per latent dimension (B,T-1,L).
     """
     b, n_frames = pose.shape[:2]
     k = model.cfg.k
     lat = (model.cfg.arm_latent if model.arm is not None else 0) + model.cfg.body_latent
-    fed_pose, fed_root = [pose[:, 0]], [root[:, 0]]
+    fed_pose, fed_root, fed_obj = [pose[:, 0]], [root[:, 0]], [obj[:, 0]]
     outs = []
     for t in range(1, n_frames):
         idx = past_index(t, k)
         past_pose = torch.stack([fed_pose[i] for i in idx], 1)
         past_root = torch.stack([fed_root[i] for i in idx], 1)
-        past_obj = obj[:, idx]
+        past_obj = torch.stack([fed_obj[i] for i in idx], 1)
         if posterior:
             unit = torch.randn(b, lat, generator=generator) if noise is None else noise[:, t - 1]
             out = model.step(phi, past_pose, past_obj, past_root, (pose[:, t], root[:, t], contact[:, t]), unit)
         else:
             out = model.step(phi, past_pose, past_obj, past_root, None, None if noise is None else noise[:, t - 1])
         outs.append(out + (fed_pose[-1], fed_root[-1]))
-        p_pose, p_root = out[0], out[1]
+        p_pose, p_root = out[0].detach(), out[1].detach()
+        p_obj = carry(t, p_pose, p_root) if carry is not None else obj[:, t]
         if posterior and p_own < 1.0:
             own = torch.rand(b, generator=generator) < p_own
-            p_pose = torch.where(own[:, None, None], p_pose.detach(), pose[:, t])
-            p_root = torch.where(own[:, None], p_root.detach(), root[:, t])
-        elif posterior:
-            p_pose, p_root = p_pose.detach(), p_root.detach()
+            p_pose = torch.where(own[:, None, None], p_pose, pose[:, t])
+            p_root = torch.where(own[:, None], p_root, root[:, t])
+            p_obj = torch.where(own[:, None], p_obj, obj[:, t])
+        elif not posterior:
+            p_pose, p_root = out[0], out[1]
         fed_pose.append(p_pose)
         fed_root.append(p_root)
+        fed_obj.append(p_obj)
     pose_o, root_o, contact_o, kl, prev_pose, prev_root = (torch.stack(x, 1) for x in zip(*outs))
     return {"pose": pose_o, "root": root_o, "contact": contact_o, "kl": kl,
             "prev_pose": prev_pose, "prev_root": prev_root}

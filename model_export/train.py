@@ -3,9 +3,14 @@
 Generation starts from the grasp frame alone (the past of the first frames is the grasp frame
 repeated) and the whole sequence after it is generated. Scheduled sampling: teacher forcing for the
 first `ss_start` of the epochs, then the fed-back past turns into the model's own predictions,
-entirely by `ss_end`. The object's pose is teacher-forced (at inference it comes from the object
-optimizer). Validation rolls the whole sequence out from the grasp frame with z at the prior's mean
-(no ground truth but the grasp frame and the object); the best epoch on it is kept.
+entirely by `ss_end`. Closed loop (model_export/closed_loop.py): wherever the past is the model's
+own, so is the object, carried by its predicted hands as the runtime carries it.
+
+Each epoch logs a torch rollout from the grasp frame alone (z at the prior's mean, the object
+carried by the predicted hands), which drives the learning-rate schedule. Every `val_every` epochs
+the model is exported and the validation takes are served by the runtime itself
+(model_export/validate.py); the epoch with the best runtime score (MPJPE plus the semantic check)
+is kept as best.pt.
 
 RUN/ holds log.csv (losses per epoch), run.json (config, parameter counts, FLOPs per frame, timings),
 last.pt (resumable: model, optimiser, scheduler, RNG, log) and best.pt (model + bundle metadata,
@@ -29,6 +34,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from model_export.closed_loop import ObjectCarry, hand_attachments
 from model_export.dataset import load_meta, load_split
 from model_export.losses import JointPositions, LossWeights, imos_loss, mpjpe
 from model_export.model import ABLATIONS, PRESETS, IMoS, ModelConfig, build_model, unroll
@@ -59,6 +65,8 @@ class TrainConfig:
     model_overrides: dict = field(default_factory=dict)
     max_minutes: float | None = None  # stop (keeping the best) once the wall time passes this
     threads: int = 1
+    val_every: int = 2  # epochs between runtime validations (0: none; best.pt on the torch rollout)
+    val_limit: int = 240  # validation takes served per runtime validation
 
     def resume_key(self) -> dict:  # what must match to resume (epochs and time budget may change)
         d = asdict(self)
@@ -122,6 +130,7 @@ def to_tensors(r: dict, meta: dict, shapes: np.ndarray) -> dict[str, torch.Tenso
 def add_joints(data: dict, joints: JointPositions) -> None:
     with torch.no_grad():
         data["joints"] = joints(data["rest_idx"], data["pose"], data["root"])  # (N, T, 23, 3)
+    data["attach"] = hand_attachments(joints, data)  # (N, T, 2, 4, 4)
 
 
 def subset(data: dict, idx: torch.Tensor) -> dict:
@@ -146,33 +155,48 @@ def root_scale(train: dict) -> torch.Tensor:
 # ---- one epoch ---------------------------------------------------------------------------------
 
 
+def validation_due(epoch: int, cfg: TrainConfig) -> bool:
+    """Runtime validation every `val_every` epochs once the past is partly the model's own, and at
+    the last epoch (teacher-forced epochs say nothing about serving)."""
+    if epoch == cfg.epochs - 1:
+        return True
+    return own_fraction(epoch, cfg) > 0 and (epoch + 1) % cfg.val_every == 0
+
+
 def condition(model: IMoS, batch: dict, text_table: torch.Tensor) -> torch.Tensor:  # -> phi (B, P)
     onehot = F.one_hot(batch["object"], model.cfg.n_objects).float()
-    return model.encoder(onehot, text_table[batch["intent"]], batch["shape"])
+    hands = batch["contact"][:, 0]  # the hands holding at the grasp frame
+    return model.encoder(onehot, text_table[batch["intent"]], batch["shape"], hands)
 
 
 def train_loss(model, batch, text_table, weights, joints, p_own, gen):
     phi = condition(model, batch, text_table)
     out = unroll(model, phi, batch["pose"], batch["root"], batch["obj"], batch["contact"],
-                 p_own=p_own, posterior=True, generator=gen)
+                 p_own=p_own, posterior=True, generator=gen, carry=ObjectCarry(joints, batch))
     return imos_loss(out, batch, weights, joints)
+
+
+ROLLOUT_TERMS = ("pose", "velocity", "root", "contact", "joints")  # the rollout loss: no KL (z from the prior)
 
 
 @torch.no_grad()
 def evaluate(model, data, text_table, weights, joints, chunk: int = 512) -> dict[str, float]:
-    """Roll out from the grasp frame with z at the prior mean; loss terms without KL, and MPJPE."""
+    """Roll out from the grasp frame with z at the prior mean, the object carried by the predicted
+    hands; loss terms without KL, and MPJPE."""
     model.eval()
     sums, n = {}, len(data["pose"])
     for start in range(0, n, chunk):
         batch = subset(data, torch.arange(start, min(start + chunk, n)))
-        out = unroll(model, condition(model, batch, text_table), batch["pose"], batch["root"], batch["obj"])
+        out = unroll(model, condition(model, batch, text_table), batch["pose"], batch["root"], batch["obj"],
+                     carry=ObjectCarry(joints, batch))
         _, terms = imos_loss(out, batch, weights, joints)
-        terms["mpjpe"] = mpjpe(out, batch, joints) if joints is not None else float("nan")
+        terms = {name: terms[name] for name in ROLLOUT_TERMS if name in terms}
+        terms["mpjpe"] = mpjpe(out, batch, joints)
         for name, v in terms.items():
             sums[name] = sums.get(name, 0.0) + v * len(batch["pose"])
     model.train()
     terms = {name: v / n for name, v in sums.items()}
-    terms["loss"] = sum(getattr(weights, name) * v for name, v in terms.items() if name not in ("kl", "mpjpe"))
+    terms["loss"] = sum(getattr(weights, name) * v for name, v in terms.items() if name != "mpjpe")
     return terms
 
 
@@ -196,7 +220,7 @@ def flops_per_frame(model: IMoS) -> dict[str, int]:
     phi = torch.zeros(1, cfg.phi_dim)
     inputs = {
         "condition_encoder": (torch.zeros(1, cfg.n_objects), torch.zeros(1, cfg.text_dim),
-                              torch.zeros(1, cfg.shape_dim)),
+                              torch.zeros(1, cfg.shape_dim)) + ((torch.zeros(1, 2),) if cfg.hands_input else ()),
         "arm_step": (phi, torch.zeros(1, k, 6, 6), torch.zeros(1, k, 9), torch.zeros(1, cfg.arm_latent)),
         "body_step": (phi, torch.zeros(1, k, 16, 6), torch.zeros(1, 6, 6), torch.zeros(1, k, 9),
                       torch.zeros(1, k, 3), torch.zeros(1, cfg.body_latent)),
@@ -240,7 +264,7 @@ def bundle_meta(cfg: TrainConfig, model: IMoS, encoder_id: str, table: torch.Ten
 def load_trained(path: Path) -> tuple[IMoS, dict]:
     """best.pt (or last.pt) -> the model in eval mode and its bundle metadata."""
     ckpt = torch.load(Path(path), map_location="cpu", weights_only=False)
-    model = IMoS(ModelConfig(**ckpt["meta"]["model_config"]))
+    model = IMoS(ModelConfig.from_dict(ckpt["meta"]["model_config"]))
     model.load_state_dict(ckpt["model"])
     return model.eval(), ckpt["meta"]
 
@@ -288,6 +312,12 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
     joints = JointPositions(body, torch.as_tensor(info["shapes"], dtype=torch.float32))
     add_joints(train_d, joints)
     add_joints(val_d, joints)
+    validator = None
+    if cfg.val_every > 0:
+        from model_export.validate import RuntimeValidator
+        from service.body.landmarks import compute_landmarks
+
+        validator = RuntimeValidator(data_dir, body, compute_landmarks(body), limit=cfg.val_limit, seed=cfg.seed)
 
     if ckpt is not None:
         meta = ckpt["meta"]
@@ -341,17 +371,25 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
         val = evaluate(model, val_d, table, cfg.weights, joints)
         if p_own >= 1.0:  # the rollout loss rises while the past turns into the model's own: wait for it
             sched.step(val["loss"])
+        served = None
+        if validator is not None and validation_due(epoch, cfg):
+            served = validator(model, meta, workdir=out)
+            model.train()
         state["train_seconds"] = time.perf_counter() - t_start
         state["cpu_seconds"] = state.get("cpu_seconds", 0.0) + time.process_time() - c0
         row = {"epoch": epoch, "p_own": round(p_own, 4), "lr": opt.param_groups[0]["lr"],
                **{f"train_{n}": v / n_batches for n, v in sums.items()}, **{f"val_{n}": v for n, v in val.items()},
                "epoch_seconds": round(time.perf_counter() - t0, 3),
                "epoch_cpu_seconds": round(time.process_time() - c0, 3), "seconds": round(state["train_seconds"], 2)}
+        if served is not None:
+            row.update({f"served_{n}": v for n, v in served.items() if not isinstance(v, dict)})
         state["log"].append(row)
         state["epoch"] = epoch + 1
-        if val["loss"] < state["best_val"]:
-            state.update(best_val=val["loss"], best_epoch=epoch, best_seconds=state["train_seconds"])
-            meta["metrics"] = {"val": val, "best_epoch": epoch}
+        score = val["loss"] if validator is None else (served["score"] if served is not None else None)
+        if score is not None and score < state["best_val"]:
+            state.update(best_val=score, best_epoch=epoch, best_seconds=state["train_seconds"])
+            meta["metrics"] = {"val": val, "best_epoch": epoch, "served": served,
+                               "selected_on": "rollout loss" if validator is None else "served score"}
             save_atomic({"model": model.state_dict(), "meta": meta}, out / "best.pt")
         save_atomic({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                      "generator": gen.get_state(), "state": state, "meta": meta,
@@ -359,7 +397,9 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
         write_log(out, state["log"])
         bar.update(1)
         bar.set_postfix(loss=f"{row['train_loss']:.4f}", val=f"{val['loss']:.4f}",
-                        mpjpe_mm=f"{1000 * val['mpjpe']:.1f}", p_own=f"{p_own:.2f}")
+                        mpjpe_mm=f"{1000 * val['mpjpe']:.1f}", p_own=f"{p_own:.2f}",
+                        **({} if served is None else {"served_mm": f"{served['mpjpe_mm']:.1f}",
+                                                      "sem": f"{served['semantic_ok']:.2f}"}))
     bar.close()
 
     timing = {"train_seconds": round(state["train_seconds"], 2), "best_seconds": round(state["best_seconds"], 2),
@@ -408,6 +448,11 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--text-encoder", default="minilm", help="minilm | clip[:PATH] | random")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop after this much training time")
     parser.add_argument("--threads", type=int, default=1, help="intra-op threads (1 is fastest on small VMs)")
+    parser.add_argument("--val-every", type=int, default=2,
+                        help="epochs between validations served by the runtime (0: select on the torch rollout)")
+    parser.add_argument("--val-limit", type=int, default=240, help="validation takes served per validation")
+    parser.add_argument("--free-bits", type=float, default=LossWeights().free_bits,
+                        help="KL free bits, nats per frame over the latent (0: plain KL)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a ModelConfig field, e.g. --set residual_body=true --set body_hidden=256")
     parser.add_argument("--restart", action="store_true", help="start over even if --out holds a checkpoint")
@@ -432,7 +477,9 @@ def parse_overrides(items: list[str]) -> dict:
 def run_train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, size=args.size,
                       ablation=args.ablation, text_encoder=args.text_encoder, max_minutes=args.max_minutes,
-                      threads=args.threads, model_overrides=parse_overrides(getattr(args, "set", [])))
+                      threads=args.threads, model_overrides=parse_overrides(getattr(args, "set", [])),
+                      val_every=args.val_every, val_limit=args.val_limit,
+                      weights=LossWeights(free_bits=args.free_bits))
     run = train(args.data, args.out, cfg, restart=args.restart, progress=not args.no_progress)
     print(json.dumps({k: run[k] for k in ("best_epoch", "best_val", "train_seconds", "parameters")}))
     return 0

@@ -40,7 +40,7 @@ def is_rot6d(x: torch.Tensor) -> bool:
 def test_step_shapes():
     model = tiny().eval()
     cfg, x = model.cfg, inputs(model)
-    phi = model.encoder(torch.eye(51)[:B], torch.randn(B, 12), torch.rand(B, 6))
+    phi = model.encoder(torch.eye(51)[:B], torch.randn(B, 12), torch.rand(B, 6), torch.ones(B, 2))
     assert phi.shape == (B, cfg.phi_dim)
     steps = model.steps()
     assert set(steps) == {"condition_encoder", "arm_step", "body_step"}
@@ -57,7 +57,8 @@ def test_unroll_shapes_train_and_inference():
     out = M.unroll(model, x["phi"], x["pose"], x["root"], x["obj"], x["contact"], p_own=0.5, posterior=True,
                    generator=torch.Generator().manual_seed(0))
     assert out["pose"].shape == (B, T - 1, 22, 6) and out["root"].shape == (B, T - 1, 3)
-    assert out["contact"].shape == (B, T - 1, 2) and out["kl"].shape == (B, T - 1)
+    lat = model.cfg.arm_latent + model.cfg.body_latent
+    assert out["contact"].shape == (B, T - 1, 2) and out["kl"].shape == (B, T - 1, lat)  # per latent dimension
     assert (out["kl"] >= 0).all()
     model.eval()
     out = M.unroll(model, x["phi"], x["pose"], x["root"], x["obj"])
@@ -112,9 +113,9 @@ def test_kl_matches_torch_distributions():
     mu_q, lv_q, mu_p, lv_p = (torch.randn(4, 8, generator=g) for _ in range(4))
     q = torch.distributions.Normal(mu_q, torch.exp(0.5 * lv_q))
     p = torch.distributions.Normal(mu_p, torch.exp(0.5 * lv_p))
-    ref = torch.distributions.kl_divergence(q, p).sum(-1)
+    ref = torch.distributions.kl_divergence(q, p)  # (4, 8): per dimension
     assert torch.allclose(M.kl_normal(mu_q, lv_q, mu_p, lv_p), ref, atol=1e-5)
-    assert torch.allclose(M.kl_normal(mu_q, lv_q, mu_q, lv_q), torch.zeros(4), atol=1e-6)
+    assert torch.allclose(M.kl_normal(mu_q, lv_q, mu_q, lv_q), torch.zeros(4, 8), atol=1e-6)
 
 
 def test_inference_samples_z_from_the_prior():

@@ -25,7 +25,7 @@ def dataset(tmp_path_factory):
 
 
 def tiny_cfg(**kw) -> TrainConfig:
-    return TrainConfig(**{"epochs": 4, "size": "tiny", "text_encoder": "random", "batch_size": 16, **kw})
+    return TrainConfig(**{"epochs": 4, "size": "tiny", "text_encoder": "random", "batch_size": 16, "val_every": 0, **kw})
 
 
 def _untimed(log: list[dict]) -> list[dict]:

@@ -32,6 +32,7 @@ import torch
 
 from service.motion import HOLD_LEFT, HOLD_RIGHT, Motion
 from service.runtime.bundle import Bundle, BundleError, load_bundle
+from service.runtime.carry import carried_pose
 from service.runtime.interpolate import interpolate_motion
 from service.vocabulary import TWO_HANDED_PAIRS, is_known_pair, nearest
 
@@ -171,6 +172,8 @@ class Networks:
         self.decoupled = bundle.decoupled
         s = bundle.sessions
         self._enc = s["condition_encoder"]
+        # Bundles since the holding hands joined the condition take them as an input.
+        self.hands_input = "hands" in m["graphs"]["condition_encoder"]["inputs"]
         if self.decoupled:
             self._arm, self._body = s["arm_step"], s["body_step"]
         else:
@@ -180,9 +183,12 @@ class Networks:
     def latent(self) -> int:
         return self.lat_arm + self.lat_body
 
-    def encode(self, onehot: np.ndarray, text: np.ndarray, shape: np.ndarray) -> np.ndarray:  # -> phi (B, P)
-        return self._enc.run(["phi"], {"object_onehot": _f32(onehot), "text_emb": _f32(text),
-                                       "shape": _f32(shape)})[0]
+    def encode(self, onehot: np.ndarray, text: np.ndarray, shape: np.ndarray, hands: np.ndarray) -> np.ndarray:
+        """(B,51), (B,E), (B,6), hands (B,2) [left, right] holding at the grasp -> phi (B, P)."""
+        feeds = {"object_onehot": _f32(onehot), "text_emb": _f32(text), "shape": _f32(shape)}
+        if self.hands_input:
+            feeds["hands"] = _f32(hands)
+        return self._enc.run(["phi"], feeds)[0]
 
     def step(self, phi, past_pose, past_obj, past_root, z):
         """One frame: past_pose (B,k,22,6) [arms | body] -> pose (B,22,6), root (B,3), contact logits (B,2)."""
@@ -316,9 +322,7 @@ class RigidCarry:
 
     def step(self, state: _CarryState, world, contact_prob=None) -> _CarryResult:
         b = world.shape[0]
-        side = torch.where(state.holding[:, 1], 1, 0)  # right if it holds, else left
-        hand = world[torch.arange(b), torch.tensor(self._hands)[side]].float()
-        pose = hand @ state.attach[torch.arange(b), side]
+        pose = carried_pose(world[:, self._hands].float(), state.attach, state.holding)
         return _CarryResult(object_pose=pose, fingers=state.fingers.clone(), holding=state.holding.clone(),
                             flags=[["object_rigid_carry"] for _ in range(b)])
 
@@ -578,7 +582,8 @@ class Synthesizer:
         t0 = time.perf_counter()
         onehot = np.zeros((b, len(self.objects)), np.float32)
         onehot[:, self.objects.index(obj.name)] = 1.0
-        phi = self.networks.encode(onehot, np.repeat(emb[None], b, 0), np.repeat(shape.numpy()[None], b, 0))
+        phi = self.networks.encode(onehot, np.repeat(emb[None], b, 0), np.repeat(shape.numpy()[None], b, 0),
+                                   np.repeat(holding0[None].astype(np.float32), b, 0))
         noise = sample_noise(req.seed, b, n - 1, self.networks.latent)
         timings["encode_ms"] = 1000 * (time.perf_counter() - t0)
 
