@@ -19,12 +19,27 @@ info:
 
     **Limits.** keyframes 2-60, fps 1-120, num_samples 1-16, num_samples x keyframes <= 240,
 
-    request bodies <= IMOS_MAX_BODY_BYTES (16 KiB by default; 413 above).
+    frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES (1000 by default; frames = floor((keyframes - 1) x
+
+    fps / keyframe_fps) + 1), object_position within reach, request bodies <= IMOS_MAX_BODY_BYTES
+
+    (16 KiB by default; 413 above). The combined limits give 422 with the limit in `details[].type`
+
+    (work_limit, output_limit, position_reach).
+
+
+    **Load.** Generation runs on a fixed set of workers behind a bounded queue: when the queue is
+
+    full, or a request could not start before its deadline (IMOS_DEADLINE_S, 10 s), the answer is
+
+    503 with Retry-After at once. /healthz, /readyz and /metrics never wait on generation. HEAD is
+
+    served on every GET route.
 
 
     **Errors** are JSON (`ErrorResponse`): what was wrong and what is accepted, with the nearest
 
-    valid names for an unknown intent or object.
+    valid names for an unknown intent or object; a body that is not JSON at all gets 400.
 
     '
   version: 0.1.0
@@ -68,6 +83,12 @@ paths:
               schema:
                 type: object
               description: glTF JSON with the buffer embedded
+        '400':
+          description: the body is not well-formed JSON (error malformed_json)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
         '406':
           description: the Accept header names no format this endpoint serves
           content:
@@ -88,13 +109,28 @@ paths:
                 $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
-            an unknown intent or object)'
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
         '503':
-          description: the model is not loaded yet (or failed to load), or busy
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
           content:
             application/json:
               schema:
@@ -118,6 +154,36 @@ paths:
           description: an intent word
           examples:
           - drink
+          enum:
+          - pass
+          - offhand
+          - lift
+          - inspect
+          - drink
+          - pour
+          - toast
+          - eat
+          - peel
+          - brush
+          - squeeze
+          - see
+          - takepicture
+          - browse
+          - wear
+          - clean
+          - call
+          - play
+          - fly
+          - 'on'
+          - cook
+          - chop
+          - use
+          - staple
+          - stamp
+          - screw
+          - shake
+          - open
+          - set
           title: Intent
         description: an intent word
       - name: object
@@ -129,6 +195,58 @@ paths:
           description: an object name
           examples:
           - mug
+          enum:
+          - airplane
+          - alarmclock
+          - apple
+          - banana
+          - binoculars
+          - bowl
+          - camera
+          - cubelarge
+          - cubemedium
+          - cubesmall
+          - cup
+          - cylinderlarge
+          - cylindermedium
+          - cylindersmall
+          - doorknob
+          - duck
+          - elephant
+          - eyeglasses
+          - flashlight
+          - flute
+          - fryingpan
+          - gamecontroller
+          - hammer
+          - hand
+          - headphones
+          - knife
+          - lightbulb
+          - mouse
+          - mug
+          - phone
+          - piggybank
+          - pyramidlarge
+          - pyramidmedium
+          - pyramidsmall
+          - scissors
+          - spherelarge
+          - spheremedium
+          - spheresmall
+          - stamp
+          - stanfordbunny
+          - stapler
+          - teapot
+          - toothbrush
+          - toothpaste
+          - toruslarge
+          - torusmedium
+          - torussmall
+          - train
+          - watch
+          - waterbottle
+          - wineglass
           title: Object
         description: an object name
       - name: seed
@@ -217,10 +335,13 @@ paths:
           anyOf:
           - type: string
             maxLength: 100
+            pattern: ^-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?),-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?),-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?)$
           - type: 'null'
-          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), each in [-2.5, 2.5];
+            must be within reach
           title: Object Position
-        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), each in [-2.5, 2.5];
+          must be within reach
       - name: gender
         in: query
         required: false
@@ -310,27 +431,30 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
-        '413':
-          description: request body too large
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '415':
-          description: the body is not sent as application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
-            an unknown intent or object)'
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
         '503':
-          description: the model is not loaded yet (or failed to load), or busy
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
           content:
             application/json:
               schema:
@@ -354,6 +478,36 @@ paths:
           description: an intent word
           examples:
           - drink
+          enum:
+          - pass
+          - offhand
+          - lift
+          - inspect
+          - drink
+          - pour
+          - toast
+          - eat
+          - peel
+          - brush
+          - squeeze
+          - see
+          - takepicture
+          - browse
+          - wear
+          - clean
+          - call
+          - play
+          - fly
+          - 'on'
+          - cook
+          - chop
+          - use
+          - staple
+          - stamp
+          - screw
+          - shake
+          - open
+          - set
           title: Intent
         description: an intent word
       - name: object
@@ -365,6 +519,58 @@ paths:
           description: an object name
           examples:
           - mug
+          enum:
+          - airplane
+          - alarmclock
+          - apple
+          - banana
+          - binoculars
+          - bowl
+          - camera
+          - cubelarge
+          - cubemedium
+          - cubesmall
+          - cup
+          - cylinderlarge
+          - cylindermedium
+          - cylindersmall
+          - doorknob
+          - duck
+          - elephant
+          - eyeglasses
+          - flashlight
+          - flute
+          - fryingpan
+          - gamecontroller
+          - hammer
+          - hand
+          - headphones
+          - knife
+          - lightbulb
+          - mouse
+          - mug
+          - phone
+          - piggybank
+          - pyramidlarge
+          - pyramidmedium
+          - pyramidsmall
+          - scissors
+          - spherelarge
+          - spheremedium
+          - spheresmall
+          - stamp
+          - stanfordbunny
+          - stapler
+          - teapot
+          - toothbrush
+          - toothpaste
+          - toruslarge
+          - torusmedium
+          - torussmall
+          - train
+          - watch
+          - waterbottle
+          - wineglass
           title: Object
         description: an object name
       - name: seed
@@ -453,10 +659,13 @@ paths:
           anyOf:
           - type: string
             maxLength: 100
+            pattern: ^-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?),-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?),-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?)$
           - type: 'null'
-          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), each in [-2.5, 2.5];
+            must be within reach
           title: Object Position
-        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), each in [-2.5, 2.5];
+          must be within reach
       - name: gender
         in: query
         required: false
@@ -545,27 +754,30 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
-        '413':
-          description: request body too large
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '415':
-          description: the body is not sent as application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
-            an unknown intent or object)'
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
         '503':
-          description: the model is not loaded yet (or failed to load), or busy
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
           content:
             application/json:
               schema:
@@ -589,6 +801,36 @@ paths:
           description: an intent word
           examples:
           - drink
+          enum:
+          - pass
+          - offhand
+          - lift
+          - inspect
+          - drink
+          - pour
+          - toast
+          - eat
+          - peel
+          - brush
+          - squeeze
+          - see
+          - takepicture
+          - browse
+          - wear
+          - clean
+          - call
+          - play
+          - fly
+          - 'on'
+          - cook
+          - chop
+          - use
+          - staple
+          - stamp
+          - screw
+          - shake
+          - open
+          - set
           title: Intent
         description: an intent word
       - name: object
@@ -600,6 +842,58 @@ paths:
           description: an object name
           examples:
           - mug
+          enum:
+          - airplane
+          - alarmclock
+          - apple
+          - banana
+          - binoculars
+          - bowl
+          - camera
+          - cubelarge
+          - cubemedium
+          - cubesmall
+          - cup
+          - cylinderlarge
+          - cylindermedium
+          - cylindersmall
+          - doorknob
+          - duck
+          - elephant
+          - eyeglasses
+          - flashlight
+          - flute
+          - fryingpan
+          - gamecontroller
+          - hammer
+          - hand
+          - headphones
+          - knife
+          - lightbulb
+          - mouse
+          - mug
+          - phone
+          - piggybank
+          - pyramidlarge
+          - pyramidmedium
+          - pyramidsmall
+          - scissors
+          - spherelarge
+          - spheremedium
+          - spheresmall
+          - stamp
+          - stanfordbunny
+          - stapler
+          - teapot
+          - toothbrush
+          - toothpaste
+          - toruslarge
+          - torusmedium
+          - torussmall
+          - train
+          - watch
+          - waterbottle
+          - wineglass
           title: Object
         description: an object name
       - name: seed
@@ -688,10 +982,13 @@ paths:
           anyOf:
           - type: string
             maxLength: 100
+            pattern: ^-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?),-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?),-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?)$
           - type: 'null'
-          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), each in [-2.5, 2.5];
+            must be within reach
           title: Object Position
-        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35); must be within reach
+        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), each in [-2.5, 2.5];
+          must be within reach
       - name: gender
         in: query
         required: false
@@ -775,27 +1072,30 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
-        '413':
-          description: request body too large
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '415':
-          description: the body is not sent as application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
-            an unknown intent or object)'
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
         '503':
-          description: the model is not loaded yet (or failed to load), or busy
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
           content:
             application/json:
               schema:
@@ -815,6 +1115,7 @@ paths:
           description: a motion id (32 hex digits) from POST /v1/motions
           examples:
           - '00000000000000000000000000000000'
+          pattern: ^[0-9a-f]{32}$
           title: Motion Id
         description: a motion id (32 hex digits) from POST /v1/motions
       - name: include_mesh
@@ -845,7 +1146,7 @@ paths:
                 format: binary
               description: 'glb: skinned body (or skeleton), one animation per sample, the object'
         '404':
-          description: unknown motion id
+          description: 'unknown motion id (If-None-Match too: a 304 only for an id this server knows)'
           content:
             application/json:
               schema:
@@ -864,27 +1165,30 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
-        '413':
-          description: request body too large
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '415':
-          description: the body is not sent as application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
-            an unknown intent or object)'
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
         '503':
-          description: the model is not loaded yet (or failed to load), or busy
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
           content:
             application/json:
               schema:
@@ -904,6 +1208,7 @@ paths:
           description: a motion id (32 hex digits) from POST /v1/motions
           examples:
           - '00000000000000000000000000000000'
+          pattern: ^[0-9a-f]{32}$
           title: Motion Id
         description: a motion id (32 hex digits) from POST /v1/motions
       - name: include_mesh
@@ -933,7 +1238,7 @@ paths:
                 type: object
               description: glTF JSON with the buffer embedded
         '404':
-          description: unknown motion id
+          description: 'unknown motion id (If-None-Match too: a 304 only for an id this server knows)'
           content:
             application/json:
               schema:
@@ -952,27 +1257,30 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
-        '413':
-          description: request body too large
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '415':
-          description: the body is not sent as application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
-            an unknown intent or object)'
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
         '503':
-          description: the model is not loaded yet (or failed to load), or busy
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
           content:
             application/json:
               schema:
@@ -992,6 +1300,7 @@ paths:
           description: a motion id (32 hex digits) from POST /v1/motions
           examples:
           - '00000000000000000000000000000000'
+          pattern: ^[0-9a-f]{32}$
           title: Motion Id
         description: a motion id (32 hex digits) from POST /v1/motions
       - name: include_mesh
@@ -1016,7 +1325,7 @@ paths:
         '200':
           description: Successful Response
         '404':
-          description: unknown motion id
+          description: 'unknown motion id (If-None-Match too: a 304 only for an id this server knows)'
           content:
             application/json:
               schema:
@@ -1035,27 +1344,30 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
-        '413':
-          description: request body too large
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '415':
-          description: the body is not sent as application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
-            an unknown intent or object)'
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
         '503':
-          description: the model is not loaded yet (or failed to load), or busy
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
           content:
             application/json:
               schema:
@@ -1075,6 +1387,7 @@ paths:
           description: a motion id (32 hex digits) from POST /v1/motions
           examples:
           - '00000000000000000000000000000000'
+          pattern: ^[0-9a-f]{32}$
           title: Motion Id
         description: a motion id (32 hex digits) from POST /v1/motions
       - name: include_mesh
@@ -1112,7 +1425,7 @@ paths:
                 type: object
               description: glTF JSON with the buffer embedded
         '404':
-          description: unknown motion id
+          description: 'unknown motion id (If-None-Match too: a 304 only for an id this server knows)'
           content:
             application/json:
               schema:
@@ -1131,27 +1444,30 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
-        '413':
-          description: request body too large
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '415':
-          description: the body is not sent as application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
-            an unknown intent or object)'
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
         '503':
-          description: the model is not loaded yet (or failed to load), or busy
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
           content:
             application/json:
               schema:
@@ -1180,6 +1496,58 @@ paths:
           maxLength: 64
           examples:
           - mug
+          enum:
+          - airplane
+          - alarmclock
+          - apple
+          - banana
+          - binoculars
+          - bowl
+          - camera
+          - cubelarge
+          - cubemedium
+          - cubesmall
+          - cup
+          - cylinderlarge
+          - cylindermedium
+          - cylindersmall
+          - doorknob
+          - duck
+          - elephant
+          - eyeglasses
+          - flashlight
+          - flute
+          - fryingpan
+          - gamecontroller
+          - hammer
+          - hand
+          - headphones
+          - knife
+          - lightbulb
+          - mouse
+          - mug
+          - phone
+          - piggybank
+          - pyramidlarge
+          - pyramidmedium
+          - pyramidsmall
+          - scissors
+          - spherelarge
+          - spheremedium
+          - spheresmall
+          - stamp
+          - stanfordbunny
+          - stapler
+          - teapot
+          - toothbrush
+          - toothpaste
+          - toruslarge
+          - torusmedium
+          - torussmall
+          - train
+          - watch
+          - waterbottle
+          - wineglass
           title: Name
       responses:
         '200':
@@ -1549,14 +1917,16 @@ components:
           anyOf:
           - items:
               type: number
+              maximum: 2.5
+              minimum: -2.5
             type: array
             maxItems: 3
             minItems: 3
           - type: 'null'
           title: Object Position
           description: 'where the object stands at the start, metres, in the character''s frame (origin
-            on the floor under the root, +Y up, +Z ahead, +X the character''s left); must be within reach.
-            Default: the model''s own placement.'
+            on the floor under the root, +Y up, +Z ahead, +X the character''s left); must be within reach
+            for the body shape (else 422, type position_reach). Default: the model''s own placement.'
         hands:
           type: string
           enum:
@@ -1631,7 +2001,11 @@ components:
       title: MotionCreate
       description: 'A motion synthesis request. Limits: keyframes 2-60, fps 1-120, num_samples 1-16,
 
-        num_samples x keyframes <= 240, request body <= IMOS_MAX_BODY_BYTES (16 KiB by default).'
+        num_samples x keyframes <= 240, frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES (1000 by default),
+
+        object_position within reach, request body <= IMOS_MAX_BODY_BYTES (16 KiB by default). Types are
+
+        strict: integers are JSON integers, booleans JSON booleans, numbers JSON numbers.'
       examples:
       - intent: drink
         object: mug

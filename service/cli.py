@@ -32,10 +32,9 @@ def _body_info(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    import uvicorn
+    from service.api.server import serve
 
-    uvicorn.run("service.api.app:create_app", factory=True, host=args.host, port=args.port,
-                workers=args.workers)
+    serve(args.host, args.port, workers=args.workers, log_level=args.log_level, access_log=not args.no_access_log)
     return 0
 
 
@@ -131,11 +130,16 @@ def build_parser() -> argparse.ArgumentParser:
               "service.api.commands", "add_generate_arguments", "run_generate")
     _add_lazy(sub, "openapi", "write openapi.yaml from the app (--check: compare)",
               "service.api.commands", "add_openapi_arguments", "run_openapi")
+    _add_lazy(sub, "loadtest", "load test over loopback HTTP: throughput, latency, shedding, /healthz, RSS (JSON)",
+              "service.loadtest", "add_loadtest_arguments", "run_loadtest")
 
     serve = sub.add_parser("serve", help="run the REST service")
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)
-    serve.add_argument("--workers", type=int, default=1)
+    serve.add_argument("--workers", type=int, default=1, help="server processes (each with its own IMOS_WORKERS "
+                       "generation workers and motion store index: keep 1, and give generation IMOS_WORKERS)")
+    serve.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
+    serve.add_argument("--no-access-log", action="store_true")
     serve.set_defaults(func=_serve)
     return parser
 

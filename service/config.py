@@ -42,16 +42,56 @@ class Settings:
     store_backend: str = field(default_factory=lambda: _env("IMOS_STORE_BACKEND", "disk"))
     # HTTP API limits and behaviour.
     max_body_bytes: int = field(default_factory=lambda: int(_env("IMOS_MAX_BODY_BYTES", "16384")))
-    max_concurrent: int = field(default_factory=lambda: int(_env("IMOS_MAX_CONCURRENT", "1")))
-    queue_timeout_s: float = field(default_factory=lambda: float(_env("IMOS_QUEUE_TIMEOUT_S", "30")))
     cache_max_age_s: int = field(default_factory=lambda: int(_env("IMOS_CACHE_MAX_AGE_S", "3600")))
     cors_origins: str = field(default_factory=lambda: _env("IMOS_CORS_ORIGINS", "*"))
     # Load the model (and warm it) at start-up; readiness (/readyz) turns true after that.
     warmup: bool = field(default_factory=lambda: _env("IMOS_WARMUP", "1").strip().lower() not in ("0", "false", "no"))
+    # Generation workers: `process` (default: each its own model, one intra-op thread) or `thread`
+    # (in the server process; the GIL serialises their Python and numpy work).
+    workers: int = field(default_factory=lambda: int(_env("IMOS_WORKERS", str(default_workers()))))
+    worker_mode: str = field(default_factory=lambda: _env("IMOS_WORKER_MODE", "process"))
+    # Admission: requests waiting for a worker beyond the busy ones (503 + Retry-After when full),
+    # and each request's deadline (work that cannot start before it is not started: 503).
+    queue_size: int = field(default_factory=lambda: int(_env("IMOS_QUEUE_SIZE", "32")))
+    deadline_s: float = field(default_factory=lambda: float(_env("IMOS_DEADLINE_S", "10")))
+    # Output bound: frames x samples of one response (422 above, before any work).
+    max_output_frames: int = field(default_factory=lambda: int(_env("IMOS_MAX_OUTPUT_FRAMES", "1000")))
+    # Connections: complete request headers within this after connecting (or after the first byte
+    # of a request), each body chunk within body_timeout_s, idle keep-alive closed after keep_alive_s.
+    header_timeout_s: float = field(default_factory=lambda: float(_env("IMOS_HEADER_TIMEOUT_S", "5")))
+    body_timeout_s: float = field(default_factory=lambda: float(_env("IMOS_BODY_TIMEOUT_S", "10")))
+    keep_alive_s: float = field(default_factory=lambda: float(_env("IMOS_KEEP_ALIVE_S", "5")))
+    max_connections: int = field(default_factory=lambda: int(_env("IMOS_MAX_CONNECTIONS", "1024")))
+
+    def __post_init__(self) -> None:
+        problems = [f"{name} = {value!r} must be {what}" for name, value, what in (
+            ("IMOS_WORKERS", self.workers, ">= 1"), ("IMOS_QUEUE_SIZE", self.queue_size, ">= 0"),
+            ("IMOS_DEADLINE_S", self.deadline_s, "> 0"), ("IMOS_MAX_OUTPUT_FRAMES", self.max_output_frames, ">= 1"),
+            ("IMOS_HEADER_TIMEOUT_S", self.header_timeout_s, "> 0"), ("IMOS_BODY_TIMEOUT_S", self.body_timeout_s, "> 0"),
+            ("IMOS_KEEP_ALIVE_S", self.keep_alive_s, "> 0"), ("IMOS_MAX_CONNECTIONS", self.max_connections, ">= 1"))
+            if not _ok(value, what)]
+        if self.worker_mode not in ("process", "thread"):
+            problems.append(f"IMOS_WORKER_MODE = {self.worker_mode!r} must be process or thread")
+        if problems:
+            raise ValueError("; ".join(problems))
 
     @property
     def anny_cache_dir(self) -> Path:
         return self.cache_dir / "anny"
+
+
+def default_workers() -> int:
+    """One generation worker per CPU core this process may use, at most 4."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover (not Linux)
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, 4))
+
+
+def _ok(value: float, what: str) -> bool:
+    op, bound = what.split()
+    return value > float(bound) if op == ">" else value >= float(bound)
 
 
 def get_settings() -> Settings:

@@ -1,7 +1,9 @@
 """The REST API against the real runtime and the configured model bundle (IMOS_MODEL_DIR,
-default service/models/default): JSON, glb and gltf (the Khronos validator on real responses),
-Accept negotiation, ETag/304, fetch by id and regeneration after eviction, bad input (never a
-500), readiness with a broken bundle, metrics, the vocabulary, the CLI path."""
+default service/models/default), on the default generation workers (processes): JSON, glb and
+gltf (the Khronos validator on real responses), Accept negotiation, ETag/304, HEAD, fetch by id
+and regeneration after eviction, ids, bad input (never a 500; strict types, malformed JSON 400,
+the output bound), readiness with a broken bundle, metrics, the vocabulary, /docs offline, the
+CLI path. Load behaviour (queue, deadline, disconnects, timeouts) is in test_serving.py."""
 
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from service.api.app import create_app
-from service.api.engine import Engine
+from service.api.gateway import Gateway
 from service.config import Settings, get_settings
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,7 +56,7 @@ def settings(tmp_path_factory) -> Settings:
 @pytest.fixture(scope="module")
 def app(settings):
     app = create_app(settings, load="sync")
-    engine: Engine = app.state.engine
+    engine: Gateway = app.state.engine
     assert engine.ready, f"the model did not load: {engine.error}"
     return app
 
@@ -239,11 +241,10 @@ def test_fetch_by_id_and_regenerate_on_store_miss(client, app):
     assert r.status_code == 404 and r.json()["error"] == "unknown_motion"
 
 
-def test_store_bounds(tmp_path, app):
+def test_store_bounds(tmp_path, client, app):
     from service.api.store import DiskStore
 
-    engine = app.state.engine
-    item = engine.store.get(post_id(engine))
+    item = app.state.engine.store.get(post(client, seed=3).json()["id"])
     store = DiskStore(tmp_path, max_items=2, max_bytes=10**9, max_age_s=3600)
     for i in range(4):
         store.put(replace(item, id=f"{i:032x}"))
@@ -251,6 +252,7 @@ def test_store_bounds(tmp_path, app):
     assert st["items"] == 2 and st["records"] == 4  # records outlive their motions
     assert store.get(f"{0:032x}") is None and store.get_record(f"{0:032x}") is not None
     assert store.get(f"{3:032x}") is not None
+    assert len(list((tmp_path / "motions").glob("*.npz"))) == 2  # evicted files are gone from disk
     old = DiskStore(tmp_path / "age", max_items=10, max_bytes=10**9, max_age_s=0.0)
     old.put(replace(item, id="f" * 32, created=0.0))
     assert old.get("f" * 32) is None and old.get_record("f" * 32) is not None
@@ -259,12 +261,24 @@ def test_store_bounds(tmp_path, app):
     assert tiny.stats()["items"] == 0
 
 
-def post_id(engine) -> str:
-    from service.api.schemas import MotionCreate
+def test_store_reopens_its_folder_and_never_scans_on_write(tmp_path, client, app, monkeypatch):
+    from service.api import store as store_mod
 
-    spec = engine.spec_for(MotionCreate(**BASE, seed=3))
-    item, _, _ = engine.obtain(spec)
-    return item.id
+    item = app.state.engine.store.get(post(client, seed=3).json()["id"])
+    a = store_mod.DiskStore(tmp_path, max_items=3, max_bytes=10**9, max_age_s=3600)
+    for i in range(5):
+        a.put(replace(item, id=f"{i:032x}"))
+
+    def no_scan(*args):
+        raise AssertionError("a write scanned the store folder")
+
+    b = store_mod.DiskStore(tmp_path, max_items=3, max_bytes=10**9, max_age_s=3600)  # reads the folder once
+    assert b.stats() == a.stats() and b.get(f"{4:032x}") is not None and b.get(f"{1:032x}") is None
+    monkeypatch.setattr(store_mod, "_scan", no_scan)
+    monkeypatch.setattr(store_mod.os, "scandir", no_scan)
+    for i in range(5, 40):
+        b.put(replace(item, id=f"{i:032x}"))
+    assert b.stats()["items"] == 3 and b.get(f"{39:032x}") is not None
 
 
 # ---- bad input: 4xx with what is accepted, never a 500 ---------------------------------------------
@@ -292,7 +306,10 @@ def test_unknown_names_give_the_nearest(client):
     ({"fps": 0}, "fps"), ({"fps": 500}, "fps"), ({"fps": -1}, "fps"),
     ({"num_samples": 0}, "num_samples"), ({"num_samples": 17}, "num_samples"),
     ({"keyframes": 1}, "keyframes"), ({"keyframes": 61}, "keyframes"), ({"keyframes": "many"}, "keyframes"),
-    ({"seed": -1}, "seed"), ({"seed": 2**40}, "seed"), ({"seed": 1.5}, "seed"),
+    ({"seed": -1}, "seed"), ({"seed": 2**40}, "seed"), ({"seed": 1.5}, "seed"), ({"seed": True}, "seed"),
+    ({"seed": "3"}, "seed"), ({"keyframes": 4.0}, "keyframes"), ({"fps": "30"}, "fps"), ({"fps": True}, "fps"),
+    ({"in_place": 0}, "in_place"), ({"include_mesh": "yes"}, "include_mesh"), ({"intent": "Drink"}, "intent"),
+    ({"shape": {"height": True}}, "height"), ({"object_position": [0.1, True, 0.3]}, "object_position"),
     ({"shape": {"height": 1.5}}, "height"), ({"shape": {"height": -0.1}}, "height"),
     ({"shape": {"tallness": 0.5}}, "tallness"), ({"shape": [0.5, 0.5]}, "shape"),
     ({"object_position": [0.1, 0.9]}, "object_position"), ({"object_position": [0.1, 0.9, 0.3, 1.0]}, "object_position"),
@@ -311,12 +328,19 @@ def test_bad_numbers_and_shapes_give_422(client, body, where):
                                  '{"intent": "drink", "object": "mug", "fps": Infinity}',
                                  '{"intent": "drink", "object": "mug", "shape": {"age": -Infinity}}',
                                  '{"intent": "drink", "object": "mug", "object_position": [0.1, NaN, 0.3]}',
-                                 '{"intent": "drink", "object": "mug"',
                                  '[1, 2, 3]', '"drink"', ''])
-def test_nan_infinity_and_broken_json_give_422(client, raw):
+def test_nan_infinity_and_wrong_json_give_422(client, raw):
     r = client.post("/v1/motions", content=raw.encode(), headers={"Content-Type": "application/json"})
     b = _err(r, 422)
     assert b["details"], b
+
+
+@pytest.mark.parametrize("raw", [b'{"intent": "drink", "object": "mug"', b'{"intent": drink}', b"\xff\xfe{}",
+                                 b"[" * 2000 + b"]" * 2000])
+def test_malformed_json_gives_a_documented_400(client, raw):
+    r = client.post("/v1/motions", content=raw, headers={"Content-Type": "application/json"})
+    b = _err(r, 400)
+    assert b["error"] == "malformed_json" and b["details"][0]["type"] == "json_invalid"
 
 
 def test_body_not_sent_as_json_gives_415(client):
@@ -324,23 +348,42 @@ def test_body_not_sent_as_json_gives_415(client):
     for ctype in ("text/plain", "application/x-www-form-urlencoded"):
         b = _err(client.post("/v1/motions", content=raw, headers={"Content-Type": ctype}), 415)
         assert b["accepted"]["content_type"] == "application/json"
-    deep = client.post("/v1/motions", content=b"[" * 2000 + b"]" * 2000, headers={"Content-Type": "application/json"})
-    _err(deep, deep.status_code)
-    assert deep.status_code in (400, 422)
+    long_type = "text/" + "x" * 5000
+    b = _err(client.post("/v1/motions", content=raw, headers={"Content-Type": long_type}), 415)
+    assert len(b["message"]) < 300  # the bad value is quoted only in part
 
 
 def test_out_of_reach_object_position_gives_422(client):
     b = _err(post(client, seed=1, keyframes=4, object_position=[0.0, 0.3, 2.0]), 422)
-    assert "reach" in b["message"]
+    assert "reach" in b["message"] and b["details"][0]["type"] == "position_reach"
     ok = post(client, seed=1, keyframes=4, object_position=[0.1, 0.85, 0.35])
     assert ok.status_code == 200, ok.text
 
 
 def test_query_errors(client):
     for q in ("fps=nan", "fps=0", "num_samples=99", "object_position=1,2", "object_position=a,b,c", "height=2",
-              "seed=-3"):
+              "seed=-3", "object_position=3,0,0", "object_position=0.1,0.9,0.3%0a"):
         _err(client.get(f"/v1/motions.json?intent=drink&object=mug&{q}"), 422)
     _err(client.get("/v1/motions.json?object=mug"), 422)
+
+
+def test_the_response_is_bounded(client, app):
+    limit = app.state.engine.settings.max_output_frames
+    for r in (post(client, seed=1, keyframes=60, fps=120, num_samples=2),
+              client.get("/v1/motions.json?intent=drink&object=mug&keyframes=60&fps=120&num_samples=2")):
+        b = _err(r, 422)
+        assert b["error"] == "output_too_large" and b["accepted"]["max_output_frames"] == limit
+        assert b["details"][0]["type"] == "output_limit" and str(limit) in b["message"]
+    ok = post(client, seed=1, keyframes=60, fps=120)  # one sample of the longest motion fits
+    assert ok.status_code == 200 and ok.json()["num_frames"] <= limit
+
+
+def test_output_frames_counts_what_the_runtime_makes(client):
+    from service.api.schemas import output_frames
+
+    for kf, fps in ((15, 30.0), (4, 8.0), (6, 25.0), (2, 1.0)):
+        d = post(client, seed=2, keyframes=kf, fps=fps).json()
+        assert d["num_frames"] == output_frames(kf, fps, d["model"]["keyframe_fps"]), (kf, fps)
 
 
 def test_oversize_body_gives_413(client, settings):
@@ -359,7 +402,53 @@ def test_oversize_body_gives_413(client, settings):
 
 def test_wrong_method_and_path_are_json(client):
     _err(client.get("/v1/nothing"), 404)
-    _err(client.delete("/v1/motions"), 405)
+    r = client.delete("/v1/motions")
+    _err(r, 405)
+    assert "POST" in r.headers["allow"]
+
+
+# ---- HEAD, ids and ETags ------------------------------------------------------------------------
+def test_head_on_every_get_route(client, app):
+    mid = post(client, seed=31, keyframes=4).json()["id"]
+    gets = [r.path for r in app.routes if "GET" in getattr(r, "methods", ()) and "{" not in r.path]
+    urls = {p: p for p in gets if not p.startswith("/v1/motions.")}
+    urls.update({"/v1/motions.glb": "/v1/motions.glb?intent=drink&object=mug&keyframes=4",
+                 "/v1/motions.gltf": "/v1/motions.gltf?intent=drink&object=mug&keyframes=4",
+                 "/v1/motions.json": "/v1/motions.json?intent=drink&object=mug&keyframes=4",
+                 "/v1/motions/{motion_id}": f"/v1/motions/{mid}", "/v1/motions/{motion_id}.glb": f"/v1/motions/{mid}.glb",
+                 "/v1/motions/{motion_id}.gltf": f"/v1/motions/{mid}.gltf",
+                 "/v1/motions/{motion_id}.json": f"/v1/motions/{mid}.json", "/v1/objects/{name}.glb": "/v1/objects/mug.glb"})
+    templated = {r.path for r in app.routes if "GET" in getattr(r, "methods", ()) and "{" in r.path}
+    assert templated <= set(urls), templated - set(urls)
+    for path, url in urls.items():
+        g, h = client.get(url), client.head(url)
+        assert h.status_code == g.status_code == 200, (path, h.status_code, g.status_code)
+        assert h.content == b"" and h.headers["content-type"] == g.headers["content-type"], path
+        n = int(h.headers["content-length"])
+        if path == "/metrics" or g.headers["content-type"].startswith("application/json") and "motions" in path:
+            assert abs(n - len(g.content)) < 0.05 * len(g.content), path  # timings differ in their digits
+        else:
+            assert n == len(g.content), path
+    assert client.head("/v1/motions/" + "0" * 32).status_code == 404
+
+
+def test_ids_are_matched_whole_and_echoed_short(client):
+    mid = post(client, seed=32, keyframes=4).json()["id"]
+    for bad in (f"{mid}%0a", f"{mid}%0A.glb", f"{mid}0", mid.upper(), "%0a" + mid):
+        r = client.get(f"/v1/motions/{bad}", headers={"If-None-Match": "*"})
+        assert _err(r, 404)["error"] == "unknown_motion", bad
+        assert "\n" not in r.headers.get("etag", "")
+    b = _err(client.get("/v1/motions/" + "a" * 7000), 404)
+    assert len(json.dumps(b)) < 400
+
+
+def test_if_none_match_on_an_unknown_id_is_404(client):
+    unknown = "0123456789abcdef" * 2
+    for inm in ("*", f'W/"{unknown}-json-r-0"', f'"{unknown}"'):
+        assert _err(client.get(f"/v1/motions/{unknown}", headers={"If-None-Match": inm}), 404)
+    d = post(client, seed=33, keyframes=4)
+    r = client.get(f"/v1/motions/{d.json()['id']}", headers={"If-None-Match": "*"})
+    assert r.status_code == 304 and r.headers["ETag"]
 
 
 # ---- operations -----------------------------------------------------------------------------------
@@ -385,7 +474,7 @@ def test_readyz_not_ready_with_a_broken_bundle(tmp_path):
     broken = tmp_path / "bundle"
     broken.mkdir()
     (broken / "manifest.json").write_text("{not json")
-    s = replace(get_settings(), model_dir=broken, store_backend="memory")
+    s = replace(get_settings(), model_dir=broken, store_backend="memory", workers=1)
     with TestClient(create_app(s, load="sync"), raise_server_exceptions=False) as c:
         assert c.get("/healthz").status_code == 200
         r = c.get("/readyz")
@@ -396,7 +485,7 @@ def test_readyz_not_ready_with_a_broken_bundle(tmp_path):
         assert p.status_code == 503 and p.json()["error"] == "not_ready" and "Retry-After" in p.headers
         assert c.get("/v1/vocabulary").status_code == 200  # the vocabulary needs no model
         assert "imos_ready 0.0" in c.get("/metrics").text
-    missing = replace(s, model_dir=tmp_path / "nowhere")
+    missing = replace(s, model_dir=tmp_path / "nowhere", worker_mode="thread")
     with TestClient(create_app(missing, load="sync")) as c:
         assert c.get("/readyz").status_code == 503 and "not found" in c.get("/readyz").json()["error"]
 
@@ -418,6 +507,16 @@ def test_vocabulary_and_object_meshes(client, tmp_path):
     (tmp_path / "mug.glb").write_bytes(r.content)
     (rep,) = validate(tmp_path / "mug.glb")
     assert rep["errors"] == 0, rep["messages"]
+
+
+def test_docs_work_offline(client):
+    page = client.get("/docs")
+    assert page.status_code == 200 and "swagger-ui-bundle.js" in page.text
+    assert "://" not in page.text  # nothing from another host (no CDN)
+    for asset in ("swagger-ui-bundle.js", "swagger-ui.css"):
+        r = client.get(f"/static/vendor/swagger-ui/{asset}")
+        assert r.status_code == 200 and len(r.content) > 10_000, asset
+    assert client.get("/openapi.json").json()["openapi"].startswith("3.1")  # Swagger UI 5 renders 3.1
 
 
 def test_cors_exposes_the_motion_headers(client):

@@ -2,14 +2,20 @@
 
     create_app(settings=None, *, engine=None, load="background")
 
-`load`: "background" (default; /healthz answers at once, /readyz turns 200 once the model is
-loaded and warmed), "sync" (load before serving: tests, the CLI) or "none" (never load, e.g. to
-export the OpenAPI document). `engine` injects another engine (tests); the routers get it
-through the `service.api.deps.get_engine` dependency.
+`load`: "background" (default; /healthz answers at once, /readyz turns 200 once the generation
+workers have loaded and warmed the model), "sync" (start them before serving: tests, the CLI) or
+"none" (never, e.g. to export the OpenAPI document). `engine` injects another gateway (tests);
+the routers get it through the `service.api.deps.get_engine` dependency. The app's lifespan
+stops the workers on shutdown (and starts them again on a later start-up).
+
+Pure ASGI middleware, outermost first: metrics (and the request's start time), HEAD served as
+GET without the body, and the request body's bounds (size: 413; a chunk slower than
+IMOS_BODY_TIMEOUT_S: 408).
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 from contextlib import asynccontextmanager
@@ -19,10 +25,10 @@ from fastapi.middleware.cors import CORSMiddleware
 from starlette.exceptions import HTTPException
 
 from service import __version__
-from service.api.engine import Engine
 from service.api.errors import error_body, install_error_handlers
+from service.api.gateway import Gateway
 from service.api.metrics import Metrics, MetricsMiddleware
-from service.api.routers import health, motions, viewer, vocabulary
+from service.api.routers import docs, health, motions, viewer, vocabulary
 from service.config import Settings, get_settings
 
 log = logging.getLogger("service.api")
@@ -38,10 +44,18 @@ Synthesises full-body human motion handling a hand-held object, driven by an int
 = bind rotation composed with the motion's rotation, exactly what the glTF animates).
 
 **Limits.** keyframes 2-60, fps 1-120, num_samples 1-16, num_samples x keyframes <= 240,
-request bodies <= IMOS_MAX_BODY_BYTES (16 KiB by default; 413 above).
+frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES (1000 by default; frames = floor((keyframes - 1) x
+fps / keyframe_fps) + 1), object_position within reach, request bodies <= IMOS_MAX_BODY_BYTES
+(16 KiB by default; 413 above). The combined limits give 422 with the limit in `details[].type`
+(work_limit, output_limit, position_reach).
+
+**Load.** Generation runs on a fixed set of workers behind a bounded queue: when the queue is
+full, or a request could not start before its deadline (IMOS_DEADLINE_S, 10 s), the answer is
+503 with Retry-After at once. /healthz, /readyz and /metrics never wait on generation. HEAD is
+served on every GET route.
 
 **Errors** are JSON (`ErrorResponse`): what was wrong and what is accepted, with the nearest
-valid names for an unknown intent or object.
+valid names for an unknown intent or object; a body that is not JSON at all gets 400.
 """
 
 
@@ -51,18 +65,29 @@ class BodyTooLarge(HTTPException):
         self.limit = limit
 
 
-class BodyLimitMiddleware:
-    """413 for a request body over `limit` bytes: by Content-Length up front, or while reading."""
+class BodyTooSlow(HTTPException):
+    def __init__(self, timeout: float) -> None:
+        super().__init__(408, f"no request body data for {timeout:g} s")
+        self.timeout = timeout
 
-    def __init__(self, app, limit: int) -> None:
-        self.app, self.limit = app, int(limit)
+
+async def _send_error(send, status: int, body: dict) -> None:
+    data = json.dumps(body).encode()
+    await send({"type": "http.response.start", "status": status,
+                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(data)).encode()),
+                            (b"connection", b"close")]})
+    await send({"type": "http.response.body", "body": data})
+
+
+class BodyLimitMiddleware:
+    """413 for a request body over `limit` bytes (by Content-Length up front, or while reading);
+    408 when the client sends no body data for `timeout` s while the body is incomplete."""
+
+    def __init__(self, app, limit: int, timeout: float = 10.0) -> None:
+        self.app, self.limit, self.timeout = app, int(limit), float(timeout)
 
     async def _reject(self, send, message: str) -> None:
-        body = json.dumps(error_body("payload_too_large", message, accepted={"max_body_bytes": self.limit})).encode()
-        await send({"type": "http.response.start", "status": 413,
-                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                                (b"connection", b"close")]})
-        await send({"type": "http.response.body", "body": body})
+        await _send_error(send, 413, error_body("payload_too_large", message, accepted={"max_body_bytes": self.limit}))
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
@@ -75,15 +100,21 @@ class BodyLimitMiddleware:
             except ValueError:
                 n = self.limit + 1
             if n > self.limit:
-                await self._reject(send, f"request body of {length.decode(errors='replace')} bytes exceeds the "
-                                         f"limit of {self.limit} bytes")
+                await self._reject(send, f"request body of {length.decode(errors='replace')[:20]} bytes exceeds "
+                                         f"the limit of {self.limit} bytes")
                 return
-        seen = {"bytes": 0, "started": False}
+        seen = {"bytes": 0, "started": False, "complete": False}
 
         async def _receive():
-            message = await receive()
+            if seen["complete"]:  # after the body: only http.disconnect is left to wait for
+                return await receive()
+            try:
+                message = await asyncio.wait_for(receive(), self.timeout)
+            except asyncio.TimeoutError:
+                raise BodyTooSlow(self.timeout) from None
             if message["type"] == "http.request":
                 seen["bytes"] += len(message.get("body", b""))
+                seen["complete"] = not message.get("more_body", False)
                 if seen["bytes"] > self.limit:
                     raise BodyTooLarge(self.limit)
             return message
@@ -98,9 +129,38 @@ class BodyLimitMiddleware:
         except BodyTooLarge:
             if not seen["started"]:
                 await self._reject(send, f"request body exceeds the limit of {self.limit} bytes")
+        except BodyTooSlow as e:
+            if not seen["started"]:
+                await _send_error(send, 408, error_body("request_timeout", str(e.detail),
+                                                        accepted={"body_timeout_s": self.timeout}))
 
 
-def create_app(settings: Settings | None = None, *, engine: Engine | None = None, load: str = "background") -> FastAPI:
+class HeadAsGetMiddleware:
+    """HEAD on any GET route: the GET's status and headers (Content-Length included), no body."""
+
+    def __init__(self, app) -> None:
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] != "HEAD":
+            await self.app(scope, receive, send)
+            return
+        state = {"done": False}
+
+        async def _send(message):
+            if message["type"] == "http.response.body":
+                if state["done"]:
+                    return
+                if message.get("more_body", False):
+                    return  # drop the body; the final empty message ends the response
+                state["done"] = True
+                message = {"type": "http.response.body", "body": b""}
+            await send(message)
+
+        await self.app({**scope, "method": "GET"}, receive, _send)
+
+
+def create_app(settings: Settings | None = None, *, engine: Gateway | None = None, load: str = "background") -> FastAPI:
     settings = settings or get_settings()
     if load not in ("background", "sync", "none"):
         raise ValueError(f"load={load!r}; accepted: background, sync, none")
@@ -108,12 +168,17 @@ def create_app(settings: Settings | None = None, *, engine: Engine | None = None
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        eng: Engine = app.state.engine
-        if load == "background" and eng.state == "starting":
-            eng.start(background=True)
-        yield
+        gateway: Gateway = app.state.engine
+        if load != "none" and gateway.state == "starting":
+            gateway.start(background=True)
+        await asyncio.to_thread(vocabulary.warm, settings.body_backend)
+        try:
+            yield
+        finally:
+            await asyncio.to_thread(gateway.stop)
 
     app = FastAPI(title="IMoS motion synthesis", version=__version__, description=DESCRIPTION, lifespan=lifespan,
+                  docs_url=None, redoc_url=None,
                   openapi_tags=[
                       {"name": "motions", "description": "generate and fetch motions"},
                       {"name": "vocabulary", "description": "what can be asked for"},
@@ -121,19 +186,21 @@ def create_app(settings: Settings | None = None, *, engine: Engine | None = None
                       {"name": "viewer", "description": "a web page that plays motions"}])
     app.state.settings = settings
     app.state.metrics = metrics
-    app.state.engine = engine if engine is not None else Engine(settings, metrics=metrics)
+    app.state.engine = engine if engine is not None else Gateway(settings, metrics=metrics)
     install_error_handlers(app)
     app.include_router(motions.router)
     app.include_router(vocabulary.router)
     app.include_router(health.router)
     app.include_router(viewer.router)
+    app.include_router(docs.router)
     viewer.mount_static(app)
     origins = [o.strip() for o in settings.cors_origins.split(",") if o.strip()]
     if origins:
         app.add_middleware(CORSMiddleware, allow_origins=origins, allow_methods=["GET", "POST", "OPTIONS"],
                            allow_headers=["*"], expose_headers=["ETag", "X-Motion-Id", "X-Motion-Seed",
                                                                 "Server-Timing", "Content-Location"])
-    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
+    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes, timeout=settings.body_timeout_s)
+    app.add_middleware(HeadAsGetMiddleware)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     if load == "sync":
         app.state.engine.load()

@@ -1,8 +1,10 @@
-"""The serving engine: loads the body model and the synthesizer, generates, stores and renders
-motions. The HTTP routers and the `imos generate` command both go through it (one code path).
+"""The engine: loads the body model and the synthesizer, generates and renders motions, in one
+process and one thread at a time. Each generation worker (service.api.workers) holds one; the
+HTTP server reaches them through service.api.gateway; `imos generate` uses one directly with an
+in-memory store (one code path for both).
 
 States: starting -> loading -> warming -> ready, or failed (with the reason, e.g. a broken
-model bundle), reported by /readyz.
+model bundle).
 """
 
 from __future__ import annotations
@@ -107,7 +109,6 @@ class Engine:
         self.landmarks = None
         self.synth = None
         self.identity: ModelIdentity | None = None
-        self._slots = threading.BoundedSemaphore(max(1, settings.max_concurrent))
         self._rendered: OrderedDict[tuple, bytes] = OrderedDict()
         self._rendered_bytes = 0
         self._rendered_lock = threading.Lock()
@@ -218,37 +219,13 @@ class Engine:
         return item, store_ms
 
     def obtain(self, spec: MotionSpec) -> tuple[StoredMotion, bool, float]:
-        """The motion for a spec: from the store, else generated and stored.
-        Returns (motion, cached, store lookup ms)."""
+        """The motion for a spec: from this engine's store, else generated and stored (the CLI's
+        path; the server keeps its store in the gateway). Returns (motion, cached, store lookup ms)."""
         motion_id = self.motion_id(spec)
         item, store_ms = self._lookup(motion_id)
         if item is not None:
             return item, True, store_ms
         self.metrics.store.labels("miss").inc()
-        item = self._generate(spec, motion_id)
-        self._put(item)
-        return item, False, store_ms
-
-    def fetch(self, motion_id: str) -> tuple[StoredMotion, bool, float]:
-        """A stored motion by id; on a miss, regenerated from its request record."""
-        item, store_ms = self._lookup(motion_id)
-        if item is not None:
-            return item, True, store_ms
-        record = self.store.get_record(motion_id)
-        self.metrics.store.labels("miss").inc()
-        if record is None:
-            raise ApiError(404, "unknown_motion", f"no motion with id {motion_id} is known here; create one with "
-                           "POST /v1/motions (ids are kept for a bounded time)")
-        self._require_ready()
-        model = record.get("model") or {}
-        want = (model.get("name"), model.get("version"), model.get("fingerprint"))
-        if want != self._identity_key():
-            raise ApiError(410, "motion_expired", f"motion {motion_id} was made by model {want[0]} {want[1]} and has "
-                           f"left the store; this server runs {self.identity.name} {self.identity.version}, which "
-                           "cannot regenerate it: POST the request again")
-        spec = MotionSpec.model_validate(record["spec"])
-        if spec.motion_id(*self._identity_key()) != motion_id:
-            raise ApiError(404, "unknown_motion", f"the record of motion {motion_id} is inconsistent; POST the request again")
         item = self._generate(spec, motion_id)
         self._put(item)
         return item, False, store_ms
@@ -261,6 +238,10 @@ class Engine:
             log.warning("motion store: could not keep %s: %s", item.id, e)
         self.metrics.stage("store_put", now_ms(t))
 
+    def generate(self, spec: MotionSpec, motion_id: str) -> StoredMotion:
+        """The motion of a spec (no store): what a generation worker runs for a store miss."""
+        return self._generate(spec, motion_id)
+
     def _generate(self, spec: MotionSpec, motion_id: str) -> StoredMotion:
         synth = self.synth if self.state == "warming" else self._require_ready()
         from service.runtime import MotionRequest
@@ -270,12 +251,6 @@ class Engine:
             object_position=None if spec.object_position is None else tuple(spec.object_position),
             hands=spec.hands, keyframes=spec.keyframes, fps=spec.fps, seed=spec.seed,
             num_samples=spec.num_samples, in_place=spec.in_place)
-        t_queue = time.perf_counter()
-        if not self._slots.acquire(timeout=self.settings.queue_timeout_s):
-            self.metrics.generations.labels("busy").inc()
-            raise ApiError(503, "busy", f"all {self.settings.max_concurrent} generation slots stayed busy for "
-                           f"{self.settings.queue_timeout_s:g} s; retry later", headers={"Retry-After": "5"})
-        queue_ms = now_ms(t_queue)
         t = time.perf_counter()
         try:
             result = synth.generate(req)
@@ -285,8 +260,6 @@ class Engine:
         except Exception:
             self.metrics.generations.labels("failed").inc()
             raise
-        finally:
-            self._slots.release()
         generate_ms = now_ms(t)
         motions = list(result.motions)
         try:
@@ -298,10 +271,9 @@ class Engine:
             self.metrics.generations.labels("failed").inc()
             raise ApiError(500, "generation_failed", f"the model produced an invalid motion ({e})") from e
         stages = {_stage_name(k): round(float(v), 3) for k, v in (getattr(result, "timings", None) or {}).items()}
-        timings = {**stages, "queue": queue_ms, "generate": generate_ms}
+        timings = {**stages, "generate": generate_ms}
         for k, v in stages.items():
             self.metrics.stage(k, v)
-        self.metrics.stage("queue", queue_ms)
         self.metrics.stage("generate", generate_ms)
         self.metrics.generations.labels("ok").inc()
         self.metrics.samples.inc(len(motions))
@@ -312,9 +284,10 @@ class Engine:
     # ---- rendering -------------------------------------------------------------------------
     def render(self, item: StoredMotion, fmt: str, *, include_mesh: bool = True, include_positions: bool = False,
                cached: bool = False, prefix: str = "", extra_timings: dict[str, float] | None = None,
-               started: float | None = None) -> Rendered:
-        """The motion as JSON (bytes of the API document) or glTF. `started`: perf_counter at
-        the start of the request, for timings_ms.total (the time before serialisation)."""
+               started: float | None = None, before_ms: float = 0.0) -> Rendered:
+        """The motion as JSON (bytes of the API document) or glTF. `started`: perf_counter (of
+        this process) when the work began, for timings_ms.total (the time before serialisation),
+        `before_ms` the request's time before that (another process's)."""
         from service.body.shape import shape_vector
         from service.export import motion_to_gltf, motion_to_json
 
@@ -327,7 +300,7 @@ class Engine:
             self.metrics.stage("export_json", export_ms)
             timings = {**item.timings_ms, **(extra_timings or {}), "export": export_ms}
             if started is not None:
-                timings["total"] = now_ms(started)
+                timings["total"] = round(before_ms + now_ms(started), 3)
             body = json_document(item, doc, cached=cached, prefix=prefix, timings=timings)
             return Rendered(dumps(body), MEDIA_TYPES["json"], timings)
         if fmt not in ("glb", "gltf"):
@@ -373,9 +346,13 @@ def _stage_name(key: str) -> str:
     return "generate." + (key[:-3] if key.endswith("_ms") else key)
 
 
+# The runtime's refusals by the type the API documents (a combined limit: 422 for schema-valid input).
+_ERROR_TYPES = {"UnreachableError": "position_reach"}
+
+
 def _request_error(e: ValueError) -> ApiError:
     near = getattr(e, "nearest", None)
-    detail = {"loc": ["body"], "msg": str(e), "type": type(e).__name__}
+    detail = {"loc": ["body"], "msg": str(e), "type": _ERROR_TYPES.get(type(e).__name__, type(e).__name__)}
     if near:
         detail["nearest"] = list(near)
     accepted = getattr(e, "accepted", None)

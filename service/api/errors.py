@@ -19,6 +19,15 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 log = logging.getLogger("service.api")
 
 
+ECHO_CHARS = 64  # at most this much of a client's input is quoted back in an error
+
+
+def short(value: Any, limit: int = ECHO_CHARS) -> str:
+    """A client's value as quoted in an error: its first `limit` characters (and how many more)."""
+    text = str(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text) - limit} more characters)"
+
+
 class ApiError(Exception):
     """An error the API reports as it is: status, code, message (and optional details)."""
 
@@ -65,6 +74,10 @@ def _accepted(err: dict) -> Any:
         return f"three finite numbers in [-{ctx.get('bound')}, {ctx.get('bound')}] metres, within reach"
     if t == "work_limit":
         return f"num_samples x keyframes <= {ctx.get('limit')}"
+    if t == "string_pattern_mismatch":
+        return f"a string matching {ctx.get('pattern')}"
+    if t == "string_too_long":
+        return f"at most {ctx.get('max_length')} characters"
     if t in ("int_parsing", "int_type", "int_from_float"):
         return "an integer"
     if t in ("float_parsing", "float_type"):
@@ -118,6 +131,12 @@ def request_validation_error(exc: RequestValidationError | ValidationError, pref
     return ApiError(422, "invalid_request", message, details=items)
 
 
+def malformed_json_response(details: list[dict]) -> JSONResponse:
+    """400: the body is not JSON at all (a well-formed body that breaks the schema gets 422)."""
+    return error_response(400, "malformed_json", "the request body is not well-formed JSON", details=details,
+                          accepted={"body": "a JSON object (see MotionCreate in /openapi.json)"})
+
+
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError) -> JSONResponse:
@@ -127,7 +146,7 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-        ctype = request.headers.get("content-type", "")
+        ctype = short(request.headers.get("content-type", ""))
         body_not_json = request.method in ("POST", "PUT", "PATCH") and "json" not in ctype.lower() and any(
             tuple(e.get("loc", ())) == ("body",) for e in exc.errors())
         if body_not_json:  # e.g. curl -d without -H 'Content-Type: application/json'
@@ -135,18 +154,24 @@ def install_error_handlers(app: FastAPI) -> None:
             return error_response(415, "unsupported_media_type", f"the request body must be JSON, sent with "
                                   f"Content-Type: application/json (got {ctype or 'no Content-Type'})",
                                   accepted={"content_type": "application/json"})
+        if any(e.get("type") == "json_invalid" for e in exc.errors()):
+            request.state.error_code = "malformed_json"
+            return malformed_json_response([{"loc": ["body"], "msg": "the body is not well-formed JSON",
+                                             "type": "json_invalid", "accepted": "a JSON object (application/json)"}])
         err = request_validation_error(exc)
         request.state.error_code = err.code
         return error_response(err.status, err.code, err.message, details=err.details)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        code = {400: "invalid_request", 404: "not_found", 405: "method_not_allowed", 406: "not_acceptable", 413: "payload_too_large",
+        if exc.status_code == 400:  # FastAPI's "error parsing the body" (e.g. not UTF-8)
+            request.state.error_code = "malformed_json"
+            return malformed_json_response([{"loc": ["body"], "msg": "the body could not be read as JSON (UTF-8)",
+                                             "type": "json_invalid", "accepted": "a JSON object (application/json)"}])
+        code = {404: "not_found", 405: "method_not_allowed", 406: "not_acceptable", 413: "payload_too_large",
                 415: "unsupported_media_type"}.get(exc.status_code, "http_error")
         request.state.error_code = code
         accepted = None
-        if exc.status_code == 400:
-            accepted = {"body": "a JSON object (see MotionCreate in /openapi.json)"}
         if exc.status_code == 404:
             accepted = {"endpoints": "see /docs or /openapi.json"}
         return error_response(exc.status_code, code, str(exc.detail), accepted=accepted,

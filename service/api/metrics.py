@@ -29,6 +29,16 @@ class Metrics:
         self.ready = Gauge("imos_ready", "1 when the model is loaded and warmed", registry=r)
         self.model_info = Gauge("imos_model_info", "the served model", ["name", "version", "fingerprint"],
                                 registry=r)
+        # Admission (service.api.admission) and the generation workers.
+        self.queue_depth = Gauge("imos_queue_depth", "requests waiting for a generation worker", registry=r)
+        self.busy_workers = Gauge("imos_workers_busy", "generation workers running a job", registry=r)
+        self.workers = Gauge("imos_workers", "generation workers started", registry=r)
+        self.shed = Counter("imos_requests_shed", "requests refused or dropped before any work: queue_full and "
+                            "deadline (503 + Retry-After), disconnected (the client left)", ["reason"], registry=r)
+        self.deadline_misses = Counter("imos_deadline_misses", "requests that could not start before their "
+                                       "deadline (503 + Retry-After)", registry=r)
+        for reason in ("queue_full", "deadline", "disconnected"):
+            self.shed.labels(reason)
 
     def stage(self, name: str, ms: float) -> None:
         self.stages.labels(stage=name).observe(max(float(ms), 0.0) / 1000.0)
@@ -48,6 +58,7 @@ class MetricsMiddleware:
             await self.app(scope, receive, send)
             return
         start = time.perf_counter()
+        scope.setdefault("state", {})["started"] = start  # the handlers' timings_ms.total starts here
         status = {"code": 500}
 
         async def _send(message):

@@ -10,7 +10,7 @@ import json
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, create_model, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
 from service.body.shape import DEFAULT_SHAPE, PHENOTYPES, SHAPE_DOC, SHAPE_RANGE
@@ -29,6 +29,10 @@ POSITION_BOUND = 2.5
 HANDS = ("auto", "left", "right", "both")
 FORMATS = ("json", "glb", "gltf")
 SHAPE_DECIMALS, POSITION_DECIMALS, FPS_DECIMALS = 6, 4, 6
+# object_position in a query string: three numbers in [-2.5, 2.5], comma-separated (the schema's pattern).
+_COORD = r"-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?)"
+POSITION_QUERY_PATTERN = rf"^{_COORD},{_COORD},{_COORD}$"
+assert POSITION_BOUND == 2.5  # the pattern spells it out
 
 CONVENTION_DOC = (
     "Public frame: glTF's, right-handed, +Y up, metres, the character facing +Z, its left at +X. "
@@ -37,6 +41,7 @@ CONVENTION_DOC = (
 )
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Coordinate = Annotated[StrictFloat, Field(ge=-POSITION_BOUND, le=POSITION_BOUND)]
 Quat = Annotated[list[float], Field(min_length=4, max_length=4, description="unit quaternion [x, y, z, w]")]
 
 
@@ -51,13 +56,22 @@ def limits() -> dict[str, Any]:
                    "keyframe_fps being the model's (8 for the default model; GET /readyz)"},
         "object_position": {"length": 3, "min": -POSITION_BOUND, "max": POSITION_BOUND,
                             "note": "metres, relative to the character; must also be within reach"},
+        "output_frames": {"note": "frames x num_samples of one response <= IMOS_MAX_OUTPUT_FRAMES "
+                          "(1000 by default; GET /readyz gives keyframe_fps)"},
     }
+
+
+def output_frames(keyframes: int, fps: float, keyframe_fps: float) -> int:
+    """Frames per sample of the output (service.runtime.interpolate.sample_times counts the same)."""
+    if keyframe_fps <= 0 or abs(fps - keyframe_fps) < 1e-9:
+        return int(keyframes)
+    return int(math.floor((keyframes - 1) / keyframe_fps * fps + 1e-6)) + 1
 
 
 # ---- the request ----------------------------------------------------------------------------
 Shape = create_model(
     "Shape",
-    __config__=ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={
+    __config__=ConfigDict(extra="forbid", allow_inf_nan=False, strict=True, json_schema_extra={
         "description": "Anny phenotype values, each in [0, 1]; any left out take the default 0.5."}),
     **{name: (float, Field(DEFAULT_SHAPE[name], ge=SHAPE_RANGE[0], le=SHAPE_RANGE[1], description=SHAPE_DOC[name]))
        for name in PHENOTYPES},
@@ -65,9 +79,10 @@ Shape = create_model(
 
 
 def _vocab_check(kind: str, value: str, choices: tuple[str, ...]) -> str:
-    v = value.strip().lower()
+    """Names as the vocabulary spells them (lower case, exactly: the schema's enum)."""
+    v = value
     if v not in choices:
-        near = nearest(v, choices)
+        near = nearest(v.strip().lower(), choices)
         raise PydanticCustomError(
             f"unknown_{kind}",
             "unknown {kind} {quoted}; nearest valid names: {nearest_text}; all names: GET /v1/vocabulary",
@@ -78,9 +93,11 @@ def _vocab_check(kind: str, value: str, choices: tuple[str, ...]) -> str:
 
 class MotionCreate(BaseModel):
     """A motion synthesis request. Limits: keyframes 2-60, fps 1-120, num_samples 1-16,
-    num_samples x keyframes <= 240, request body <= IMOS_MAX_BODY_BYTES (16 KiB by default)."""
+    num_samples x keyframes <= 240, frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES (1000 by default),
+    object_position within reach, request body <= IMOS_MAX_BODY_BYTES (16 KiB by default). Types are
+    strict: integers are JSON integers, booleans JSON booleans, numbers JSON numbers."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True, json_schema_extra={"examples": [
         {"intent": "drink", "object": "mug", "seed": 3},
         {"intent": "pass", "object": "camera", "shape": {"height": 0.8, "gender": 0.2}, "num_samples": 2,
          "format": "glb", "hands": "right", "object_position": [0.25, 0.9, 0.35]},
@@ -91,23 +108,23 @@ class MotionCreate(BaseModel):
     object: str = Field(..., max_length=64, description="an object name (GET /v1/vocabulary)",
                         json_schema_extra={"enum": list(OBJECTS)})
     shape: Shape = Field(default_factory=Shape, description="body shape (Anny phenotypes)")  # type: ignore[valid-type]
-    object_position: Vec3 | None = Field(
+    object_position: Annotated[list[Coordinate], Field(min_length=3, max_length=3)] | None = Field(
         None, description="where the object stands at the start, metres, in the character's frame (origin on "
-        "the floor under the root, +Y up, +Z ahead, +X the character's left); must be within reach. "
-        "Default: the model's own placement.")
+        "the floor under the root, +Y up, +Z ahead, +X the character's left); must be within reach for the "
+        "body shape (else 422, type position_reach). Default: the model's own placement.")
     hands: Literal["auto", "left", "right", "both"] = Field("auto", description="which hand(s) grasp the object")
-    keyframes: int = Field(KEYFRAMES_DEFAULT, ge=KEYFRAMES_MIN, le=KEYFRAMES_MAX,
+    keyframes: StrictInt = Field(KEYFRAMES_DEFAULT, ge=KEYFRAMES_MIN, le=KEYFRAMES_MAX,
                            description="keyframes the model synthesises (the motion's length)")
     fps: float = Field(FPS_DEFAULT, ge=FPS_MIN, le=FPS_MAX, description="output frame rate (interpolated)")
-    seed: int | None = Field(None, ge=0, le=SEED_MAX, description="random seed; the server picks one when "
+    seed: StrictInt | None = Field(None, ge=0, le=SEED_MAX, description="random seed; the server picks one when "
                              "left out and returns it. The same request, seed and model give the same motion and id.")
-    num_samples: int = Field(1, ge=SAMPLES_MIN, le=SAMPLES_MAX, description="independent samples (animations)")
+    num_samples: StrictInt = Field(1, ge=SAMPLES_MIN, le=SAMPLES_MAX, description="independent samples (animations)")
     format: Literal["json", "glb", "gltf"] | None = Field(
         None, description="response format; when left out, chosen by the Accept header (application/json, "
         "model/gltf-binary, model/gltf+json), else json")
-    include_mesh: bool = Field(True, description="glTF: the skinned body mesh (false: skeleton only)")
-    include_positions: bool = Field(False, description="JSON: world joint positions per frame")
-    in_place: bool = Field(False, description="remove the root's horizontal translation")
+    include_mesh: StrictBool = Field(True, description="glTF: the skinned body mesh (false: skeleton only)")
+    include_positions: StrictBool = Field(False, description="JSON: world joint positions per frame")
+    in_place: StrictBool = Field(False, description="remove the root's horizontal translation")
 
     @field_validator("intent")
     @classmethod
@@ -118,17 +135,6 @@ class MotionCreate(BaseModel):
     @classmethod
     def _object(cls, v: str) -> str:
         return _vocab_check("object", v, OBJECTS)
-
-    @field_validator("object_position")
-    @classmethod
-    def _position(cls, v: list[float] | None) -> list[float] | None:
-        if v is not None:
-            for x in v:
-                if not math.isfinite(x) or abs(x) > POSITION_BOUND:
-                    raise PydanticCustomError(
-                        "position_range", "object_position values must be finite numbers in "
-                        "[-{bound}, {bound}] metres; got {value}", {"bound": POSITION_BOUND, "value": v})
-        return v
 
     @model_validator(mode="after")
     def _work(self) -> MotionCreate:
@@ -175,7 +181,7 @@ class MotionSpec(BaseModel):
         return hashlib.sha256(canon.encode("utf-8")).hexdigest()[:32]
 
 
-MOTION_ID_PATTERN = r"^[0-9a-f]{32}$"
+MOTION_ID_PATTERN = r"^[0-9a-f]{32}$"  # matched with re.fullmatch (a "$" alone would pass a final newline)
 
 
 # ---- responses (documentation; handlers return pre-serialised bytes) -------------------------

@@ -7,8 +7,9 @@ Two kinds of entry per motion id:
   motion   the synthesised samples (arrays). Bounded by max_items, max_bytes (least recently
            fetched out first) and max_age_s (since it was stored).
 
-Backends: `DiskStore` (the default, a local folder; safe to share between worker processes:
-writes are atomic renames) and `MemoryStore` (per process).
+Backends: `DiskStore` (the default, a local folder with its index in memory: O(1) writes, no
+folder scans after it opens; writes are atomic renames) and `MemoryStore` (per process). Both
+belong to the server process; the generation workers never touch them.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ class StoredMotion:
 
 class MotionStore(Protocol):
     def get(self, motion_id: str) -> StoredMotion | None: ...
+    def has_record(self, motion_id: str) -> bool: ...
     def get_record(self, motion_id: str) -> dict | None: ...
     def put(self, item: StoredMotion) -> None: ...
     def stats(self) -> dict: ...
@@ -77,10 +79,13 @@ def _item_from(record: dict, motions: list[Motion]) -> StoredMotion:
 
 # ---- memory ---------------------------------------------------------------------------------
 class MemoryStore:
+    """Per process; O(1) per write (the byte total is kept, the age is checked when read)."""
+
     def __init__(self, max_items: int = 512, max_bytes: int = 256 * 2**20, max_age_s: float = 86400.0) -> None:
         self.max_items, self.max_bytes, self.max_age_s = max_items, max_bytes, max_age_s
         self._items: OrderedDict[str, StoredMotion] = OrderedDict()
         self._records: OrderedDict[str, dict] = OrderedDict()
+        self._bytes = 0
         self._lock = threading.Lock()
 
     def get(self, motion_id: str) -> StoredMotion | None:
@@ -89,10 +94,14 @@ class MemoryStore:
             if item is None:
                 return None
             if time.time() - item.created > self.max_age_s:
-                del self._items[motion_id]
+                self._drop_locked(motion_id)
                 return None
             self._items.move_to_end(motion_id)
             return item
+
+    def has_record(self, motion_id: str) -> bool:
+        with self._lock:
+            return motion_id in self._records
 
     def get_record(self, motion_id: str) -> dict | None:
         with self._lock:
@@ -100,29 +109,31 @@ class MemoryStore:
 
     def put(self, item: StoredMotion) -> None:
         with self._lock:
+            self._drop_locked(item.id)
             self._items[item.id] = item
-            self._items.move_to_end(item.id)
+            self._bytes += item.nbytes
+            self._records.pop(item.id, None)
             self._records[item.id] = item.record()
-            self._records.move_to_end(item.id)
-            now = time.time()
-            for k in [k for k, v in self._items.items() if now - v.created > self.max_age_s]:
-                del self._items[k]
-            total = sum(v.nbytes for v in self._items.values())
-            while self._items and (len(self._items) > self.max_items or total > self.max_bytes):
-                _, old = self._items.popitem(last=False)
-                total -= old.nbytes
+            while self._items and (len(self._items) > self.max_items or self._bytes > self.max_bytes):
+                self._drop_locked(next(iter(self._items)))
             while len(self._records) > RECORDS_PER_ITEM * max(self.max_items, 1):
-                self._records.popitem(last=False)
+                motion_id, _ = self._records.popitem(last=False)
+                self._drop_locked(motion_id)
+
+    def _drop_locked(self, motion_id: str) -> None:
+        old = self._items.pop(motion_id, None)
+        if old is not None:
+            self._bytes -= old.nbytes
 
     def evict(self, motion_id: str) -> None:
         """Drop the motion (keep its record): the next fetch regenerates it."""
         with self._lock:
-            self._items.pop(motion_id, None)
+            self._drop_locked(motion_id)
 
     def stats(self) -> dict:
         with self._lock:
             return {"backend": "memory", "items": len(self._items), "records": len(self._records),
-                    "bytes": sum(v.nbytes for v in self._items.values())}
+                    "bytes": self._bytes}
 
 
 # ---- disk -----------------------------------------------------------------------------------
@@ -140,9 +151,35 @@ def _atomic_write(path: Path, data: bytes) -> None:
         raise
 
 
+def _unlink(path: Path) -> None:
+    try:
+        path.unlink()
+    except FileNotFoundError:
+        pass
+
+
+def _scan(folder: Path, suffix: str) -> list[tuple[float, int, str]]:
+    """(mtime, size, id) of the entries of one folder; only when a store opens."""
+    out = []
+    with os.scandir(folder) as it:
+        for e in it:
+            if e.name.endswith(suffix) and not e.name.startswith("."):
+                try:
+                    st = e.stat()
+                except FileNotFoundError:
+                    continue
+                out.append((st.st_mtime, st.st_size, e.name[: -len(suffix)]))
+    return sorted(out)
+
+
 class DiskStore:
-    """`root/records/<id>.json` and `root/motions/<id>.npz`. A motion file's mtime is its last
-    fetch (LRU order); its record's mtime is when it was stored (the age limit)."""
+    """`root/records/<id>.json` and `root/motions/<id>.npz`, with the index in memory.
+
+    The folder is read once, when the store opens (oldest first); after that a write is two
+    atomic file writes and O(1) index updates, and an eviction unlinks the files it drops: no
+    write scans the folder. The index belongs to this process: give each server process its own
+    IMOS_STORE_DIR (one server process with IMOS_WORKERS generation workers is the intended set-up).
+    """
 
     def __init__(self, root: Path, max_items: int = 512, max_bytes: int = 256 * 2**20,
                  max_age_s: float = 86400.0) -> None:
@@ -152,6 +189,22 @@ class DiskStore:
         self.records_dir.mkdir(parents=True, exist_ok=True)
         self.motions_dir.mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
+        self._motions: OrderedDict[str, int] = OrderedDict()  # id -> file bytes, least recently used first
+        self._records: OrderedDict[str, float] = OrderedDict()  # id -> created (time.time), oldest first
+        self._bytes = 0
+        self._open()
+
+    def _open(self) -> None:
+        for mtime, _, motion_id in _scan(self.records_dir, ".json"):
+            self._records[motion_id] = mtime
+        for _, size, motion_id in _scan(self.motions_dir, ".npz"):
+            if motion_id in self._records:
+                self._motions[motion_id] = size
+                self._bytes += size
+            else:
+                _unlink(self._motion_path(motion_id))
+        with self._lock:
+            self._prune_locked()
 
     def _record_path(self, motion_id: str) -> Path:
         return self.records_dir / f"{motion_id}.json"
@@ -159,85 +212,76 @@ class DiskStore:
     def _motion_path(self, motion_id: str) -> Path:
         return self.motions_dir / f"{motion_id}.npz"
 
+    def has_record(self, motion_id: str) -> bool:
+        with self._lock:
+            return motion_id in self._records
+
     def get_record(self, motion_id: str) -> dict | None:
+        if not self.has_record(motion_id):
+            return None
         try:
             return json.loads(self._record_path(motion_id).read_text())
         except (FileNotFoundError, ValueError, OSError):
             return None
 
     def get(self, motion_id: str) -> StoredMotion | None:
+        with self._lock:
+            if motion_id not in self._motions:
+                return None
+            if time.time() - self._records.get(motion_id, 0.0) > self.max_age_s:
+                self._drop_motion_locked(motion_id)
+                return None
+            self._motions.move_to_end(motion_id)
         record = self.get_record(motion_id)
-        path = self._motion_path(motion_id)
         if record is None:
             return None
-        if time.time() - float(record.get("created", 0)) > self.max_age_s:
-            self._unlink(path)
-            return None
         try:
-            with np.load(path, allow_pickle=False) as z:
+            with np.load(self._motion_path(motion_id), allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
-            motions = _motions_from(record, arrays)
+            return _item_from(record, _motions_from(record, arrays))
         except (FileNotFoundError, OSError, ValueError, KeyError):
             return None
-        try:
-            os.utime(path)
-        except OSError:
-            pass
-        return _item_from(record, motions)
 
     def put(self, item: StoredMotion) -> None:
         buf = io.BytesIO()
         np.savez(buf, **{f"s{i}_{k}": np.asarray(getattr(m, k)) for i, m in enumerate(item.motions) for k in _ARRAYS})
+        data = buf.getvalue()
+        _atomic_write(self._motion_path(item.id), data)
+        _atomic_write(self._record_path(item.id), json.dumps(item.record()).encode())
         with self._lock:
-            _atomic_write(self._motion_path(item.id), buf.getvalue())
-            _atomic_write(self._record_path(item.id), json.dumps(item.record()).encode())
-            self._prune()
+            self._bytes -= self._motions.pop(item.id, 0)
+            self._motions[item.id] = len(data)
+            self._bytes += len(data)
+            self._records.pop(item.id, None)
+            self._records[item.id] = float(item.created)
+            self._prune_locked()
 
     def evict(self, motion_id: str) -> None:
-        self._unlink(self._motion_path(motion_id))
+        """Drop the motion (keep its record): the next fetch regenerates it."""
+        with self._lock:
+            self._drop_motion_locked(motion_id)
 
-    @staticmethod
-    def _unlink(path: Path) -> None:
-        try:
-            path.unlink()
-        except FileNotFoundError:
-            pass
+    def _drop_motion_locked(self, motion_id: str) -> None:
+        size = self._motions.pop(motion_id, None)
+        if size is not None:
+            self._bytes -= size
+            _unlink(self._motion_path(motion_id))
 
-    @staticmethod
-    def _scan(folder: Path, suffix: str) -> list[tuple[float, int, Path]]:
-        out = []
-        with os.scandir(folder) as it:
-            for e in it:
-                if e.name.endswith(suffix) and not e.name.startswith("."):
-                    try:
-                        st = e.stat()
-                    except FileNotFoundError:
-                        continue
-                    out.append((st.st_mtime, st.st_size, Path(e.path)))
-        return out
-
-    def _prune(self) -> None:
-        now = time.time()
-        records = self._scan(self.records_dir, ".json")
-        created = {p.stem: t for t, _, p in records}
-        motions = sorted(self._scan(self.motions_dir, ".npz"), reverse=True)  # most recently fetched first
-        kept, total = 0, 0
-        for t, size, path in motions:
-            expired = now - created.get(path.stem, 0.0) > self.max_age_s
-            if expired or kept + 1 > self.max_items or total + size > self.max_bytes:
-                self._unlink(path)
-                continue
-            kept, total = kept + 1, total + size
+    def _prune_locked(self) -> None:
+        """Least recently used motions out beyond max_items / max_bytes, oldest records beyond
+        RECORDS_PER_ITEM x max_items; each step O(1)."""
+        while self._motions and (len(self._motions) > self.max_items or self._bytes > self.max_bytes):
+            self._drop_motion_locked(next(iter(self._motions)))
         max_records = RECORDS_PER_ITEM * max(self.max_items, 1)
-        if len(records) > max_records:
-            for _, _, path in sorted(records)[: len(records) - max_records]:
-                self._unlink(path)
-                self._unlink(self._motion_path(path.stem))
+        while len(self._records) > max_records:
+            motion_id, _ = self._records.popitem(last=False)
+            self._drop_motion_locked(motion_id)
+            _unlink(self._record_path(motion_id))
 
     def stats(self) -> dict:
-        motions = self._scan(self.motions_dir, ".npz")
-        return {"backend": "disk", "items": len(motions), "records": len(self._scan(self.records_dir, ".json")),
-                "bytes": sum(s for _, s, _ in motions)}
+        with self._lock:
+            return {"backend": "disk", "items": len(self._motions), "records": len(self._records),
+                    "bytes": self._bytes}
 
 
 def make_store(settings) -> MotionStore:

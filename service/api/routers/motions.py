@@ -11,9 +11,11 @@ from fastapi.responses import Response
 from pydantic import ValidationError
 
 from service import __version__
-from service.api.deps import get_engine, url_prefix
-from service.api.engine import MEDIA_TYPES, Engine, now_ms
-from service.api.errors import ApiError, request_validation_error
+from service.api.admission import ClientGone
+from service.api.deps import client_watch, get_engine, url_prefix
+from service.api.engine import MEDIA_TYPES, now_ms
+from service.api.errors import ApiError, request_validation_error, short
+from service.api.gateway import Gateway, RenderOptions, Served
 from service.api.schemas import (
     FPS_DEFAULT,
     FPS_MAX,
@@ -22,25 +24,36 @@ from service.api.schemas import (
     KEYFRAMES_MAX,
     KEYFRAMES_MIN,
     MOTION_ID_PATTERN,
+    POSITION_QUERY_PATTERN,
     SAMPLES_MAX,
     SEED_MAX,
     ErrorResponse,
     MotionCreate,
     MotionResponse,
 )
-from service.api.store import StoredMotion
 from service.body.shape import PHENOTYPES, SHAPE_DOC
+from service.vocabulary import INTENTS, OBJECTS
 
 router = APIRouter(prefix="/v1", tags=["motions"])
 
+_RETRY_AFTER = {"Retry-After": {"description": "seconds to wait before retrying", "schema": {"type": "integer"}}}
 _ERRORS = {
     406: {"model": ErrorResponse, "description": "the Accept header names no format this endpoint serves"},
     413: {"model": ErrorResponse, "description": "request body too large"},
     415: {"model": ErrorResponse, "description": "the body is not sent as application/json"},
     422: {"model": ErrorResponse, "description": "invalid request: what was wrong and what is accepted "
-          "(nearest valid names for an unknown intent or object)"},
-    503: {"model": ErrorResponse, "description": "the model is not loaded yet (or failed to load), or busy"},
+          "(nearest valid names for an unknown intent or object). Also for a schema-valid request over a "
+          "combined limit (details[].type): work_limit (num_samples x keyframes <= 240), output_limit "
+          "(frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES), position_reach (object_position out of reach "
+          "for the body shape)"},
+    500: {"model": ErrorResponse, "description": "a generation worker failed (a fault, never bad input)"},
+    503: {"model": ErrorResponse, "headers": _RETRY_AFTER, "description": "not ready (the model is loading or "
+          "failed to load), or shed: the queue is full (error overloaded) or the request could not start "
+          "before its deadline (error deadline); always with Retry-After"},
 }
+_QUERY_ERRORS = {k: v for k, v in _ERRORS.items() if k not in (413, 415)}
+_POST_ERRORS = {400: {"model": ErrorResponse, "description": "the body is not well-formed JSON (error malformed_json)"},
+                **_ERRORS}
 _CONTENT = {
     "application/json": {"schema": {"$ref": "#/components/schemas/MotionResponse"}},
     "model/gltf-binary": {"schema": {"type": "string", "format": "binary"},
@@ -48,7 +61,7 @@ _CONTENT = {
     "model/gltf+json": {"schema": {"type": "object"}, "description": "glTF JSON with the buffer embedded"},
 }
 _MOTION_RESPONSES = {200: {"content": _CONTENT, "description": "the motion; headers X-Motion-Id and "
-                           "X-Motion-Seed name it (also for glTF), Server-Timing gives the stages"}, **_ERRORS}
+                           "X-Motion-Seed name it (also for glTF), Server-Timing gives the stages"}, **_POST_ERRORS}
 _ID_RE = re.compile(MOTION_ID_PATTERN)
 _ACCEPTED_MEDIA = {"media_types": list(MEDIA_TYPES.values()), "format": list(MEDIA_TYPES)}
 
@@ -85,7 +98,7 @@ def negotiate(accept: str | None, explicit: str | None = None, default: str = "j
         if q > best_q:
             best, best_q = fmt, q
     if best is None:
-        raise ApiError(406, "not_acceptable", f"cannot serve Accept: {accept}; this endpoint serves "
+        raise ApiError(406, "not_acceptable", f"cannot serve Accept: {short(accept)}; this endpoint serves "
                        + ", ".join(MEDIA_TYPES.values()), accepted=_ACCEPTED_MEDIA)
     return best
 
@@ -110,13 +123,10 @@ def _server_timing(timings: dict[str, float]) -> str:
     return ", ".join(f"{re.sub(r'[^A-Za-z0-9_-]', '-', k)};dur={v:.3f}" for k, v in timings.items())
 
 
-def _respond(engine: Engine, request: Request, item: StoredMotion, *, cached: bool, fmt: str, include_mesh: bool,
-             include_positions: bool, started: float, store_ms: float, cache_control: str, etag: str | None,
-             vary: bool) -> Response:
-    extra = {"store": store_ms}
-    rendered = engine.render(item, fmt, include_mesh=include_mesh, include_positions=include_positions,
-                             cached=cached, prefix=url_prefix(request), extra_timings=extra, started=started)
-    timings = dict(rendered.timings_ms)
+def _respond(engine: Gateway, request: Request, served: Served, *, started: float, cache_control: str,
+             etag: str | None, vary: bool) -> Response:
+    item, fmt = served.item, _format_of(served.media_type)
+    timings = dict(served.timings_ms)
     timings["total"] = now_ms(started)
     engine.metrics.stage("total", timings["total"])
     ext = "" if fmt == "json" else f".{fmt}"
@@ -126,7 +136,7 @@ def _respond(engine: Engine, request: Request, item: StoredMotion, *, cached: bo
         "Content-Location": f"{url_prefix(request)}/v1/motions/{item.id}{ext}",
         "Server-Timing": _server_timing(timings),
         "Cache-Control": cache_control,
-        "X-Cache": "hit" if cached else "miss",
+        "X-Cache": "hit" if served.cached else "miss",
     }
     if fmt != "json":
         spec = item.spec
@@ -135,7 +145,22 @@ def _respond(engine: Engine, request: Request, item: StoredMotion, *, cached: bo
         headers["ETag"] = etag
     if vary:
         headers["Vary"] = "Accept"
-    return Response(rendered.content, media_type=rendered.media_type, headers=headers)
+    return Response(served.content, media_type=served.media_type, headers=headers)
+
+
+def _format_of(media_type: str) -> str:
+    return {v: k for k, v in MEDIA_TYPES.items()}[media_type]
+
+
+async def _serve(request: Request, work) -> Served | Response:
+    """Run `work(gone)` (gone: set when the client disconnects); a departed client gets 499
+    (nobody reads it: it only counts in the metrics)."""
+    async with client_watch(request) as gone:
+        try:
+            return await work(gone)
+        except ClientGone:
+            request.state.error_code = "client_disconnected"
+            return Response(status_code=499)
 
 
 def _not_modified(etag: str, cache_control: str) -> Response:
@@ -145,7 +170,8 @@ def _not_modified(etag: str, cache_control: str) -> Response:
 # ---- POST /v1/motions -----------------------------------------------------------------------
 @router.post("/motions", response_model=MotionResponse, responses=_MOTION_RESPONSES,
              summary="Synthesise a motion (JSON or glTF)")
-def create_motion(request: Request, body: MotionCreate = Body(...), engine: Engine = Depends(get_engine)) -> Response:
+async def create_motion(request: Request, body: MotionCreate = Body(...),
+                        engine: Gateway = Depends(get_engine)) -> Response:
     """Synthesise full-body motion handling `object` with `intent`, for the body `shape`.
 
     The format is `format` when given, else the best match of the Accept header
@@ -153,20 +179,30 @@ def create_motion(request: Request, body: MotionCreate = Body(...), engine: Engi
     seed and model always give the same motion and the same `id`; fetch it again with
     `GET /v1/motions/{id}` (JSON) or `GET /v1/motions/{id}.glb`.
     """
-    started = time.perf_counter()
+    started = _started(request)
     fmt = negotiate(request.headers.get("accept"), body.format)
     spec = engine.spec_for(body)
-    item, cached, store_ms = engine.obtain(spec)
-    return _respond(engine, request, item, cached=cached, fmt=fmt, include_mesh=body.include_mesh,
-                    include_positions=body.include_positions, started=started, store_ms=store_ms,
-                    cache_control="no-store", etag=etag_for(item.id, fmt, body.include_mesh, body.include_positions),
+    engine.check_output(spec)
+    options = RenderOptions(fmt, body.include_mesh, body.include_positions, url_prefix(request))
+    served = await _serve(request, lambda gone: engine.obtain(spec, options, started=started, gone=gone))
+    if isinstance(served, Response):
+        return served
+    return _respond(engine, request, served, started=started, cache_control="no-store",
+                    etag=etag_for(served.item.id, fmt, body.include_mesh, body.include_positions),
                     vary=body.format is None)
 
 
+def _started(request: Request) -> float:
+    """perf_counter when the request's headers were in (set by the app's timing middleware)."""
+    return (request.scope.get("state") or {}).get("started", time.perf_counter())
+
+
 # ---- GET /v1/motions.{glb,gltf,json}?intent=...&object=... ----------------------------------
-def _query_request(
-    intent: str = Query(..., max_length=64, description="an intent word", examples=["drink"]),
-    object: str = Query(..., max_length=64, description="an object name", examples=["mug"]),
+async def _query_request(
+    intent: str = Query(..., max_length=64, description="an intent word", examples=["drink"],
+                        json_schema_extra={"enum": list(INTENTS)}),
+    object: str = Query(..., max_length=64, description="an object name", examples=["mug"],
+                        json_schema_extra={"enum": list(OBJECTS)}),
     seed: int = Query(0, ge=0, le=SEED_MAX, description="random seed (0 when left out, so the URL is cacheable)"),
     num_samples: int = Query(1, ge=1, le=SAMPLES_MAX, description="independent samples (animations)"),
     keyframes: int = Query(KEYFRAMES_DEFAULT, ge=KEYFRAMES_MIN, le=KEYFRAMES_MAX),
@@ -175,8 +211,9 @@ def _query_request(
     in_place: bool = Query(False, description="remove the root's horizontal translation"),
     include_mesh: bool = Query(True, description="glTF: the skinned body mesh (false: skeleton only)"),
     include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
-    object_position: str | None = Query(None, max_length=100, description="x,y,z metres in the character's "
-                                        "frame (e.g. 0.25,0.9,0.35); must be within reach"),
+    object_position: str | None = Query(None, max_length=100, pattern=POSITION_QUERY_PATTERN,
+                                        description="x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), "
+                                        "each in [-2.5, 2.5]; must be within reach"),
     gender: float | None = Query(None, ge=0, le=1, description=SHAPE_DOC["gender"]),
     age: float | None = Query(None, ge=0, le=1, description=SHAPE_DOC["age"]),
     muscle: float | None = Query(None, ge=0, le=1, description=SHAPE_DOC["muscle"]),
@@ -202,19 +239,21 @@ def _query_request(
 
 
 def _get_by_query(fmt: str):
-    def handler(request: Request, req: MotionCreate = Depends(_query_request),
-                engine: Engine = Depends(get_engine)) -> Response:
-        started = time.perf_counter()
+    async def handler(request: Request, req: MotionCreate = Depends(_query_request),
+                      engine: Gateway = Depends(get_engine)) -> Response:
+        started = _started(request)
         spec = engine.spec_for(req)
         motion_id = engine.motion_id(spec)
+        engine.check_output(spec, loc="query")
         cache = f"public, max-age={engine.settings.cache_max_age_s}"
         etag = etag_for(motion_id, fmt, req.include_mesh, req.include_positions)
-        if _matches(request.headers.get("if-none-match"), etag):
+        if _matches(request.headers.get("if-none-match"), etag):  # the URL's motion always exists
             return _not_modified(etag, cache)
-        item, cached, store_ms = engine.obtain(spec)
-        return _respond(engine, request, item, cached=cached, fmt=fmt, include_mesh=req.include_mesh,
-                        include_positions=req.include_positions, started=started, store_ms=store_ms,
-                        cache_control=cache, etag=etag, vary=False)
+        options = RenderOptions(fmt, req.include_mesh, req.include_positions, url_prefix(request))
+        served = await _serve(request, lambda gone: engine.obtain(spec, options, started=started, gone=gone))
+        if isinstance(served, Response):
+            return served
+        return _respond(engine, request, served, started=started, cache_control=cache, etag=etag, vary=False)
 
     handler.__name__ = f"get_motion_by_query_{fmt}"
     return handler
@@ -225,7 +264,7 @@ for _fmt in ("glb", "gltf", "json"):
         f"/motions.{_fmt}", _get_by_query(_fmt), methods=["GET"],
         response_model=MotionResponse if _fmt == "json" else None,
         responses={200: {"content": {MEDIA_TYPES[_fmt]: _CONTENT[MEDIA_TYPES[_fmt]]}}, 304: {"description": "not modified"},
-                   **_ERRORS} if _fmt != "json" else {304: {"description": "not modified"}, **_ERRORS},
+                   **_QUERY_ERRORS} if _fmt != "json" else {304: {"description": "not modified"}, **_QUERY_ERRORS},
         response_class=Response,
         summary=f"The motion for a query, as {_fmt} (a plain cacheable URL with ETag)",
         description="Same parameters as POST /v1/motions, in the query string (shape by phenotype name, "
@@ -234,36 +273,39 @@ for _fmt in ("glb", "gltf", "json"):
 
 
 # ---- GET /v1/motions/{id}[.glb|.gltf|.json] -------------------------------------------------
-_ID_PATH = Path(..., description="a motion id (32 hex digits) from POST /v1/motions", examples=["0" * 32])
+_ID_PATH = Path(..., description="a motion id (32 hex digits) from POST /v1/motions", examples=["0" * 32],
+                json_schema_extra={"pattern": MOTION_ID_PATTERN})
 
 
-def _by_id(request: Request, engine: Engine, motion_id: str, fmt: str, include_mesh: bool, include_positions: bool,
-           vary: bool) -> Response:
-    started = time.perf_counter()
-    if not _ID_RE.match(motion_id):
-        raise ApiError(404, "unknown_motion", f"{motion_id!r} is not a motion id (32 hex digits)",
+async def _by_id(request: Request, engine: Gateway, motion_id: str, fmt: str, include_mesh: bool,
+                 include_positions: bool, vary: bool) -> Response:
+    started = _started(request)
+    if not _ID_RE.fullmatch(motion_id):
+        raise ApiError(404, "unknown_motion", f"{short(motion_id)!r} is not a motion id (32 hex digits)",
                        accepted={"id": MOTION_ID_PATTERN})
     cache = f"public, max-age={engine.settings.cache_max_age_s}, immutable"
     etag = etag_for(motion_id, fmt, include_mesh, include_positions)
-    if _matches(request.headers.get("if-none-match"), etag):
+    if _matches(request.headers.get("if-none-match"), etag) and await engine.known(motion_id):
         return _not_modified(etag, cache)
-    item, cached, store_ms = engine.fetch(motion_id)
-    return _respond(engine, request, item, cached=cached, fmt=fmt, include_mesh=include_mesh,
-                    include_positions=include_positions, started=started, store_ms=store_ms, cache_control=cache,
-                    etag=etag, vary=vary)
+    options = RenderOptions(fmt, include_mesh, include_positions, url_prefix(request))
+    served = await _serve(request, lambda gone: engine.fetch(motion_id, options, started=started, gone=gone))
+    if isinstance(served, Response):
+        return served
+    return _respond(engine, request, served, started=started, cache_control=cache, etag=etag, vary=vary)
 
 
-_ID_RESPONSES = {404: {"model": ErrorResponse, "description": "unknown motion id"},
+_ID_RESPONSES = {404: {"model": ErrorResponse, "description": "unknown motion id (If-None-Match too: a 304 "
+                       "only for an id this server knows)"},
                  410: {"model": ErrorResponse, "description": "made by another model and no longer stored"},
-                 304: {"description": "not modified"}, **_ERRORS}
+                 304: {"description": "not modified"}, **_QUERY_ERRORS}
 
 
 def _fetch_with_suffix(fmt: str):
-    def handler(request: Request, motion_id: str = _ID_PATH,
-                include_mesh: bool = Query(True, description="glTF: the skinned body mesh"),
-                include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
-                engine: Engine = Depends(get_engine)) -> Response:
-        return _by_id(request, engine, motion_id, fmt, include_mesh, include_positions, vary=False)
+    async def handler(request: Request, motion_id: str = _ID_PATH,
+                      include_mesh: bool = Query(True, description="glTF: the skinned body mesh"),
+                      include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
+                      engine: Gateway = Depends(get_engine)) -> Response:
+        return await _by_id(request, engine, motion_id, fmt, include_mesh, include_positions, vary=False)
 
     handler.__name__ = f"get_motion_{fmt}"
     return handler
@@ -281,9 +323,9 @@ for _fmt in ("glb", "gltf", "json"):
 @router.get("/motions/{motion_id}", response_model=MotionResponse, response_class=Response,
             responses={200: {"content": _CONTENT}, **_ID_RESPONSES},
             summary="A generated motion by id (JSON; glTF by the Accept header)")
-def get_motion(request: Request, motion_id: str = _ID_PATH,
-               include_mesh: bool = Query(True, description="glTF: the skinned body mesh"),
-               include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
-               engine: Engine = Depends(get_engine)) -> Response:
+async def get_motion(request: Request, motion_id: str = _ID_PATH,
+                     include_mesh: bool = Query(True, description="glTF: the skinned body mesh"),
+                     include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
+                     engine: Gateway = Depends(get_engine)) -> Response:
     fmt = negotiate(request.headers.get("accept"))
-    return _by_id(request, engine, motion_id, fmt, include_mesh, include_positions, vary=True)
+    return await _by_id(request, engine, motion_id, fmt, include_mesh, include_positions, vary=True)

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import asyncio
 from functools import lru_cache
 
 from fastapi import APIRouter, Depends, Path, Request
 from fastapi.responses import Response
 
 from service.api.deps import get_settings, url_prefix
-from service.api.errors import ApiError
+from service.api.errors import ApiError, short
 from service.api.schemas import FORMATS, HANDS, ErrorResponse, Vocabulary, limits
 from service.body.shape import SHAPE_DOC, shape_params_info
 from service.config import Settings
@@ -46,11 +47,16 @@ def vocabulary(prefix: str, body_model: str) -> bytes:
     return dumps(doc)
 
 
+def warm(body_model: str) -> None:
+    """Build the vocabulary document once at start-up (it takes a moment: the object summaries)."""
+    vocabulary("", body_model)
+
+
 @router.get("/vocabulary", response_model=Vocabulary, response_class=Response,
             summary="Intents, objects (sizes, grasp types, one- or two-handed), body shape parameters, limits")
-def get_vocabulary(request: Request, settings: Settings = Depends(get_settings)) -> Response:
-    return Response(vocabulary(url_prefix(request), settings.body_backend), media_type="application/json",
-                    headers={"Cache-Control": "public, max-age=3600"})
+async def get_vocabulary(request: Request, settings: Settings = Depends(get_settings)) -> Response:
+    doc = await asyncio.to_thread(vocabulary, url_prefix(request), settings.body_backend)  # built once
+    return Response(doc, media_type="application/json", headers={"Cache-Control": "public, max-age=3600"})
 
 
 @lru_cache(maxsize=64)
@@ -84,11 +90,12 @@ def object_glb(name: str) -> bytes:
 @router.get("/objects/{name}.glb", response_class=Response, summary="An object's mesh (glb)",
             responses={200: {"content": {"model/gltf-binary": {"schema": {"type": "string", "format": "binary"}}}},
                        404: {"model": ErrorResponse, "description": "unknown object (nearest names given)"}})
-def get_object_mesh(name: str = Path(..., max_length=64, examples=["mug"])) -> Response:
+async def get_object_mesh(name: str = Path(..., max_length=64, examples=["mug"],
+                                           json_schema_extra={"enum": list(OBJECTS)})) -> Response:
     if name not in OBJECTS:
         near = nearest(name, OBJECTS)
-        raise ApiError(404, "unknown_object", f"unknown object {name!r}; nearest valid names: {', '.join(near)}",
+        raise ApiError(404, "unknown_object", f"unknown object {short(name)!r}; nearest valid names: {', '.join(near)}",
                        details=[{"loc": ["path", "name"], "msg": "unknown object", "type": "unknown_object",
                                  "nearest": near}], accepted={"objects": list(OBJECTS)})
-    return Response(object_glb(name), media_type="model/gltf-binary",
+    return Response(await asyncio.to_thread(object_glb, name), media_type="model/gltf-binary",
                     headers={"Cache-Control": "public, max-age=86400", "ETag": f'W/"object-{name}"'})

@@ -1,0 +1,260 @@
+"""The server's side of generation: the motion store, admission, and the generation workers.
+
+    gateway = Gateway(settings)       # app.state.engine; the routers reach it through deps.get_engine
+    gateway.start(background=True)    # workers load and warm their models; /readyz turns 200
+    served = await gateway.obtain(spec, options, gone=event, started=t0)
+
+Nothing here blocks the event loop: the store's file reads and writes run on a small thread pool
+of their own, generation and rendering on the workers (service.api.workers) behind the bounded
+queue and deadline of service.api.admission. States: starting -> loading -> ready, or failed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import secrets
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+from service.api.admission import Admission
+from service.api.engine import ModelIdentity, now_ms
+from service.api.errors import ApiError, short
+from service.api.metrics import Metrics
+from service.api.schemas import SEED_MAX, MotionCreate, MotionSpec, output_frames
+from service.api.store import MotionStore, StoredMotion, make_store
+from service.api.workers import Job, JobResult, WorkerCrashed, WorkerStartError, make_pool
+from service.config import Settings
+
+log = logging.getLogger("service.api")
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    fmt: str
+    include_mesh: bool = True
+    include_positions: bool = False
+    prefix: str = ""
+
+
+@dataclass
+class Served:
+    content: bytes
+    media_type: str
+    timings_ms: dict[str, float]
+    item: StoredMotion
+    cached: bool
+
+
+class Gateway:
+    def __init__(self, settings: Settings, *, metrics: Metrics | None = None, store: MotionStore | None = None,
+                 pool_factory: Callable[[Settings], Any] | None = None) -> None:
+        self.settings = settings
+        self.metrics = metrics or Metrics()
+        self._store = store
+        self._pool_factory = pool_factory or make_pool
+        self.pool = None
+        self.admission = Admission(settings.workers, settings.queue_size, metrics=self.metrics)
+        self.state = "starting"
+        self.error: str | None = None
+        self.load_s: float | None = None
+        self.identity: ModelIdentity | None = None
+        self._load_lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._io = ThreadPoolExecutor(2, thread_name_prefix="imos-store")
+
+    @property
+    def store(self) -> MotionStore:
+        """The motion store, made on first use (so an app that never serves touches no disk)."""
+        if self._store is None:
+            self._store = make_store(self.settings)
+        return self._store
+
+    # ---- lifecycle -------------------------------------------------------------------------------
+    @property
+    def ready(self) -> bool:
+        return self.state == "ready"
+
+    def start(self, background: bool = True) -> None:
+        if background:
+            self._thread = threading.Thread(target=self.load, name="imos-workers-start", daemon=True)
+            self._thread.start()
+        else:
+            self.load()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        if self._thread is not None:
+            self._thread.join(timeout)
+        return self.ready
+
+    def load(self) -> None:
+        """Start the workers (each loads and warms its model); any failure is reported by /readyz."""
+        with self._load_lock:
+            if self.state in ("ready", "failed"):
+                return
+            start = time.perf_counter()
+            self.state = "loading"
+            try:
+                self.store  # noqa: B018  (open the store, and read its folder once, before serving)
+                pool = self._pool_factory(self.settings)
+                self.identity = ModelIdentity(**pool.start())
+                self.pool = pool
+            except Exception as e:
+                self.error = str(e) if isinstance(e, WorkerStartError) else f"{type(e).__name__}: {e}"
+                self.state = "failed"
+                self.metrics.ready.set(0)
+                log.error("the generation workers did not start: %s", self.error)
+                return
+            self.load_s = round(time.perf_counter() - start, 3)
+            self.state = "ready"
+            i = self.identity
+            self.metrics.ready.set(1)
+            self.metrics.workers.set(self.settings.workers)
+            self.metrics.model_info.labels(i.name, i.version, i.fingerprint).set(1)
+            log.info("model %s %s ready on %d %s workers in %.1f s", i.name, i.version, self.settings.workers,
+                     self.settings.worker_mode, self.load_s)
+
+    def stop(self) -> None:
+        with self._load_lock:
+            if self.pool is not None:
+                self.pool.stop()
+                self.pool = None
+            if self.state == "ready":
+                self.state = "starting"
+                self.metrics.ready.set(0)
+
+    def _require_ready(self) -> None:
+        if self.state == "failed":
+            raise ApiError(503, "not_ready", f"the model failed to load: {self.error}", headers={"Retry-After": "60"})
+        if not self.ready:
+            raise ApiError(503, "not_ready", f"the model is {self.state}; retry shortly (GET /readyz)",
+                           headers={"Retry-After": "5"})
+
+    # ---- requests --------------------------------------------------------------------------------
+    def spec_for(self, req: MotionCreate) -> MotionSpec:
+        seed = req.seed if req.seed is not None else secrets.randbelow(SEED_MAX + 1)
+        return MotionSpec.from_request(req, seed)
+
+    def motion_id(self, spec: MotionSpec) -> str:
+        self._require_ready()
+        i = self.identity
+        return spec.motion_id(i.name, i.version, i.fingerprint)
+
+    def check_output(self, spec: MotionSpec, loc: str = "body") -> None:
+        """422 when frames x samples of the response would pass IMOS_MAX_OUTPUT_FRAMES."""
+        self._require_ready()
+        limit = self.settings.max_output_frames
+        frames = output_frames(spec.keyframes, spec.fps, self.identity.keyframe_fps)
+        if frames * spec.num_samples > limit:
+            msg = (f"the response would hold {frames} frames x {spec.num_samples} samples = "
+                   f"{frames * spec.num_samples} frames, over the limit of {limit} (IMOS_MAX_OUTPUT_FRAMES); "
+                   "ask for fewer samples, keyframes or a lower fps")
+            raise ApiError(422, "output_too_large", msg, details=[{
+                "loc": [loc], "msg": msg, "type": "output_limit",
+                "accepted": f"frames x num_samples <= {limit}, frames = floor((keyframes - 1) x fps / "
+                            f"{self.identity.keyframe_fps:g}) + 1"}],
+                accepted={"max_output_frames": limit, "keyframe_fps": self.identity.keyframe_fps})
+
+    async def known(self, motion_id: str) -> bool:
+        """Whether this server has a record of the id (so a 304 can be true)."""
+        return self.store.has_record(motion_id)
+
+    async def obtain(self, spec: MotionSpec, options: RenderOptions, *, started: float,
+                     gone: asyncio.Event | None = None) -> Served:
+        """The motion for a spec, rendered: a store hit, else generated (and stored)."""
+        motion_id = self.motion_id(spec)
+        item, store_ms = await self._lookup(motion_id)
+        return await self._serve(motion_id, spec.model_dump(), item, options, store_ms, started, gone)
+
+    async def fetch(self, motion_id: str, options: RenderOptions, *, started: float,
+                    gone: asyncio.Event | None = None) -> Served:
+        """A motion by id: from the store, else regenerated from its request record."""
+        item, store_ms = await self._lookup(motion_id)
+        if item is not None:
+            self._require_ready()
+            return await self._serve(motion_id, item.spec, item, options, store_ms, started, gone)
+        record = await self._run_io(self.store.get_record, motion_id)
+        if record is None:
+            raise ApiError(404, "unknown_motion", f"no motion with id {motion_id} is known here; create one with "
+                           "POST /v1/motions (ids are kept for a bounded time)")
+        spec = self._regenerable(motion_id, record)
+        return await self._serve(motion_id, spec.model_dump(), None, options, store_ms, started, gone)
+
+    def _regenerable(self, motion_id: str, record: dict) -> MotionSpec:
+        self._require_ready()
+        model = record.get("model") or {}
+        want = (model.get("name"), model.get("version"), model.get("fingerprint"))
+        i = self.identity
+        if want != (i.name, i.version, i.fingerprint):
+            raise ApiError(410, "motion_expired", f"motion {motion_id} was made by model {short(want[0])} "
+                           f"{short(want[1])} and has left the store; this server runs {i.name} {i.version}, which "
+                           "cannot regenerate it: POST the request again")
+        spec = MotionSpec.model_validate(record["spec"])
+        if self.motion_id(spec) != motion_id:
+            raise ApiError(404, "unknown_motion", f"the record of motion {motion_id} is inconsistent; "
+                           "POST the request again")
+        return spec
+
+    # ---- the work ----------------------------------------------------------------------------------
+    async def _run_io(self, fn, *args):
+        return await asyncio.get_running_loop().run_in_executor(self._io, fn, *args)
+
+    async def _lookup(self, motion_id: str) -> tuple[StoredMotion | None, float]:
+        t = time.perf_counter()
+        item = await self._run_io(self.store.get, motion_id)
+        store_ms = now_ms(t)
+        self.metrics.stage("store_get", store_ms)
+        self.metrics.store.labels("hit" if item is not None else "miss").inc()
+        return item, store_ms
+
+    async def _serve(self, motion_id: str, spec: dict, item: StoredMotion | None, options: RenderOptions,
+                     store_ms: float, started: float, gone: asyncio.Event | None) -> Served:
+        job = Job(motion_id, spec, options.fmt, options.include_mesh, options.include_positions, options.prefix,
+                  item=item, timings_ms={"store": store_ms})
+        queued = time.perf_counter()
+
+        async def start() -> JobResult:
+            job.timings_ms["queue"] = now_ms(queued)
+            job.before_ms = now_ms(started)
+            return await asyncio.wrap_future(self.pool.submit(job))
+
+        deadline = time.monotonic() - (time.perf_counter() - started) + self.settings.deadline_s
+        try:
+            result: JobResult = await self.admission.run(start, deadline=deadline, gone=gone)
+        except WorkerCrashed as e:
+            self.metrics.generations.labels("failed").inc()
+            raise ApiError(500, "worker_failed", f"{e}; retry the request", headers={"Retry-After": "1"}) from None
+        self._observe(job, result)
+        if result.error is not None:
+            raise ApiError(**result.error)
+        if result.generated:
+            await self._put(result.item)
+        return Served(result.content, result.media_type, result.timings_ms, result.item, cached=not result.generated)
+
+    def _observe(self, job: Job, result: JobResult) -> None:
+        m = self.metrics
+        m.stage("queue", job.timings_ms.get("queue", 0.0))
+        if result.error is not None:
+            m.generations.labels("rejected" if result.error["status"] < 500 else "failed").inc()
+            return
+        t = result.timings_ms
+        if result.generated:
+            for k, v in t.items():
+                if k == "generate" or k.startswith("generate."):
+                    m.stage(k, v)
+            m.generations.labels("ok").inc()
+            m.samples.inc(len(result.item.motions))
+        if "export" in t:
+            m.stage(f"export_{job.fmt}", t["export"])
+
+    async def _put(self, item: StoredMotion) -> None:
+        t = time.perf_counter()
+        try:
+            await self._run_io(self.store.put, item)
+        except OSError as e:  # a full or read-only disk must not fail the request
+            log.warning("motion store: could not keep %s: %s", item.id, e)
+        self.metrics.stage("store_put", now_ms(t))
