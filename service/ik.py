@@ -5,12 +5,19 @@ W_c = G_c P_c, P_c being its rest world rotation. Then the local rotation relati
 D_c = P_c^T (G_parent^T G_c) P_c, so setting a joint's world orientation never needs its
 parent's local frame. Arms and legs are two-bone chains solved in closed form with a pole
 vector; the hand's twist is shared between forearm and wrist.
+
+A builder whose frames are instants of one motion (`times` set) chooses the elbow's swing and the
+forearm's twist share as one smooth path over the motion (a shortest path over a grid of
+choices, each frame's choice within a turn rate of its neighbour's), so the arm never flips
+between solutions from one frame to the next. Without `times` the frames are independent
+candidates (the grasp's trial leans, the runtime's samples) and each is solved on its own.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import roma
 import torch
 
@@ -20,6 +27,14 @@ from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, SIDE_SUFFIX, joint_l
 LIMIT_MARGIN = math.radians(2.0)  # clamp a little inside the limits the dataset check counts
 CLAVICLE_REACH_MAX = math.radians(20.0)  # how far the shoulder girdle helps an arm that falls short
 ELBOW_FLEX_MAX = math.radians(150.0)  # elbow bend from straight
+# Tracked (time-ordered) choices: a grid of candidates and how fast the choice may move. 12 degrees
+# per 1/30 s keeps the arm's joints far below the data check's 30 degrees per frame.
+TRACK_GRID = math.radians(4.0)
+TRACK_RATE = math.radians(12.0) * 30.0  # radians per second
+# Costs per radian (the preference, e.g. no swing, weighs 1): past a limit that moves the hand
+# (upper arm, forearm), a step beyond the rate, past the wrist's limit (the hand turns less,
+# the object with it), any move. A jump costs more than turning the hand a little less.
+TRACK_W_LIMIT, TRACK_W_JUMP, TRACK_W_WRIST, TRACK_W_MOVE = 1000.0, 300.0, 10.0, 0.2
 
 
 def unit(v: torch.Tensor) -> torch.Tensor:
@@ -54,6 +69,15 @@ class PoseBuilder:
         j = body.num_joints
         self.G = torch.eye(3).expand(frames, j, 3, 3).clone()  # (F, J, 3, 3)
         self.root = torch.zeros(frames, 3)  # (F, 3) Root joint world position
+        self.times: torch.Tensor | None = None  # (F,) seconds, when the frames are one motion
+
+    def time_order(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(frame indices in time order, seconds since the previous of them) or None."""
+        if self.times is None:
+            return None
+        t = self.times.double().numpy()
+        order = np.argsort(t, kind="stable")
+        return order, np.diff(t[order], prepend=t[order[0]])
 
     # ---- bookkeeping --------------------------------------------------------------------
     def world_rotation(self, joint: int) -> torch.Tensor:  # (F, 3, 3)
@@ -112,6 +136,14 @@ class PoseBuilder:
         """Place `end` at target (F, 3) by rotating upper and lower; returns the reach error (F,).
         max_bend (radians from straight) keeps a target close to the root from folding the limb."""
         (s,) = self.positions_of(upper)
+        elbow, wrist = self._bend(upper, lower, end, s, target, pole, max_bend)
+        g_up, g_lo = self._bone_offsets(upper, lower, end, s, elbow, wrist)
+        self.rotate_subtree(upper, g_up @ self.G[:, upper].transpose(-1, -2))
+        self.rotate_subtree(lower, g_lo @ self.G[:, lower].transpose(-1, -2))
+        return (wrist - target).norm(dim=-1)
+
+    def _bend(self, upper: int, lower: int, end: int, s, target, pole, max_bend):
+        """Elbow and wrist positions (..., 3) for the root at s and a pole direction (broadcast)."""
         e0, w0, s0 = self.rest_pos[lower], self.rest_pos[end], self.rest_pos[upper]
         l1, l2 = (e0 - s0).norm(), (w0 - e0).norm()
         to = target - s
@@ -123,16 +155,14 @@ class PoseBuilder:
         a = (l1**2 - l2**2 + d**2) / (2 * d)
         r = (l1**2 - a**2).clamp_min(1e-8).sqrt()
         perp = unit(pole - (pole * u).sum(-1, keepdim=True) * u)
-        elbow = s + a[:, None] * u + r[:, None] * perp
-        wrist = s + d[:, None] * u
-        # Upper bone: rest (bone direction, bend normal) onto the new ones.
+        return s + a[..., None] * u + r[..., None] * perp, s + d[..., None] * u
+
+    def _bone_offsets(self, upper: int, lower: int, end: int, s, elbow, wrist):
+        """World offsets of the upper and lower bone: rest (bone direction, bend normal) onto the new."""
+        e0, w0, s0 = self.rest_pos[lower], self.rest_pos[end], self.rest_pos[upper]
         n0 = unit(torch.linalg.cross(e0 - s0, w0 - e0))
         n = unit(torch.linalg.cross(elbow - s, wrist - elbow))
-        g_up = align(e0 - s0, n0, elbow - s, n)  # world offset of the upper bone (F, 3, 3)
-        self.rotate_subtree(upper, g_up @ self.G[:, upper].transpose(-1, -2))
-        g_lo = align(w0 - e0, n0, wrist - elbow, n)
-        self.rotate_subtree(lower, g_lo @ self.G[:, lower].transpose(-1, -2))
-        return (wrist - target).norm(dim=-1)
+        return align(e0 - s0, n0, elbow - s, n), align(w0 - e0, n0, wrist - elbow, n)
 
     def solve_arm(
         self, side: str, wrist_target: torch.Tensor, hand_rot: torch.Tensor, pole: torch.Tensor,
@@ -144,10 +174,14 @@ class PoseBuilder:
         s = SIDE_SUFFIX[side]
         clav, up, lo, hand = (JOINT_INDEX[f"{n}_{s}"] for n in ("clavicle", "upperarm", "lowerarm", "hand"))
         self.reach_with_clavicle(clav, up, lo, hand, wrist_target)
-        pole = self.pole_within_limit(up, lo, hand, wrist_target, pole)
+        track = self.time_order()
+        if track is None:
+            pole = self.pole_within_limit(up, lo, hand, wrist_target, pole)
+        else:
+            pole = self.pole_tracked(up, lo, hand, wrist_target, pole, track)
         err = self.solve_two_bone(up, lo, hand, wrist_target, pole, max_bend=ELBOW_FLEX_MAX)
         if bool((self.joint_angle(up) > math.radians(joint_limit_deg(JOINT_NAMES[up])) - LIMIT_MARGIN).any()):
-            self.clamp_joint(up)  # no elbow direction keeps it within its limit: the hand falls short
+            self.clamp_joint(up, track)  # no elbow direction keeps it within its limit: the hand falls short
             err = (self.positions_of(hand)[0] - wrist_target).norm(dim=-1)
         # Share the twist about the forearm axis between forearm and wrist; where the wrist would
         # pass its limit the forearm takes more of it (so solving for an achieved hand gives it back).
@@ -157,23 +191,17 @@ class PoseBuilder:
         twist = _twist_angle(rel, axis)
         g_hand = hand_rot @ self.P[hand].T  # the hand's world offset rotation wanted
         # (a hair above the clamp value, so that a clamped hand counts as within when solved again)
-        wrist_limit = math.radians(joint_limit_deg(JOINT_NAMES[hand])) - LIMIT_MARGIN + 1e-4
-        fore_limit = math.radians(joint_limit_deg(JOINT_NAMES[lo])) - LIMIT_MARGIN + 1e-4
+        limits = (math.radians(joint_limit_deg(JOINT_NAMES[lo])) - LIMIT_MARGIN + 1e-4,
+                  math.radians(joint_limit_deg(JOINT_NAMES[hand])) - LIMIT_MARGIN + 1e-4)
         g_upper = self.G[:, self.body.parents[lo]]
-        share = torch.zeros_like(twist)
-        found = torch.zeros_like(twist, dtype=torch.bool)  # both joints within their limits
-        fore_ok_any = torch.zeros_like(found)  # at least the forearm within its limit
-        for s_try in (forearm_twist_share, 0.85, 1.0, 0.6, 0.45, 0.3, 0.15, 0.0):  # by preference
-            g_lo = axis_rotation(axis, s_try * twist) @ self.G[:, lo]
-            fore_ok = _angle(g_upper.transpose(-1, -2) @ g_lo) <= fore_limit
-            both = fore_ok & (_angle(g_lo.transpose(-1, -2) @ g_hand) <= wrist_limit)
-            take = (both & ~found) | (fore_ok & ~found & ~fore_ok_any)
-            share = torch.where(take, torch.full_like(twist, s_try), share)
-            found, fore_ok_any = found | both, fore_ok_any | fore_ok
-        self.rotate_subtree(lo, axis_rotation(axis, share * twist))
-        self.clamp_joint(lo)
+        if track is None:
+            turn = _twist_share(axis, twist, g_upper, self.G[:, lo], g_hand, limits, forearm_twist_share)
+        else:
+            turn = _twist_tracked(axis, twist, g_upper, self.G[:, lo], g_hand, limits, forearm_twist_share, track)
+        self.rotate_subtree(lo, axis_rotation(axis, turn))
+        self.clamp_joint(lo, track)
         self.rotate_subtree(hand, hand_rot @ self.world_rotation(hand).transpose(-1, -2))
-        self.clamp_joint(hand)
+        self.clamp_joint(hand, track)
         # Back onto rotations: "set" steps multiply by G^T as the inverse, so float error would
         # compound over repeated solves of the same arm.
         chain = self.descendants(clav)
@@ -207,6 +235,33 @@ class PoseBuilder:
         self.G = saved
         return chosen
 
+    def pole_tracked(self, up: int, lo: int, end: int, target: torch.Tensor, pole: torch.Tensor,
+                     track: tuple[np.ndarray, np.ndarray]) -> torch.Tensor:
+        """pole_within_limit for the frames of one motion: the pole swung about the shoulder-target
+        line by an angle that follows one smooth path over the motion (no swing where the upper
+        arm is within its limit at rest on `pole`, else the least that keeps it within, turning no
+        faster than TRACK_RATE), never a fresh pick per frame."""
+        limit = math.radians(joint_limit_deg(JOINT_NAMES[up])) - LIMIT_MARGIN
+        (s,) = self.positions_of(up)
+        g_par = self.G[:, self.body.parents[up]][:, None]
+        if not bool((self._upper_angle(up, lo, end, s, target, pole[:, None], g_par) > limit).any()):
+            return pole
+        n = int(math.pi / TRACK_GRID)
+        turns = torch.arange(-n, n + 1, dtype=torch.float32) * TRACK_GRID  # 0 among them
+        f, k = len(target), len(turns)
+        u = unit(target - s)[:, None].expand(f, k, 3)
+        cand = (axis_rotation(u, turns.expand(f, k)) @ pole[:, None, :, None])[..., 0]  # (F, K, 3)
+        a = self._upper_angle(up, lo, end, s[:, None], target[:, None], cand, g_par)
+        cost = TRACK_W_LIMIT * (a - limit).clamp_min(0) + turns.abs()
+        pick = smooth_choice(cost.double().numpy(), turns.expand(f, k).double().numpy(), track)
+        return cand[torch.arange(f), torch.as_tensor(pick)]
+
+    def _upper_angle(self, up: int, lo: int, end: int, s, target, pole, g_par) -> torch.Tensor:
+        """The upper arm's angle from rest (...,) were the elbow bent toward `pole` (broadcast)."""
+        elbow, wrist = self._bend(up, lo, end, s, target, pole, ELBOW_FLEX_MAX)
+        g_up, _ = self._bone_offsets(up, lo, end, s, elbow, wrist)
+        return _angle(g_par.transpose(-1, -2) @ g_up)
+
     def joint_angle(self, joint: int) -> torch.Tensor:
         """Angle (F,) of the joint's rotation relative to its parent (= its local angle from rest)."""
         return _angle(self.G[:, self.body.parents[joint]].transpose(-1, -2) @ self.G[:, joint])
@@ -235,16 +290,30 @@ class PoseBuilder:
         self.rotate_subtree(clav, axis_rotation(axis, torch.where(short, hi_t, torch.zeros_like(hi_t))))
         self.clamp_joint(clav)
 
-    def clamp_joint(self, joint: int) -> None:
+    def clamp_joint(self, joint: int, track: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Scale the joint's rotation relative to its parent down to its limit, keeping the axis.
-        The parent-relative rotation has the same angle as the local rotation from rest."""
+        The parent-relative rotation has the same angle as the local rotation from rest. With a
+        time order (`track`), a rotation past the half turn may be clamped the other way round
+        (axis reversed), as one smooth path over the motion: where the wanted rotation passes
+        the half turn its shortest axis flips, and so would the clamped joint."""
         limit = math.radians(joint_limit_deg(JOINT_NAMES[joint])) - LIMIT_MARGIN
         g_parent = self.G[:, self.body.parents[joint]]
         v = roma.rotmat_to_rotvec(g_parent.transpose(-1, -2) @ self.G[:, joint])  # (F, 3)
-        scale = (limit / v.norm(dim=-1, keepdim=True).clamp_min(1e-9)).clamp(max=1.0)
+        angle = v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+        scale = (limit / angle).clamp(max=1.0)
         if bool((scale >= 1).all()):
             return
-        target = g_parent @ roma.rotvec_to_rotmat(v * scale)
+        v = v * scale
+        if track is not None:
+            # The same wanted rotation reached the long way round, clamped: only where it is past
+            # the limit anyway (where it is within, the joint takes it exactly).
+            other = -v / angle * limit
+            over = angle[:, 0] > limit
+            err = torch.stack([(angle[:, 0] - limit).clamp_min(0),
+                               torch.where(over, 2 * math.pi - angle[:, 0] - limit, torch.full_like(limit * angle[:, 0], 1e6))], 1)
+            pick = smooth_choice(err.double().numpy(), torch.stack([v, other], 1).double().numpy(), track)
+            v = torch.where(torch.as_tensor(pick)[:, None] == 1, other, v)
+        target = g_parent @ roma.rotvec_to_rotmat(v)
         self.rotate_subtree(joint, target @ self.G[:, joint].transpose(-1, -2))
 
     def solve_leg(self, side: str, ankle_target: torch.Tensor, foot_rot: torch.Tensor, pole: torch.Tensor) -> torch.Tensor:
@@ -265,3 +334,71 @@ def _twist_angle(rot: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:
     q = roma.rotmat_to_unitquat(rot)  # xyzw
     proj = (q[..., :3] * axis).sum(-1)
     return 2 * torch.atan2(proj, q[..., 3])
+
+
+def _twist_share(axis, twist, g_upper, g_lo, g_hand, limits, preferred: float) -> torch.Tensor:
+    """The forearm's part of the twist (F,), each frame on its own: the first share by preference
+    that keeps forearm and wrist within their limits (else the forearm)."""
+    fore_limit, wrist_limit = limits
+    share = torch.zeros_like(twist)
+    found = torch.zeros_like(twist, dtype=torch.bool)  # both joints within their limits
+    fore_ok_any = torch.zeros_like(found)  # at least the forearm within its limit
+    for s_try in (preferred, 0.85, 1.0, 0.6, 0.45, 0.3, 0.15, 0.0):  # by preference
+        g_try = axis_rotation(axis, s_try * twist) @ g_lo
+        fore_ok = _angle(g_upper.transpose(-1, -2) @ g_try) <= fore_limit
+        both = fore_ok & (_angle(g_try.transpose(-1, -2) @ g_hand) <= wrist_limit)
+        take = (both & ~found) | (fore_ok & ~found & ~fore_ok_any)
+        share = torch.where(take, torch.full_like(twist, s_try), share)
+        found, fore_ok_any = found | both, fore_ok_any | fore_ok
+    return share * twist
+
+
+def _twist_tracked(axis, twist, g_upper, g_lo, g_hand, limits, preferred: float,
+                   track: tuple[np.ndarray, np.ndarray]) -> torch.Tensor:
+    """The forearm's part of the twist (F,) as one smooth path over the motion: near `preferred`
+    of the twist, within the forearm's and the wrist's limits (the forearm's first: clamping it
+    moves the hand), turning no faster than TRACK_RATE. The path may carry the forearm past the
+    half turn where the wrapped twist flips sign, instead of flipping the forearm with it."""
+    fore_limit, wrist_limit = limits
+    twist = torch.atan2(torch.sin(twist), torch.cos(twist))  # _twist_angle spans two turns (q ~ -q)
+    n = int(fore_limit / TRACK_GRID)
+    turns = torch.arange(-n, n + 1, dtype=torch.float32) * TRACK_GRID
+    f, k = len(twist), len(turns)
+    g_try = axis_rotation(axis[:, None].expand(f, k, 3), turns.expand(f, k)) @ g_lo[:, None]
+    over_fore = (_angle(g_upper[:, None].transpose(-1, -2) @ g_try) - fore_limit).clamp_min(0)
+    over_wrist = (_angle(g_try.transpose(-1, -2) @ g_hand[:, None]) - wrist_limit).clamp_min(0)
+    # Where the motion starts (the grasp, reached within the limits by construction) the wrist
+    # weighs as much as the other limits, so the first frame gives the grasp back.
+    order, dt = track
+    w_wrist = torch.full((f, 1), TRACK_W_WRIST)
+    w_wrist[torch.as_tensor(order[np.cumsum(dt) == 0])] = TRACK_W_LIMIT
+    cost = TRACK_W_LIMIT * over_fore + w_wrist * over_wrist + (turns - preferred * twist[:, None]).abs()
+    pick = smooth_choice(cost.double().numpy(), turns.expand(f, k).double().numpy(), track)
+    return turns[torch.as_tensor(pick)]
+
+
+def smooth_choice(cost: np.ndarray, value: np.ndarray, track: tuple[np.ndarray, np.ndarray],
+                  rate: float = TRACK_RATE) -> np.ndarray:
+    """One choice per frame (F,) out of K: the path over the frames in time order (track: order,
+    seconds since the previous) of least total cost: each frame's cost (F, K), plus between
+    consecutive frames TRACK_W_MOVE per radian its value (F, K) or (F, K, D) moves and TRACK_W_JUMP per radian
+    beyond what `rate` allows in the time between them (a Viterbi pass: the path turns early to
+    stay smooth where a per-frame pick would jump)."""
+    order, dt = track
+    c, v = cost[order], value[order]
+    f, k = c.shape
+    if v.ndim == 2:
+        v = v[..., None]
+    acc, back = c[0].copy(), np.zeros((f, k), np.int64)
+    for i in range(1, f):
+        d = np.linalg.norm(v[i][:, None] - v[i - 1][None, :], axis=-1)  # (now, before)
+        total = acc[None, :] + TRACK_W_MOVE * d + TRACK_W_JUMP * np.maximum(d - rate * dt[i], 0.0)
+        back[i] = total.argmin(1)
+        acc = total[np.arange(k), back[i]] + c[i]
+    path = np.empty(f, np.int64)
+    path[-1] = int(acc.argmin())
+    for i in range(f - 1, 0, -1):
+        path[i - 1] = back[i, path[i]]
+    out = np.empty(f, np.int64)
+    out[order] = path
+    return out

@@ -20,6 +20,17 @@ FACE_TARGETS = {"drink": ("mouth", 0.12), "eat": ("mouth", 0.12), "brush": ("mou
 
 
 LIMITS_RAD = torch.tensor([math.radians(joint_limit_deg(n)) for n in JOINT_NAMES])
+JUMP_DEG = 30.0  # a joint turning further than this in one 1/30 s frame is a jump, not a motion
+
+
+def max_joint_step_deg(rot: torch.Tensor) -> float:
+    """Largest turn (degrees) of any joint's local rotation between consecutive frames of
+    rot (F, J, 3, 3): a solver flipping between solutions shows here and nowhere else."""
+    if len(rot) < 2:
+        return 0.0
+    step = rot[:-1].transpose(-1, -2) @ rot[1:]
+    cos = ((step.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1)
+    return math.degrees(float(torch.arccos(cos).max()))
 
 
 class SequenceMeasurer:
@@ -30,8 +41,11 @@ class SequenceMeasurer:
         self.queries = GraspInitialiser(body, landmarks)  # its per-object mesh queries
 
     def measure(self, rot6d, root, obj_t, obj_r6, contact, shape, obj, intent: str, frame_step: int = 2) -> dict:
-        """One sequence (arrays over frames) -> per-sequence measures."""
-        rot = rot6d_to_matrix(torch.as_tensor(rot6d))[::frame_step]  # (F, J, 3, 3)
+        """One sequence (arrays over frames) -> per-sequence measures. Continuity is measured on
+        every frame (the dataset's 30 fps); the rest on every `frame_step`-th."""
+        rot = rot6d_to_matrix(torch.as_tensor(rot6d))
+        step_deg = max_joint_step_deg(rot)
+        rot = rot[::frame_step]  # (F, J, 3, 3)
         root = torch.as_tensor(root)[::frame_step]
         rest = self.body.rest(torch.as_tensor(shape))
         world = self.body.forward_kinematics(rest, rot[None], root[None])  # (1, F, J, 4, 4)
@@ -60,6 +74,7 @@ class SequenceMeasurer:
         # Joint limits: the angle of each local rotation from rest.
         angle = torch.arccos(((rot.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1))
         out["joint_limit_violations"] = int((angle > LIMITS_RAD).sum())
+        out["max_joint_deg_per_frame"] = step_deg
         out["semantic_ok"] = bool(semantic_ok(intent, obj, pts[:, 4:], world[0], obj_t, obj_rot, held))
         return out
 
@@ -197,7 +212,8 @@ def check_dataset(folder, frame_step: int = 2, workers: int = 1) -> dict:
     report["per_intent"] = {i: {"sequences": len(d["semantic_ok"]), "semantic_ok_frac": float(np.mean(d["semantic_ok"])),
                                 "contact_ok_frac": float(np.sum(d["contact_ok"]) / max(1, np.sum(d["contact_frames"]))),
                                 "penetration_p95_mm": float(np.percentile(d["penetration_mm"] or [0.0], 95)),
-                                "joint_limit_violations": int(np.sum(d["joint_limit_violations"]))}
+                                "joint_limit_violations": int(np.sum(d["joint_limit_violations"])),
+                                "takes_with_jumps": int(np.sum(np.asarray(d["max_joint_deg_per_frame"]) > JUMP_DEG))}
                             for i, d in sorted(per_intent.items())}
     report["heldout_pairs"] = meta.get("heldout_pairs")
     return report
@@ -205,10 +221,13 @@ def check_dataset(folder, frame_step: int = 2, workers: int = 1) -> dict:
 
 def summarise(agg) -> dict:
     pen = np.asarray(agg["penetration_mm"] or [0.0])
+    steps = np.asarray(agg["max_joint_deg_per_frame"] or [0.0])  # per take, at the data's frame rate
     return {
         "contact_ok_frac": float(np.sum(agg["contact_ok"]) / max(1, np.sum(agg["contact_frames"]))),
         "penetration_p95_mm": float(np.percentile(pen, 95)),
         "foot_slide_p95_cm": float(np.percentile(np.asarray(agg["foot_slide_cm"] or [0.0]), 95)),
         "joint_limit_violations": int(np.sum(agg["joint_limit_violations"])),
         "semantic_ok_frac": float(np.mean(agg["semantic_ok"])) if agg["semantic_ok"] else 0.0,
+        "max_joint_deg_per_frame": {"p99": float(np.percentile(steps, 99)), "max": float(steps.max())},
+        "takes_with_jumps": int((steps > JUMP_DEG).sum()),
     }

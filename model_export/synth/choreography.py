@@ -16,6 +16,10 @@ import numpy as np
 
 from service.vocabulary import ASSISTED_PAIRS, TWO_HANDED_PAIRS
 
+# Strokes, shakes and twists stay below half the keyframe rate (8 fps: 4 Hz) with margin, so the
+# 15 keyframes the model learns from sample each cycle at least four times instead of aliasing it.
+MAX_STROKE_HZ = 2.0
+
 
 @dataclass
 class Beat:
@@ -27,6 +31,10 @@ class Beat:
     across: bool = False  # turn the object so its use point points sideways (a flute across the face)
     head_pitch: float = 0.0  # degrees, + looks up / tilts back
     look: str = "object"  # where the head looks: "object" | "forward" | "receiver"
+    # Turn the object (least turn from its grasp orientation) so that the holding wrist lies in
+    # this body-frame direction from the use point: a phone at the ear with the wrist below and
+    # ahead of it, not folded back onto the shoulder where the arm cannot follow smoothly.
+    wrist_dir: tuple[float, float, float] | None = None
 
 
 @dataclass
@@ -54,8 +62,17 @@ def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
 
 
 def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand: str,
-              two_handed_object: bool) -> Take:
-    """One take of (intent, object): beats sampled within the choreography's ranges."""
+              two_handed_object: bool, tempo: float = 1.0) -> Take:
+    """One take of (intent, object): beats sampled within the choreography's ranges; `tempo`
+    scales the oscillations' rates (at most MAX_STROKE_HZ)."""
+    t = _beats(intent, obj, rng, amp, hand, two_handed_object)
+    for w in t.wiggles:
+        w.hz = min(MAX_STROKE_HZ, w.hz * tempo)
+    return t
+
+
+def _beats(intent: str, obj: str, rng: np.random.Generator, amp: float, hand: str,
+           two_handed_object: bool) -> Take:
     side = 1.0 if hand == "left" else -1.0  # +x is the body's left
     two = (intent, obj) in TWO_HANDED_PAIRS or (two_handed_object and intent in ("lift", "pass", "inspect"))
     hands: tuple[str, ...] = ("left", "right") if two else (hand,)
@@ -109,7 +126,7 @@ def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand:
                   Beat(0.75, "mouth", (0, 0, 0.03), face=True, look="forward"),
                   Beat(1.0, "chest", (side * 0.03, 0.0, 0.3), face=True)]
         if intent == "brush":
-            wig.append(Wiggle(0.38, 0.75, "translate", (1, 0, 0), _u(rng, 0.02, 0.035), _u(rng, 2.5, 4)))
+            wig.append(Wiggle(0.38, 0.75, "translate", (1, 0, 0), _u(rng, 0.02, 0.035), _u(rng, 1.4, 1.9)))
         else:
             wig.append(Wiggle(0.38, 0.7, "translate", (0, 0, 1), 0.015, 1.5))
     elif intent in ("peel", "squeeze", "clean", "open", "set", "browse"):
@@ -123,9 +140,13 @@ def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand:
                   Beat(1.0, "eyes", (0, -0.15, far + 0.1), face=True)]
     elif intent == "call":
         ear = 1.0 if hand == "left" else -1.0
-        beats += [Beat(0.4, "ear", (ear * 0.03, -0.03, 0.0), tilt=((0, 0, 1), -ear * 20), look="forward"),
-                  Beat(0.85, "ear", (ear * 0.03, -0.03, 0.0), tilt=((0, 0, 1), -ear * 20), look="forward"),
-                  Beat(1.0, "ear", (ear * 0.05, -0.08, 0.05), tilt=((0, 0, 1), -ear * 15))]
+        # The wrist below and ahead of the ear, toward the jaw, the forearm nearly upright. The
+        # phone's grip is not mirror-symmetric, so each hand has the direction that turns it least
+        # on the way up (measured: the smoothest arm over the generated calls).
+        below = (-ear * 0.2, -0.6, 0.8) if hand == "left" else (-ear * 0.3, -0.9, 0.3)
+        beats += [Beat(0.4, "ear", (ear * 0.03, -0.03, 0.0), wrist_dir=below, look="forward"),
+                  Beat(0.85, "ear", (ear * 0.03, -0.03, 0.0), wrist_dir=below, look="forward"),
+                  Beat(1.0, "ear", (ear * 0.05, -0.08, 0.05), wrist_dir=below)]
     elif intent == "wear":
         if obj == "watch":
             beats += [Beat(0.5, "wrist_other", (0, 0.05, 0)), Beat(1.0, "wrist_other", (0, 0.02, 0))]
@@ -154,7 +175,7 @@ def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand:
         beats += [Beat(0.4, "grasp", (0, 0.12, 0.0)), Beat(1.0, "grasp", (0, 0.12, 0.0))]
         wig.append(Wiggle(0.45, 1.0, "translate", (0, 0.6, 1), 0.04, 2.0))
     elif intent in ("chop", "stamp", "staple") or (intent == "use" and obj in ("hammer", "stapler")):
-        hz = {"chop": 3.0, "stamp": 1.2, "staple": 1.5}.get(intent, 2.0)
+        hz = {"chop": _u(rng, 1.5, 1.9), "stamp": 1.2, "staple": 1.5}.get(intent, 1.8)
         beats += [Beat(0.3, "grasp", (0, 0.12, 0.0)), Beat(1.0, "grasp", (0, 0.1, 0.0))]
         wig.append(Wiggle(0.3, 1.0, "translate", (0, 1, 0), 0.06 if intent != "chop" else 0.04, hz))
     elif intent == "screw":
@@ -162,13 +183,13 @@ def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand:
         wig.append(Wiggle(0.45, 1.0, "rotate", (0, 1, 0), _u(rng, 30, 45), 2.0))
     elif intent == "shake":
         beats += [Beat(0.35, "chest", (side * 0.05, -0.1, 0.3)), Beat(1.0, "chest", (side * 0.05, -0.1, 0.3))]
-        wig.append(Wiggle(0.38, 1.0, "translate", (0, 1, 0), _u(rng, 0.03, 0.05), _u(rng, 3, 4.5)))
+        wig.append(Wiggle(0.38, 1.0, "translate", (0, 1, 0), _u(rng, 0.03, 0.05), _u(rng, 1.5, 1.9)))
     elif intent == "use":  # scissors, mouse, piggybank, doorknob
         if obj == "mouse":
             beats += [Beat(0.5, "grasp", (side * 0.1, 0, 0.06)), Beat(1.0, "grasp", (-side * 0.06, 0, 0.0))]
         elif obj == "piggybank":
             beats += [Beat(0.45, "ear", (-side * 0.0 + side * 0.12, -0.05, 0.1), look="forward"), Beat(1.0, "ear", (side * 0.12, -0.05, 0.1), look="forward")]
-            wig.append(Wiggle(0.5, 1.0, "translate", (0, 1, 0), 0.03, 3.0))
+            wig.append(Wiggle(0.5, 1.0, "translate", (0, 1, 0), 0.03, 1.8))
         elif obj == "doorknob":
             beats += [Beat(0.3, "grasp", (0, 0.1, 0.02)), Beat(1.0, "grasp", (0, 0.1, 0.02))]
             wig.append(Wiggle(0.35, 1.0, "rotate", (0, 0, 1), 40.0, 1.2))

@@ -1,10 +1,12 @@
 """`imos data synth`: the open synthetic intent-object dataset.
 
-Every intent-object pair of the vocabulary, performed once by each of 10 subjects with that
-subject's style and a fresh take (timing, amplitude, hand, table height, placement). Split by
-subject as the paper: s1 validation, s10 test, s2-s9 train; a few pairs appear only in s10.
-Sequences are generated in a fixed order, each from its own seed, so `--limit N` gives the first
-N sequences of the full run and the same seed gives identical arrays.
+Every intent-object pair of the vocabulary, performed TAKES_PER_PAIR times by each of 10
+subjects with that subject's style; the takes of a pair differ in tempo, amplitude, table
+placement, holding hand (where the object is held by one: the first take with the dominant hand,
+the second with the other) and the idle arm. Split by subject as the paper: s1 validation, s10
+test, s2-s9 train; a few pairs appear only in s10. Sequences are generated in a fixed order
+(every pair's first take, then the second takes), each from its own seed, so `--limit N` gives
+the first N sequences of the full run and the same seed gives identical arrays.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +27,15 @@ from service.body.rotations import matrix_to_rot6d
 from service.body.shape import PHENOTYPES
 from service.vocabulary import INTENTS, OBJECTS, PAIRS
 
-GENERATOR_VERSION = "1.4"
+GENERATOR_VERSION = "1.5"
+TAKES_PER_PAIR = 2  # (3 would not fit the 30 min a full run may take on two workers)
+# Per take, around the subject's style: tempo and amplitude factors, table offsets (m; the table
+# height and distance are drawn per take as before), idle-arm hang offset (m) and sway.
+VARIATION = {"tempo": (0.88, 1.12), "amplitude": (0.9, 1.1), "table_height": (0.72, 0.88),
+             "table_distance": (0.3, 0.4), "table_lateral": (0.05, 0.16), "table_shift": (-0.03, 0.03),
+             "idle_offset": ((-0.02, 0.02), (-0.02, 0.03), (0.0, 0.06)), "sway": (0.6, 1.6),
+             "sway_rate": (0.7, 1.4),
+             "hand": "one-handed objects: take 0 the subject's dominant hand, take 1 the other"}
 # (gender, age, muscle, weight, height, proportions): a spread of adults, 1.53 m to 1.94 m tall
 # (statures in the comments; Anny's height parameter interacts with the others).
 SUBJECT_SHAPES = {
@@ -54,14 +64,15 @@ def subject_style(subject: int, seed: int) -> Style:
 
 
 def plan(seed: int) -> list[dict]:
-    """The deterministic list of sequences: (pair, subject) in a fixed order."""
+    """The deterministic list of sequences: (take, pair, subject) in a fixed order."""
     items = []
-    for subject in range(1, 11):
-        for intent, obj in PAIRS:
-            if (intent, obj) in HELDOUT_PAIRS and subject != 10:
-                continue
-            items.append({"index": len(items), "intent": intent, "object": obj, "subject": subject,
-                          "split": SPLIT_OF[subject]})
+    for take in range(TAKES_PER_PAIR):
+        for subject in range(1, 11):
+            for intent, obj in PAIRS:
+                if (intent, obj) in HELDOUT_PAIRS and subject != 10:
+                    continue
+                items.append({"index": len(items), "intent": intent, "object": obj, "subject": subject,
+                              "split": SPLIT_OF[subject], "take": take})
     # Interleave so that any prefix (--limit) covers many pairs and subjects: round r holds
     # every pair once, performed by subject (pair + r) mod 10.
     by_intent: dict[str, list[str]] = {}
@@ -71,9 +82,9 @@ def plan(seed: int) -> list[dict]:
     pair_rank = {(i, o): (k, INTENTS.index(i)) for i, objs in by_intent.items() for k, o in enumerate(objs)}
     pair_order = {p: n for n, p in enumerate(sorted(PAIRS, key=pair_rank.__getitem__))}
 
-    def rank(it: dict) -> tuple[int, int]:
+    def rank(it: dict) -> tuple[int, int, int]:
         p = pair_order[(it["intent"], it["object"])]
-        return ((it["subject"] - 1 - p) % 10, p)
+        return (it["take"], (it["subject"] - 1 - p) % 10, p)
 
     order = sorted(items, key=rank)
     for i, it in enumerate(order):
@@ -100,7 +111,6 @@ def generate_one(item: dict, base_seed: int) -> dict:
     """One sequence: keyframes (15 at KEY_FPS) and the full-rate motion (FULL_FPS)."""
     if not _WORKER:
         _init_worker()
-    from service.grasp import LATERAL, Placement
     from service.objects import get_object
 
     body, builder = _WORKER["body"], _WORKER["builder"]
@@ -110,18 +120,15 @@ def generate_one(item: dict, base_seed: int) -> dict:
     builder.grasp.clear_caches()
     rng = np.random.default_rng(item["seed"])
     subject = item["subject"]
-    style = subject_style(subject, base_seed)
     obj = get_object(item["object"])
+    style, var = take_style(subject_style(subject, base_seed), rng)
     dominant = "left" if subject in LEFT_HANDED else "right"
-    hand = dominant if obj.two_handed or rng.random() < 0.75 else ("right" if dominant == "left" else "left")
-    take = make_take(item["intent"], item["object"], rng, style.amplitude, hand, obj.two_handed)
+    other = "right" if dominant == "left" else "left"
+    hand = dominant if obj.two_handed or item.get("take", 0) % 2 == 0 else other
+    take = make_take(item["intent"], item["object"], rng, style.amplitude, hand, obj.two_handed, style.speed)
     shape = torch.tensor(SUBJECT_SHAPES[subject], dtype=torch.float32)
     rest = body.rest(shape)
-    pelvis = rest.bone_poses[0, 1, :3, 3]
-    lateral = 0.0 if len(take.hands) == 2 and take.switch is None else LATERAL[take.hands[0]] * rng.uniform(0.05, 0.16)
-    height = float(rest.bone_poses[0, 1, 1, 3])  # the table scales a little with the subject
-    placement = Placement(torch.tensor([float(pelvis[0]) + lateral, rng.uniform(0.72, 0.88) * height / 0.93,
-                                        float(pelvis[2]) + rng.uniform(0.3, 0.4)], dtype=torch.float32))
+    placement = table_placement(rest, take, rng)
     t_full = torch.arange(0, DURATION + 1e-6, 1 / FULL_FPS)
     t_key = torch.arange(KEYFRAMES) / KEY_FPS
     times = torch.cat([t_key, t_full])
@@ -138,9 +145,39 @@ def generate_one(item: dict, base_seed: int) -> dict:
             "contact": out["contact"][sl].numpy().astype(np.float32),
         }
 
+    var["table"] = placement.position.numpy().astype(np.float32)
     return {"item": item, "key": arrays(slice(0, k)), "full": arrays(slice(k, None)),
             "shape": shape.numpy(), "hands": np.array([s in take.hands for s in ("left", "right")], np.float32),
-            "grasp_metrics": out["grasp"].metrics}
+            "hand": 2 if len(take.hands) == 2 and take.switch is None else SIDES_LR.index(hand), "variation": var, "grasp_metrics": out["grasp"].metrics}
+
+
+SIDES_LR = ("left", "right")
+
+
+def take_style(style: Style, rng: np.random.Generator) -> tuple[Style, dict]:
+    """The subject's style varied for one take: tempo, amplitude and the idle arm."""
+    v = VARIATION
+    tempo, amp = float(rng.uniform(*v["tempo"])), float(rng.uniform(*v["amplitude"]))
+    offset = tuple(float(rng.uniform(*r)) for r in v["idle_offset"])
+    out = replace(style, speed=style.speed * tempo, amplitude=style.amplitude * amp,
+                  sway=style.sway * float(rng.uniform(*v["sway"])), idle_offset=offset,
+                  sway_rate=float(rng.uniform(*v["sway_rate"])), sway_phase=float(rng.uniform(0, 2 * np.pi)))
+    return out, {"tempo": np.float32(out.speed), "amplitude": np.float32(out.amplitude)}
+
+
+def table_placement(rest, take, rng: np.random.Generator):
+    """Where the object stands for this take: the table's height and distance scaled with the
+    subject, beside the holding hand, shifted a little along the table."""
+    from service.grasp import LATERAL, Placement
+
+    v = VARIATION
+    pelvis = rest.bone_poses[0, 1, :3, 3]
+    one_side = not (len(take.hands) == 2 and take.switch is None)
+    lateral = LATERAL[take.hands[0]] * rng.uniform(*v["table_lateral"]) if one_side else 0.0
+    lateral += rng.uniform(*v["table_shift"])
+    height = float(rest.bone_poses[0, 1, 1, 3])  # the table scales a little with the subject
+    return Placement(torch.tensor([float(pelvis[0]) + lateral, rng.uniform(*v["table_height"]) * height / 0.93,
+                                   float(pelvis[2]) + rng.uniform(*v["table_distance"])], dtype=torch.float32))
 
 
 def synth(out_dir: Path, seed: int = 0, limit: int | None = None, workers: int | None = None) -> dict:
@@ -175,6 +212,13 @@ def synth(out_dir: Path, seed: int = 0, limit: int | None = None, workers: int |
             fps=np.full(len(rs), KEY_FPS, np.float32),
             hands=np.stack([r["hands"] for r in rs]),
             index=np.array([r["item"]["index"] for r in rs], np.int64),
+            # added in 1.5 (training reads the arrays above): which take of its (subject, pair),
+            # the hand holding it first (0 left, 1 right, 2 both) and how the take was varied
+            take=np.array([r["item"]["take"] for r in rs], np.int64),
+            hand=np.array([r["hand"] for r in rs], np.int64),
+            tempo=np.array([r["variation"]["tempo"] for r in rs], np.float32),
+            amplitude=np.array([r["variation"]["amplitude"] for r in rs], np.float32),
+            table=np.stack([r["variation"]["table"] for r in rs]),
         )
         save_split(out_dir, split, key)
         full = {name: np.stack([r["full"][name] for r in rs]) for name in rs[0]["full"]}
@@ -190,6 +234,8 @@ def synth(out_dir: Path, seed: int = 0, limit: int | None = None, workers: int |
         "keyframes": KEYFRAMES, "keyframe_fps": KEY_FPS, "full_fps": FULL_FPS,
         "splits": {"train": [2, 3, 4, 5, 6, 7, 8, 9], "val": [1], "test": [10]},
         "counts": counts, "heldout_pairs": [list(p) for p in HELDOUT_PAIRS],
+        "takes_per_pair": TAKES_PER_PAIR,
+        "variation": {k: list(v) if isinstance(v, tuple) else v for k, v in VARIATION.items()},
         "subjects": {str(k): dict(zip(PHENOTYPES, v)) for k, v in SUBJECT_SHAPES.items()},
         "styles": {str(k): asdict(subject_style(k, seed)) for k in SUBJECT_SHAPES},
         "generation_seconds": round(time.perf_counter() - t0, 1),

@@ -31,6 +31,7 @@ FULL_FPS = 30.0
 KEY_FPS = 8.0
 KEYFRAMES = 15
 DURATION = (KEYFRAMES - 1) / KEY_FPS  # 1.75 s from the grasp
+REACH_S = 0.7  # offhand: the taker's reach in and the giver's withdrawal
 X, Y, Z = torch.eye(3)
 
 
@@ -42,6 +43,11 @@ class Style:
     amplitude: float = 1.0
     sway: float = 0.01  # idle-hand sway (m)
     elbow_out: float = 0.6
+    # Per take: where the idle hand hangs (m, world, from the relaxed pose) and the sway's rate
+    # and phase, so that two takes of one pair do not share the free arm's motion.
+    idle_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    sway_rate: float = 1.0
+    sway_phase: float = 0.0
 
 
 def min_jerk(s: torch.Tensor) -> torch.Tensor:
@@ -75,6 +81,7 @@ class TakeBuilder:
         g = self.grasp(rest, obj, placement, hands=grasp_hands)
         f = len(times)
         pb = PoseBuilder(self.body, rest, f)
+        pb.times = times  # one motion: the arm IK keeps its choices continuous over it
         self._trunk(pb, g, take, times, rng)
         obj_rot0 = g.object_pose[:3, :3]
         use = torch.as_tensor(obj.points["use"], dtype=torch.float32)
@@ -109,7 +116,7 @@ class TakeBuilder:
             ids = finger_ids(side)
             if side in fingers:
                 held = holding[:, SIDES.index(side)]
-                rotations[:, ids] = torch.where(held[:, None, None, None], fingers[side], relaxed_fingers(self.body, rest, side))
+                rotations[:, ids] = blend_fingers(relaxed_fingers(self.body, rest, side), fingers[side], held, times)
             else:
                 rotations[:, ids] = relaxed_fingers(self.body, rest, side)
         world = self.body.forward_kinematics(rest, rotations[None], pb.root[None])[0]
@@ -176,6 +183,9 @@ class TakeBuilder:
             if b.tilt is not None:
                 axis, deg = b.tilt
                 rot = axis_rotation(torch.tensor(axis, dtype=torch.float32), torch.tensor(math.radians(deg))) @ rot
+            if b.wrist_dir is not None:
+                wrist = g.hands[take.hands[0]].hand_in_object[:3, 3]
+                rot = turn_onto(rot @ (wrist - use), torch.tensor(b.wrist_dir)) @ rot
             offset = torch.tensor(b.offset) * scale
             if b.anchor in ("grasp", "aside"):
                 pos = anchors["grasp"][k] + offset
@@ -241,7 +251,9 @@ class TakeBuilder:
         return path
 
     def _idle(self, pb: PoseBuilder, side: str, path, t, style: Style, assisting: bool, centre) -> None:
-        sway = style.sway * torch.stack([torch.sin(1.3 * t), 0.3 * torch.sin(0.9 * t + 1), torch.sin(0.7 * t + 2)], 1)
+        w, ph = style.sway_rate * t, style.sway_phase
+        sway = style.sway * torch.stack([torch.sin(1.3 * w + ph), 0.3 * torch.sin(0.9 * w + 1 + ph), torch.sin(0.7 * w + 2 + ph)], 1)
+        sway = sway + torch.tensor(style.idle_offset)
         if not assisting:
             relax_arm(pb, side, sway)
             return
@@ -269,7 +281,9 @@ class TakeBuilder:
         relax_arm(pb, taker)
         relax_arm(pb, giver)
         idle = {side: pb.world()[:, hand_joint(side)] for side in (taker, giver)}
-        reach = {taker: min_jerk((t - (both_from - 0.35)) / 0.35), giver: 1 - min_jerk((t - release) / 0.35)}
+        # 0.7 s each way: a hand may turn half a turn to meet the object, and over less it
+        # would spin faster than the data check's continuity allows.
+        reach = {taker: min_jerk((t - (both_from - REACH_S)) / REACH_S), giver: 1 - min_jerk((t - release) / REACH_S)}
 
         def solve(p):
             for side in (taker, giver):
@@ -323,6 +337,24 @@ class TakeBuilder:
         return out
 
 
+FINGER_FADE = 0.25  # seconds: fingers close as the hand arrives and open as it leaves
+
+
+def blend_fingers(relaxed: torch.Tensor, closed: torch.Tensor, held: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """(F, 15, 3, 3) finger rotations: the grasp closure where the hand holds (held: (F,) bool),
+    relaxed away from it, and between the two within FINGER_FADE seconds of a held frame (a
+    hand that lets go or takes hold in one frame would snap its fingers by 90 degrees)."""
+    f = len(t)
+    if not bool(held.any()):
+        return relaxed.expand(f, -1, -1, -1).clone()
+    near = (t[:, None] - t[held][None]).abs().min(1).values
+    w = (1 - near / FINGER_FADE).clamp(0, 1)[:, None].expand(f, relaxed.shape[0])
+    q0 = roma.rotmat_to_unitquat(relaxed).expand(f, -1, -1)
+    q1 = roma.rotmat_to_unitquat(closed).expand(f, -1, -1)
+    mid = roma.unitquat_to_rotmat(_slerp(q0, q1, w))
+    return torch.where(held[:, None, None, None], closed, mid)
+
+
 def _slerp(q0: torch.Tensor, q1: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
     from service.body.rotations import slerp_quat
 
@@ -347,6 +379,13 @@ def world_hand(path, hand_in_obj: torch.Tensor) -> torch.Tensor:
     t = torch.eye(4).expand(f, 4, 4).clone()
     t[:, :3, :3], t[:, :3, 3] = path["rotation"], path["translation"]
     return t @ hand_in_obj
+
+
+def turn_onto(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """The least rotation (3, 3) taking direction a onto direction b."""
+    a, b = unit(a), unit(b)
+    axis = torch.linalg.cross(a, b)
+    return axis_rotation(axis, torch.atan2(axis.norm(), (a * b).sum()))
 
 
 def face_body(rot0: torch.Tensor, use: torch.Tensor) -> torch.Tensor:
