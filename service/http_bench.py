@@ -2,13 +2,14 @@
 
     run_http_benchmark(url=None, repeats=21) -> dict
 
-With `url` None it starts a server (`uvicorn service.api.app:create_app --factory`, one process,
-an in-memory motion store) on a free loopback port, waits for /readyz, measures, and stops it.
+With `url` None it starts a server (`imos serve`: uvicorn, one server process with its
+generation workers, the service's connection bounds; an in-memory motion store) on a free
+loopback port, waits for /readyz, measures, and stops it.
 Each timed request has a fresh seed, so every one is generated (no store hits), 15 keyframes at
 30 fps, 1 sample: JSON (no mesh), glb with the skinned mesh, glb skeleton only. Medians in ms,
 client-side wall time (connection kept alive), plus the server's own stage medians from
 `timings_ms` of the JSON responses and the store-hit latencies. `imos bench --json` merges this.
-Targets: http_json_ms_p50 <= 50, http_glb_ms_p50 <= 100.
+Targets: http_json_ms_p50 <= 50, http_glb_ms_p50 <= 90. `imos loadtest` measures concurrency.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-TARGETS_MS = {"http_json_ms_p50": 50.0, "http_glb_ms_p50": 100.0}
+TARGETS_MS = {"http_json_ms_p50": 50.0, "http_glb_ms_p50": 90.0}
 REQUEST = {"intent": "drink", "object": "mug", "keyframes": 15, "fps": 30, "num_samples": 1}
 
 
@@ -53,14 +54,14 @@ def wait_ready(url: str, timeout: float = 600.0, proc: subprocess.Popen | None =
 
 
 def start_server(port: int, env: dict[str, str] | None = None, log_path: Path | None = None) -> subprocess.Popen:
-    """`uvicorn service.api.app:create_app --factory` on 127.0.0.1:port, one process."""
+    """`imos serve` (uvicorn with the service's bounds) on 127.0.0.1:port, one server process."""
     full_env = {**os.environ, "IMOS_STORE_BACKEND": "memory", **(env or {})}
     full_env.setdefault("IMOS_TORCH_THREADS", "1")
     full_env.setdefault("OMP_NUM_THREADS", "1")
     out = open(log_path, "wb") if log_path else subprocess.DEVNULL
     return subprocess.Popen(
-        [sys.executable, "-m", "uvicorn", "service.api.app:create_app", "--factory", "--host", "127.0.0.1",
-         "--port", str(port), "--workers", "1", "--log-level", "warning", "--no-access-log"],
+        [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1", "--port", str(port),
+         "--log-level", "warning", "--no-access-log"],
         env=full_env, stdout=out, stderr=subprocess.STDOUT, cwd=str(Path(__file__).resolve().parents[1]))
 
 
@@ -137,7 +138,7 @@ def run_http_benchmark(url: str | None = None, repeats: int = 21, env: dict[str,
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-    return {**result, "http_server": "uvicorn, 1 process, loopback", "http_server_start_s": start_s,
+    return {**result, "http_server": "imos serve (uvicorn, 1 server process), loopback", "http_server_start_s": start_s,
             "http_model": ready.get("model")}
 
 
