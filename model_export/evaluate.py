@@ -88,6 +88,11 @@ class EvalConfig:
 # ---- bundles -------------------------------------------------------------------------------------
 
 
+def base_row(row: str) -> str:
+    """'no-attention@seed1' -> 'no-attention': a row of one seed of a run, named by its run."""
+    return row.split("@", 1)[0]
+
+
 def bundle_ablation(folder: Path) -> str | None:
     try:
         m = json.loads((Path(folder) / "manifest.json").read_text())
@@ -118,8 +123,9 @@ def find_bundles(model: Path, extra: list[str] | None = None) -> dict[str, Path]
             rows["ours"] = p
     for item in extra or []:
         name, _, path = item.partition("=")
-        if name not in ("ours",) + ABLATION_ROWS or not path:
-            raise SystemExit(f"--ablation {item!r}: expected NAME=DIR with NAME one of {', '.join(ABLATION_ROWS)}")
+        if base_row(name) not in ("ours",) + ABLATION_ROWS or not path:
+            raise SystemExit(f"--ablation {item!r}: expected NAME=DIR with NAME one of ours, "
+                             f"{', '.join(ABLATION_ROWS)}, optionally NAME@seedS for one seed of several")
         rows[name] = Path(path)
     if "ours" not in rows:
         raise SystemExit(f"no model bundle at {model} (a folder with manifest.json, or a folder of bundles)")
@@ -477,7 +483,7 @@ def aggregate(results: list[dict], recognizer: Recognizer, cfg: EvalConfig, inte
     for row in rows:
         if any(row not in r["rows"] for r in results):
             continue
-        per = {m: [] for m in METRICS}
+        per = {m: [] for m in METRICS + ("mpjpe_frame1",)}
         joints = np.stack([r["rows"][row]["joints"] for r in results], 1)  # (R', N, T, J, 3)
         reps = joints.shape[0]
         feats, preds = recognizer(joints.reshape(-1, *joints.shape[2:]))
@@ -492,6 +498,7 @@ def aggregate(results: list[dict], recognizer: Recognizer, cfg: EvalConfig, inte
                 break
             idx = boots[rep] if det else np.arange(n)
             per["mpjpe"].append(1000 * float(err[s, idx].mean()))  # mm
+            per["mpjpe_frame1"].append(1000 * float(np.linalg.norm(joints[s][idx, 1] - gt[idx, 1], axis=-1).mean()))
             per["ave"].append(float(var[s, idx].mean()))
             per["fid"].append(M.fid(feats[s, idx], gt_feat) if n >= 2 else float("nan"))
             per["accuracy"].append(M.accuracy(preds[s, idx], rec_labels[idx]))
@@ -511,6 +518,10 @@ def aggregate(results: list[dict], recognizer: Recognizer, cfg: EvalConfig, inte
         for x, ph in enumerate(phys):
             sem.setdefault(label_names[x], []).extend(q["semantic_ok"] for q in ph)
         table["semantic_per_intent"][row] = {w: float(np.mean(v)) for w, v in sorted(sem.items()) if v}
+        # Each figure a target names, readable from the row itself.
+        table["rows"][row]["semantic_by_intent"] = table["semantic_per_intent"][row]
+        if "offhand" in sem:  # offhand's semantic check is the change of hands
+            table["rows"][row]["offhand_switch"] = {"mean": float(np.mean(sem["offhand"])), "n": len(sem["offhand"])}
         flags: dict[str, int] = {}
         for r in results:
             for fl in set(r["rows"][row]["flags"]):
@@ -529,6 +540,27 @@ def aggregate(results: list[dict], recognizer: Recognizer, cfg: EvalConfig, inte
                                   for row in rows if row in r["rows"]}})
     table["hand_mouth"] = traj
     return table
+
+
+SEED_METRICS = ("mpjpe", "mpjpe_frame1", "fid", "accuracy", "diversity", "multimodality", "semantic_ok_frac")
+
+
+def add_seed_means(rows: dict) -> None:
+    """A run trained with several seeds (rows RUN@seedS) gets the row RUN-seeds (RUN itself for an
+    ablation, which has no committed seed): each metric's mean and sd over the seeds, and the seeds."""
+    runs: dict[str, list[str]] = {}
+    for row in rows:
+        if "@" in row:
+            runs.setdefault(base_row(row), []).append(row)
+    for run, seeds in runs.items():
+        name = f"{run}-seeds" if run == "ours" or run in rows else run
+        out: dict = {"seeds": sorted(r.split("@", 1)[1] for r in seeds)}
+        for m in SEED_METRICS:
+            vals = [rows[r][m]["mean"] for r in seeds if (rows[r].get(m) or {}).get("mean") is not None]
+            if vals:
+                out[m] = {"mean": float(np.mean(vals)), "sd": float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0,
+                          "n": len(vals), "per_seed": vals}
+        rows[name] = out
 
 
 def split_sets(results: list[dict], meta: dict) -> dict[str, list[dict]]:
@@ -571,8 +603,11 @@ def evaluate(cfg: EvalConfig, bundles: dict[str, str], out: Path, *, classifier:
     meta = load_meta(cfg.data)
     n_all = len(load_split(cfg.data, cfg.split)["intent"])
     indices = list(range(n_all if cfg.limit is None else min(cfg.limit, n_all)))
-    bundles = {r: str(p) for r, p in bundles.items() if r in cfg.rows}
+    bundles = {r: str(p) for r, p in bundles.items()}
+    bundles = {r: p for r, p in bundles.items() if base_row(r) in cfg.rows}
     rows = [r for r in ROW_ORDER if r in cfg.rows and (r in DETERMINISTIC or r in bundles)]
+    rows += sorted(r for r in bundles if r not in rows)  # the seeds of runs with several
+    cfg = replace(cfg, rows=tuple(dict.fromkeys(tuple(cfg.rows) + tuple(rows))))
     t0, c0 = time.perf_counter(), time.process_time()
     recognizer, clf_path = load_or_train_classifier(classifier, cfg.data, cache, classifier_epochs)
     t_clf, c_clf = time.perf_counter() - t0, time.process_time() - c0
@@ -585,6 +620,7 @@ def evaluate(cfg: EvalConfig, bundles: dict[str, str], out: Path, *, classifier:
     for name, subset in split_sets(results, meta).items():
         if subset:
             sets[name] = aggregate(subset, recognizer, cfg, meta["intents"], rows)
+            add_seed_means(sets[name]["rows"])
     t_agg = time.perf_counter() - t0
     manifests = {r: json.loads((Path(p) / "manifest.json").read_text()) for r, p in bundles.items()}
     report = {

@@ -66,6 +66,7 @@ class ModelConfig:
     residual_body: bool = True
     norm: str = "layer"  # "layer" | "batch" (bundles before LayerNorm)
     hands_input: bool = True  # the holding hand(s) at the grasp are part of the condition
+    zero_init_out: bool = True  # decoders' last layer starts at zero (residual steps start still)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -73,7 +74,7 @@ class ModelConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "ModelConfig":
         """A stored config; fields it predates take the value they had then."""
-        legacy = {"norm": "batch", "hands_input": False}
+        legacy = {"norm": "batch", "hands_input": False, "zero_init_out": False}
         return cls(**{**legacy, **d})
 
 
@@ -120,11 +121,15 @@ class Block(nn.Sequential):
 class SkipMLP(nn.Module):
     """x -> hidden, then `blocks` residual layers each seeing [h, x] (skip connections), -> out."""
 
-    def __init__(self, d_in: int, d_hidden: int, d_out: int, blocks: int, norm: str = "layer") -> None:
+    def __init__(self, d_in: int, d_hidden: int, d_out: int, blocks: int, norm: str = "layer",
+                 zero_out: bool = False) -> None:
         super().__init__()
         self.inp = Block(d_in, d_hidden, norm)
         self.blocks = nn.ModuleList(Block(d_hidden + d_in, d_hidden, norm) for _ in range(blocks))
         self.out = nn.Linear(d_hidden, d_out)
+        if zero_out:  # a residual decoder starts at "keep the last frame", not at a random step
+            nn.init.zeros_(self.out.weight)
+            nn.init.zeros_(self.out.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:  # (B, d_in) -> (B, d_out)
         h = self.inp(x)
@@ -189,7 +194,7 @@ class ArmCVAE(nn.Module):
         self.cond = Block(cfg.phi_dim + k * N_ARM * 6 + k * OBJ_DIM, h, cfg.norm)
         self.prior = Gaussian(h, lat)
         self.posterior = nn.Sequential(Block(h + N_ARM * 6, h, cfg.norm), Gaussian(h, lat))
-        self.decoder = SkipMLP(lat + h, h, N_ARM * 6, cfg.arm_blocks, cfg.norm)
+        self.decoder = SkipMLP(lat + h, h, N_ARM * 6, cfg.arm_blocks, cfg.norm, zero_out=cfg.zero_init_out)
         self.residual = cfg.residual_arm
 
     def condition(self, phi, past_arm, past_obj) -> torch.Tensor:  # -> c (B, H)
@@ -260,7 +265,7 @@ class BodyCVAE(nn.Module):
         self.prior = Gaussian(h, lat)
         d_out = self.n_joints * 6 + 3 + 2
         self.posterior = nn.Sequential(Block(h + d_out, h, cfg.norm), Gaussian(h, lat))
-        self.decoder = SkipMLP(lat + h, h, d_out, cfg.body_blocks, cfg.norm)
+        self.decoder = SkipMLP(lat + h, h, d_out, cfg.body_blocks, cfg.norm, zero_out=cfg.zero_init_out)
         residual = ([] if cfg.decoupled else [cfg.residual_arm] * N_ARM) + [cfg.residual_body] * N_BODY
         self.register_buffer("residual", torch.tensor(residual)[:, None])  # (J, 1) bool
         # Root steps are predicted in units of the training data's per-frame std (set before training).

@@ -13,12 +13,13 @@ import numpy as np
 ROW_LABELS = {"gt": "ground truth", "ours": "IMoS (this model)", "random-text": "ablation: random text",
               "no-attention": "ablation: no attention", "no-decoupling": "ablation: no decoupling",
               "nn-retrieval": "baseline: NN retrieval", "intent-mean": "baseline: per-intent mean"}
-METRIC_LABELS = {"mpjpe": "MPJPE (mm) ↓", "ave": "AVE (m²) ↓", "fid": "FID ↓", "accuracy": "accuracy ↑",
+METRIC_LABELS = {"mpjpe": "MPJPE (mm) ↓", "mpjpe_frame1": "keyframe-1 MPJPE (mm) ↓", "ave": "AVE (m²) ↓", "fid": "FID ↓", "accuracy": "accuracy ↑",
                  "diversity": "diversity →", "multimodality": "multimodality →", "contact": "contact ↑",
                  "penetration_p95_mm": "penetration p95 (mm) ↓", "skating_ratio": "skating ratio ↓",
                  "jitter": "jitter (m/s²) ↓", "drift_cm": "object-hand drift (cm) ↓",
                  "semantic_ok_frac": "semantic ok ↑"}
-TABLE_METRICS = (("mpjpe", 1), ("ave", 4), ("fid", 2), ("accuracy", 3), ("diversity", 2), ("multimodality", 2))
+TABLE_METRICS = (("mpjpe", 1), ("mpjpe_frame1", 1), ("ave", 4), ("fid", 2), ("accuracy", 3), ("diversity", 2),
+                 ("multimodality", 2))
 PHYS_METRICS = (("contact", 3), ("penetration_p95_mm", 2), ("skating_ratio", 3), ("jitter", 2), ("drift_cm", 2),
                 ("semantic_ok_frac", 3))
 SET_TITLES = {"test_subject": "Held-out test subject (pairs seen in training)",
@@ -44,7 +45,7 @@ def _clean(x):
 def _fmt(v: dict | None, digits: int) -> str:
     if not v or v.get("mean") is None or not math.isfinite(v["mean"]):
         return "–"
-    ci = v.get("ci95")
+    ci = v.get("ci95", v.get("sd"))  # seed means carry an sd across seeds
     ci_s = f" ± {ci:.{digits}f}" if ci is not None and math.isfinite(ci) else ""
     return f"{v['mean']:.{digits}f}{ci_s}"
 
@@ -57,39 +58,54 @@ def _table(rows: dict, metrics) -> list[str]:
     return out
 
 
-def goals(rows: dict) -> list[dict]:
-    """The issue's goals, each with the numbers it was judged on and whether it holds."""
+ABLATIONS = ("random-text", "no-attention", "no-decoupling")
+
+
+def goals(rows: dict, heldout: bool = False) -> list[dict]:
+    """The model's targets (issue 13's "done when"), each with the numbers it was judged on and
+    whether it holds. On the held-out pairs only the semantic rate is a target."""
     out = []
-    ours, gt = rows.get("ours"), rows.get("gt")
-    if not ours:
+    if not rows.get("ours"):
         return out
     m = lambda row, k: (rows.get(row, {}).get(k) or {}).get("mean")  # noqa: E731
-    others = [r for r in rows if r not in ("gt", "ours")]
-    for k in ("mpjpe", "ave", "fid", "accuracy"):
-        worse = []
-        for r in others:
-            a, b = m("ours", k), m(r, k)
-            if a is None or b is None:
-                continue
-            if (a >= b) if k in LOWER else (a <= b):
-                worse.append(r)
-        out.append({"goal": f"ours beats every ablation and baseline on {k}", "ok": not worse and bool(others),
-                    "detail": ("not beaten by: " + ", ".join(worse)) if worse else
-                    (f"over {len(others)} rows" if others else "no ablation or baseline rows")})
-    if gt:
-        a, g = m("ours", "accuracy"), m("gt", "accuracy")
-        if a is not None and g is not None:
-            out.append({"goal": "accuracy >= 0.9 x ground truth's", "ok": a >= 0.9 * g,
-                        "detail": f"{a:.3f} vs {0.9 * g:.3f}"})
-        for k in ("diversity", "multimodality"):
-            a, g = m("ours", k), m("gt", k)
-            if a is not None and g:
-                out.append({"goal": f"{k} within 10% of the ground truth's", "ok": abs(a - g) <= 0.1 * abs(g),
-                            "detail": f"{a:.3f} vs {g:.3f} ({100 * (a - g) / g:+.1f}%)"})
-    for k, op, th in (("contact", ">=", 0.95), ("penetration_p95_mm", "<=", 5.0), ("skating_ratio", "<=", 0.05)):
-        a = m("ours", k)
-        if a is not None:
-            out.append({"goal": f"{k} {op} {th:g}", "ok": a >= th if op == ">=" else a <= th, "detail": f"{a:.3f}"})
+
+    def goal(name: str, ok: bool, detail: str) -> None:
+        out.append({"goal": name, "ok": bool(ok), "detail": detail})
+
+    def compare(name: str, a, b, op: str, factor: float = 1.0) -> None:
+        if a is not None and b is not None:
+            ok = a >= factor * b if op == ">=" else a <= factor * b
+            goal(name, ok, f"{a:.3f} vs {factor * b:.3f}")
+
+    sem = m("ours", "semantic_ok_frac")
+    if heldout:
+        compare("semantic ok >= 0.90", sem, 1.0, ">=", 0.90)
+        return out
+    compare("semantic ok >= 0.95", sem, 1.0, ">=", 0.95)
+    by_intent = rows["ours"].get("semantic_by_intent") or {}
+    low = {w: v for w, v in by_intent.items() if v < 0.80}
+    if by_intent:
+        goal("semantic ok >= 0.80 for every intent", not low,
+             ", ".join(f"{w} {v:.2f}" for w, v in sorted(low.items())) or f"lowest {min(by_intent.values()):.2f}")
+    compare("accuracy >= 0.90 x ground truth's", m("ours", "accuracy"), m("gt", "accuracy"), ">=", 0.90)
+    compare("accuracy >= 0.95 x NN retrieval's", m("ours", "accuracy"), m("nn-retrieval", "accuracy"), ">=", 0.95)
+    compare("FID <= 2 x NN retrieval's", m("ours", "fid"), m("nn-retrieval", "fid"), "<=", 2.0)
+    for who in ("ours", "ours-seeds"):
+        for k in ("mpjpe", "fid", "accuracy"):
+            for ab in ABLATIONS:
+                a, b = m(who, k), m(ab, k)
+                if a is not None and b is not None:
+                    compare(f"{who} beats {ab} (seed mean) on {k}", a, b, "<=" if k in LOWER else ">=")
+    compare("offhand changes hands in >= 90 %", m("ours", "offhand_switch"), 1.0, ">=", 0.90)
+    for k, op, th in (("contact", ">=", 0.95), ("penetration_p95_mm", "<=", 5.0), ("drift_cm", "<=", 2.0),
+                      ("skating_ratio", "<=", 0.05), ("mpjpe_frame1", "<=", 8.0)):
+        compare(f"{k} {op} {th:g}", m("ours", k), th, op)
+    compare("jitter <= 1.5 x ground truth's", m("ours", "jitter"), m("gt", "jitter"), "<=", 1.5)
+    for k, tol in (("diversity", 0.10), ("multimodality", 0.25)):
+        a, g = m("ours", k), m("gt", k)
+        if a is not None and g:
+            goal(f"{k} within {100 * tol:.0f} % of the ground truth's", abs(a - g) <= tol * abs(g),
+                 f"{a:.3f} vs {g:.3f} ({100 * (a - g) / g:+.1f} %)")
     return out
 
 
@@ -189,7 +205,7 @@ def write_report(report: dict, out: Path) -> Path:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     report = _clean(report)
-    report["goals"] = {name: goals(t["rows"]) for name, t in report["sets"].items()}
+    report["goals"] = {name: goals(t["rows"], heldout=name == "heldout_pairs") for name, t in report["sets"].items()}
     report["written"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     (out / "results.json").write_text(json.dumps(report, indent=1) + "\n")
     cfg, data, timings = report["config"], report["data"], report["timings"]

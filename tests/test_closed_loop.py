@@ -54,7 +54,7 @@ def test_layernorm_steps_agree_in_training_and_eval_mode():
     """The first model's BatchNorm served other statistics than it trained with; now a step is one
     function: a training-mode forward equals the eval-mode rollout."""
     torch.manual_seed(0)
-    model = build_model("tiny", text_dim=12)
+    model = build_model("tiny", text_dim=12, zero_init_out=False)
     b, n = 5, 6
     phi = torch.randn(b, model.cfg.phi_dim)
     pose = torch.randn(b, n, 22, 6)
@@ -100,7 +100,7 @@ def test_closed_loop_training_feeds_back_the_carried_object(data):
     """With the model's own past (p_own = 1) the object fed back is not the data's path."""
     train_d, joints = data
     torch.manual_seed(0)
-    model = build_model("tiny", text_dim=12)
+    model = build_model("tiny", text_dim=12, zero_init_out=False)
     batch = {k: v[:8] for k, v in train_d.items()}
     table = torch.randn(len(INTENTS), 12)
     phi = condition(model, batch, table)
@@ -136,7 +136,7 @@ def test_free_bits_floor_the_kl_per_dimension():
 
 def test_the_holding_hands_change_the_condition():
     torch.manual_seed(0)
-    model = build_model("tiny", text_dim=12).eval()
+    model = build_model("tiny", text_dim=12, zero_init_out=False).eval()
     onehot, text, shape = torch.eye(51)[:1].repeat(2, 1), torch.randn(1, 12).repeat(2, 1), torch.rand(1, 6).repeat(2, 1)
     phi = model.encoder(onehot, text, shape, torch.tensor([[1.0, 0.0], [0.0, 1.0]]))
     assert not torch.allclose(phi[0], phi[1])

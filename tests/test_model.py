@@ -15,8 +15,18 @@ B, K, T = 5, 4, 7
 
 
 def tiny(ablation=None, **kw) -> M.IMoS:
+    """A random tiny model whose outputs depend on every input (zero-initialised decoders would not)."""
     torch.manual_seed(0)
-    return M.build_model("tiny", ablation, text_dim=12, **kw)
+    return M.build_model("tiny", ablation, text_dim=12, **{"zero_init_out": False, **kw})
+
+
+def test_residual_decoders_start_at_the_last_frame():
+    """Zero-initialised decoder outputs: an untrained step keeps the past frame's pose and root."""
+    model = M.build_model("tiny", text_dim=12).eval()
+    x = inputs(model)
+    out = M.unroll(model, x["phi"], x["pose"], x["root"], x["obj"])
+    assert torch.allclose(out["pose"], x["pose"][:, :1].expand_as(out["pose"]), atol=1e-6)
+    assert torch.allclose(out["root"], x["root"][:, :1].expand_as(out["root"]), atol=1e-6)
 
 
 def inputs(model: M.IMoS, b: int = B, seed: int = 0) -> dict:
