@@ -1,4 +1,5 @@
-"""The keyframe dataset contract (DESIGN.md section 4): what every data source writes and training reads.
+"""The keyframe dataset contract (docs/ARCHITECTURE.md, "Keyframe dataset"): what every data source
+writes and training reads.
 
 A dataset folder holds `meta.json` and one `.npz` per split (`train`, `val`, `test`) with arrays
 over N sequences of T keyframes and J joints (all in the public frame):

@@ -5,7 +5,7 @@ Writes single-file ONNX graphs (no external data files; dynamic batch) of the pe
 heads are outputs of the body step's decoder: root (B,3), contact_logits (B,2)), or the whole step
 for the no-decoupling ablation -- plus `weights.npz` (the torch state dict as plain arrays, for the
 torch-vs-onnxruntime benchmark and re-export; the service never loads it) and `manifest.json`
-(DESIGN.md section 4, see `service.runtime.bundle`).
+(docs/ARCHITECTURE.md, "Model bundle"; see `service.runtime.bundle`).
 
 The noise z is a graph input (unit noise, scaled by the prior inside the graph), so the service
 draws it from a seeded generator. Parity: the torch model (`unroll`) and the ONNX graphs (through

@@ -1,4 +1,4 @@
-"""Evaluation metrics (DESIGN.md section 5): the paper's Table 2 and the physical measures of later
+"""Evaluation metrics (docs/ARCHITECTURE.md, "Evaluation"): the paper's Table 2 and the physical measures of later
 HOI work. Pure numpy on arrays; the body model, the classifier and the dataset checks are the
 caller's (model_export/evaluate.py).
 

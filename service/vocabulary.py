@@ -1,6 +1,6 @@
 """GRAB's objects, intents and intent-object pairs: the one definition the whole project imports.
 
-Facts from GRAB (Taheri et al., ECCV 2020) as listed in the design's VOCABULARY.md, so that a
+Facts from GRAB (Taheri et al., ECCV 2020), described in docs/ARCHITECTURE.md, "Vocabulary", so that a
 model trained on the open synthetic data or on GRAB speaks the same language.
 """
 
@@ -60,7 +60,7 @@ PAIRS: tuple[tuple[str, str], ...] = tuple(
     + [(action, obj) for action, objs in USE_ACTIONS.items() for obj in objs]
 )
 
-# Actions performed with both hands by nature (CHOREOGRAPHY.md); offhand uses both in turn.
+# Actions performed with both hands by nature (docs/ARCHITECTURE.md, "Vocabulary"); offhand uses both in turn.
 TWO_HANDED_PAIRS: frozenset[tuple[str, str]] = frozenset(
     {
         ("see", "binoculars"), ("takepicture", "camera"), ("play", "flute"),

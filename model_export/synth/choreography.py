@@ -1,4 +1,4 @@
-"""Intent choreography: the beats of each action, relative to body landmarks (CHOREOGRAPHY.md).
+"""Intent choreography: the beats of each action, relative to body landmarks (docs/ARCHITECTURE.md, "Choreography").
 
 A take is a list of `Beat`s: at time fraction `at` of the take, the object's use point is at an
 anchor (a body landmark or a point derived from the grasp) plus an offset in the body's frame

@@ -1,5 +1,6 @@
 """Pydantic schemas of the HTTP API: the request, the responses (for the OpenAPI document), the
-limits. Conventions (DESIGN.md section 6): the public frame is glTF's (right-handed, +Y up,
+limits. Conventions (docs/ARCHITECTURE.md, "Coordinate frames and rotations"): the public frame
+is glTF's (right-handed, +Y up,
 metres, the character facing +Z, its left at +X); rotations are unit quaternions [x, y, z, w]
 local to the parent joint."""
 

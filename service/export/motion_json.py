@@ -1,6 +1,7 @@
 """The JSON form of synthesised motions: a plain dict the API wraps in its response schema.
 
-Conventions (DESIGN.md section 6): the public frame (+Y up, metres, the character facing +Z),
+Conventions (docs/ARCHITECTURE.md, "Coordinate frames and rotations"): the public frame (+Y up,
+metres, the character facing +Z),
 rotations as unit quaternions [x, y, z, w] local to the parent joint. A joint's node-local
 rotation is its bind (rest) local rotation composed with the motion's relative rotation,
 q_node = q_bind * q_rel (Hamilton product; as matrices R_bind @ D), exactly what the glTF

@@ -1,4 +1,4 @@
-"""The model bundle (DESIGN.md section 4): manifest, checksums, loading, and its errors.
+"""The model bundle (docs/ARCHITECTURE.md, "Model bundle"): manifest, checksums, loading, and its errors.
 
 A bundle is a folder:
 

@@ -9,7 +9,8 @@
 
 The networks work in the canonical frame of training (`manifest['canonical_frame']`): the grasp
 frame's root at the horizontal origin, y absolute. The service works in the character frame of the
-request (the rest body's root at the origin, facing +Z, +Y up; DESIGN.md section 6) and moves
+request (the rest body's root at the origin, facing +Z, +Y up;
+docs/ARCHITECTURE.md, "Coordinate frames and rotations") and moves
 between the two by the grasp root's horizontal offset.
 
 Noise: one numpy Generator (PCG64) per sample, spawned from the request's seed, draws that
