@@ -511,6 +511,9 @@ def aggregate(results: list[dict], recognizer: Recognizer, cfg: EvalConfig, inte
                 for m_, v in pooled.items():
                     per[m_].append(v)
         table["rows"][row] = {m: M.mean_ci(v) for m, v in per.items()}
+        if reps > 1:  # how far apart the samples of one request are (the latent's use)
+            spread = np.linalg.norm(joints[1:] - joints[:1], axis=-1).mean((0, 2, 3))  # (N,)
+            table["rows"][row]["sample_spread_mm"] = {"mean": 1000 * float(spread.mean()), "n": int(n)}
         acc = M.per_class_accuracy(preds.reshape(-1), np.tile(rec_labels, reps), len(recognizer.intents))
         table["per_intent_accuracy"][row] = {w: float(acc[c]) for c, w in enumerate(recognizer.intents)
                                              if np.isfinite(acc[c])}

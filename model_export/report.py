@@ -13,13 +13,14 @@ import numpy as np
 ROW_LABELS = {"gt": "ground truth", "ours": "IMoS (this model)", "random-text": "ablation: random text",
               "no-attention": "ablation: no attention", "no-decoupling": "ablation: no decoupling",
               "nn-retrieval": "baseline: NN retrieval", "intent-mean": "baseline: per-intent mean"}
-METRIC_LABELS = {"mpjpe": "MPJPE (mm) ↓", "mpjpe_frame1": "keyframe-1 MPJPE (mm) ↓", "ave": "AVE (m²) ↓", "fid": "FID ↓", "accuracy": "accuracy ↑",
+METRIC_LABELS = {"mpjpe": "MPJPE (mm) ↓", "mpjpe_frame1": "keyframe-1 MPJPE (mm) ↓",
+                 "sample_spread_mm": "sample spread (mm)", "ave": "AVE (m²) ↓", "fid": "FID ↓", "accuracy": "accuracy ↑",
                  "diversity": "diversity →", "multimodality": "multimodality →", "contact": "contact ↑",
                  "penetration_p95_mm": "penetration p95 (mm) ↓", "skating_ratio": "skating ratio ↓",
                  "jitter": "jitter (m/s²) ↓", "drift_cm": "object-hand drift (cm) ↓",
                  "semantic_ok_frac": "semantic ok ↑"}
 TABLE_METRICS = (("mpjpe", 1), ("mpjpe_frame1", 1), ("ave", 4), ("fid", 2), ("accuracy", 3), ("diversity", 2),
-                 ("multimodality", 2))
+                 ("multimodality", 2), ("sample_spread_mm", 1))
 PHYS_METRICS = (("contact", 3), ("penetration_p95_mm", 2), ("skating_ratio", 3), ("jitter", 2), ("drift_cm", 2),
                 ("semantic_ok_frac", 3))
 SET_TITLES = {"test_subject": "Held-out test subject (pairs seen in training)",
