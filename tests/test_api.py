@@ -118,6 +118,13 @@ def test_post_json(client):
     assert "generate" in r.headers["Server-Timing"]
 
 
+def test_integers_are_json_schema_integers(client):
+    """3.0 is an integer in JSON Schema (the API accepts it as 3); true and "3" are not."""
+    a = post(client, seed=3, keyframes=4).json()
+    b = post(client, seed=3.0, keyframes=4.0).json()
+    assert a["id"] == b["id"] and b["seed"] == 3 and b["request"]["keyframes"] == 4
+
+
 def test_server_picks_and_returns_the_seed(client):
     r = client.post("/v1/motions", json={"intent": "lift", "object": "apple", "keyframes": 4})
     assert r.status_code == 200, r.text
@@ -307,7 +314,7 @@ def test_unknown_names_give_the_nearest(client):
     ({"num_samples": 0}, "num_samples"), ({"num_samples": 17}, "num_samples"),
     ({"keyframes": 1}, "keyframes"), ({"keyframes": 61}, "keyframes"), ({"keyframes": "many"}, "keyframes"),
     ({"seed": -1}, "seed"), ({"seed": 2**40}, "seed"), ({"seed": 1.5}, "seed"), ({"seed": True}, "seed"),
-    ({"seed": "3"}, "seed"), ({"keyframes": 4.0}, "keyframes"), ({"fps": "30"}, "fps"), ({"fps": True}, "fps"),
+    ({"seed": "3"}, "seed"), ({"keyframes": 4.5}, "keyframes"), ({"fps": "30"}, "fps"), ({"fps": True}, "fps"),
     ({"in_place": 0}, "in_place"), ({"include_mesh": "yes"}, "include_mesh"), ({"intent": "Drink"}, "intent"),
     ({"shape": {"height": True}}, "height"), ({"object_position": [0.1, True, 0.3]}, "object_position"),
     ({"shape": {"height": 1.5}}, "height"), ({"shape": {"height": -0.1}}, "height"),

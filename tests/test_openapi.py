@@ -1,11 +1,20 @@
 """openapi.yaml at the top level is the app's OpenAPI document (regenerate it with
-`python scripts/export_openapi.py`)."""
+`imos openapi` or `python scripts/export_openapi.py`), and a schemathesis run with every check
+against a real server finds nothing."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
 import yaml
 
 from service.api.commands import OPENAPI_PATH, openapi_yaml
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def test_openapi_yaml_equals_the_app():
@@ -31,3 +40,60 @@ def test_openapi_documents_the_api():
     assert "mug" in req["object"]["enum"] and "drink" in req["intent"]["enum"]
     assert "+Y up" in schemas["MotionResponse"]["properties"]["convention"]["description"]
     assert "[x, y, z, w]" in doc["info"]["description"]
+
+
+def test_openapi_spells_out_the_strict_request_and_its_errors():
+    doc = yaml.safe_load(OPENAPI_PATH.read_text(encoding="utf-8"))
+    post = doc["paths"]["/v1/motions"]["post"]
+    assert {"400", "413", "415", "422", "503"} <= set(post["responses"])
+    assert "Retry-After" in post["responses"]["503"]["headers"]
+    for t in ("work_limit", "output_limit", "position_reach"):  # the combined limits, documented with their 422
+        assert t in post["responses"]["422"]["description"], t
+    query = {p["name"]: p for p in doc["paths"]["/v1/motions.glb"]["get"]["parameters"]}
+    assert query["object_position"]["schema"]["anyOf"][0]["pattern"].startswith("^")
+    assert "mug" in query["object"]["schema"]["enum"] and "drink" in query["intent"]["schema"]["enum"]
+    by_id = doc["paths"]["/v1/motions/{motion_id}"]["get"]["parameters"][0]
+    assert by_id["schema"]["pattern"] == "^[0-9a-f]{32}$"
+    req = doc["components"]["schemas"]["MotionCreate"]["properties"]
+    assert req["object_position"]["anyOf"][0]["items"] == {"type": "number", "minimum": -2.5, "maximum": 2.5}
+
+
+# ---- schemathesis: every operation, every check, against a real server ------------------------------
+EXAMPLES = int(os.environ.get("IMOS_SCHEMATHESIS_EXAMPLES", "10"))
+
+
+@pytest.fixture(scope="module")
+def server_url():
+    from service.config import get_settings
+    from service.http_bench import free_port, wait_ready
+
+    if not (get_settings().model_dir / "manifest.json").is_file():
+        pytest.xfail("no model bundle: the API cannot be run")
+    port = free_port()
+    env = {**os.environ, "IMOS_STORE_BACKEND": "memory"}
+    proc = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--log-level",
+                             "warning", "--no-access-log"], env=env, cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.STDOUT)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        wait_ready(url, timeout=600, proc=proc)
+        yield url
+    finally:
+        proc.terminate()
+        proc.wait(30)
+
+
+def test_schemathesis_all_checks_find_nothing(server_url):
+    """`schemathesis run --checks all` (examples, coverage, fuzzing and stateful phases; seed 1;
+    IMOS_SCHEMATHESIS_EXAMPLES per operation, 10 by default) with schemathesis.toml and the
+    hooks of tests/schemathesis_hooks.py: no failure, no warning."""
+    exe = Path(sys.executable).with_name("schemathesis")
+    if not exe.is_file():
+        pytest.fail("schemathesis is not installed (the test extra: pip install -c requirements.lock -e '.[test]')")
+    env = {**os.environ, "SCHEMATHESIS_HOOKS": "tests.schemathesis_hooks", "PYTHONPATH": str(REPO)}
+    out = subprocess.run([str(exe), "run", f"{server_url}/openapi.json", "--checks", "all", "--max-examples",
+                          str(EXAMPLES), "--seed", "1", "--workers", "1", "--no-color", "--request-timeout", "60"],
+                         capture_output=True, text=True, timeout=1800, cwd=REPO, env=env)
+    text = out.stdout + out.stderr
+    assert out.returncode == 0, text[-6000:]
+    assert " passed" in text and "failed" not in text.split("SUMMARY")[-1] and "Warnings:" not in text, text[-3000:]

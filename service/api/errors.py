@@ -168,8 +168,8 @@ def install_error_handlers(app: FastAPI) -> None:
             request.state.error_code = "malformed_json"
             return malformed_json_response([{"loc": ["body"], "msg": "the body could not be read as JSON (UTF-8)",
                                              "type": "json_invalid", "accepted": "a JSON object (application/json)"}])
-        code = {404: "not_found", 405: "method_not_allowed", 406: "not_acceptable", 413: "payload_too_large",
-                415: "unsupported_media_type"}.get(exc.status_code, "http_error")
+        code = {404: "not_found", 405: "method_not_allowed", 406: "not_acceptable", 408: "request_timeout",
+                413: "payload_too_large", 415: "unsupported_media_type"}.get(exc.status_code, "http_error")
         request.state.error_code = code
         accepted = None
         if exc.status_code == 404:

@@ -11,7 +11,8 @@ import json
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, create_model, field_validator, model_validator
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, StrictBool, StrictFloat, create_model,
+                      field_validator, model_validator)
 from pydantic_core import PydanticCustomError
 
 from service.body.shape import DEFAULT_SHAPE, PHENOTYPES, SHAPE_DOC, SHAPE_RANGE
@@ -41,6 +42,21 @@ CONVENTION_DOC = (
     "rotation composed with the motion's rotation, exactly what the glTF animates)."
 )
 
+def _json_integer(v: Any) -> Any:
+    """JSON Schema's integer: a number with no fractional part (3 or 3.0), never a boolean or a string."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise PydanticCustomError("int_type", "Input should be a valid integer")
+    if isinstance(v, float):
+        if not (math.isfinite(v) and v.is_integer()):
+            raise PydanticCustomError("int_from_float", "Input should be a valid integer, got a number with a "
+                                      "fractional part")
+        return int(v)
+    return v
+
+
+# Strict types (the request model is strict): booleans are JSON booleans, numbers JSON numbers, and
+# integers JSON Schema integers (3 or 3.0, not true, not "3").
+StrictInt = Annotated[int, BeforeValidator(_json_integer)]
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Coordinate = Annotated[StrictFloat, Field(ge=-POSITION_BOUND, le=POSITION_BOUND)]
 Quat = Annotated[list[float], Field(min_length=4, max_length=4, description="unit quaternion [x, y, z, w]")]
@@ -117,7 +133,7 @@ class MotionCreate(BaseModel):
     keyframes: StrictInt = Field(KEYFRAMES_DEFAULT, ge=KEYFRAMES_MIN, le=KEYFRAMES_MAX,
                            description="keyframes the model synthesises (the motion's length)")
     fps: float = Field(FPS_DEFAULT, ge=FPS_MIN, le=FPS_MAX, description="output frame rate (interpolated)")
-    seed: StrictInt | None = Field(None, ge=0, le=SEED_MAX, description="random seed; the server picks one when "
+    seed: Annotated[int, Field(ge=0, le=SEED_MAX), BeforeValidator(_json_integer)] | None = Field(None, description="random seed; the server picks one when "
                              "left out and returns it. The same request, seed and model give the same motion and id.")
     num_samples: StrictInt = Field(1, ge=SAMPLES_MIN, le=SAMPLES_MAX, description="independent samples (animations)")
     format: Literal["json", "glb", "gltf"] | None = Field(

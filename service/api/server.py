@@ -34,7 +34,10 @@ def _header_timeout_s() -> float:
 
 
 class GuardedHttpToolsProtocol(HttpToolsProtocol):
-    """uvicorn's httptools protocol with a deadline for the request headers."""
+    """uvicorn's httptools protocol with a deadline for the request headers (`header_timeout_s`,
+    else IMOS_HEADER_TIMEOUT_S; a subclass may set it, as the tests do)."""
+
+    header_timeout_s: float | None = None
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -58,7 +61,8 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
 
     def _arm_header_timer(self) -> None:
         if self._header_timer is None:
-            self._header_timer = self.loop.call_later(_header_timeout_s(), self._header_timeout)
+            timeout = self.header_timeout_s or _header_timeout_s()
+            self._header_timer = self.loop.call_later(timeout, self._header_timeout)
 
     def _disarm_header_timer(self) -> None:
         if self._header_timer is not None:
