@@ -156,10 +156,8 @@ def root_scale(train: dict) -> torch.Tensor:
 
 
 def validation_due(epoch: int, cfg: TrainConfig) -> bool:
-    """Runtime validation every `val_every` epochs once the past is partly the model's own, and at
-    the last epoch (teacher-forced epochs say nothing about serving)."""
-    if epoch == cfg.epochs - 1:
-        return True
+    """Runtime validation every `val_every` epochs once the past is partly the model's own (teacher-
+    forced epochs say nothing about serving); the run's last epoch is validated too."""
     return own_fraction(epoch, cfg) > 0 and (epoch + 1) % cfg.val_every == 0
 
 
@@ -372,7 +370,11 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
         if p_own >= 1.0:  # the rollout loss rises while the past turns into the model's own: wait for it
             sched.step(val["loss"])
         served = None
-        if validator is not None and validation_due(epoch, cfg):
+        # The run's last epoch: the schedule's, or the last that fits the time budget.
+        now = time.perf_counter()
+        last = epoch == cfg.epochs - 1 or (cfg.max_minutes is not None
+                                           and now - t_start + (now - t0) > 60 * cfg.max_minutes)
+        if validator is not None and (last or validation_due(epoch, cfg)):
             served = validator(model, meta, workdir=out)
             model.train()
         state["train_seconds"] = time.perf_counter() - t_start
