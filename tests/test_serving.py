@@ -42,6 +42,8 @@ IDENTITY = {"name": "gated", "version": "0", "fingerprint": "0" * 16, "body_mode
             "keyframe_fps": 8.0}
 BODY = {"intent": "drink", "object": "mug", "keyframes": 4}
 WAIT_S = 15.0  # the most any condition below is waited for
+MEDIA = {"json": (b'{"gated": true}', "application/json"), "glb": (b"glTF-gated", "model/gltf-binary"),
+         "gltf": (b'{"asset": {}}', "model/gltf+json")}
 
 
 class GatedPool:
@@ -61,8 +63,10 @@ class GatedPool:
 
     def _run(self, job) -> JobResult:
         self.gate.wait(WAIT_S * 2)
-        item = StoredMotion(id=job.motion_id, spec=job.spec, seed=job.spec["seed"], model=IDENTITY, motions=[])
-        return JobResult(b'{"gated": true}', "application/json", {"export": 0.1}, item, generated=True)
+        item = job.item or StoredMotion(id=job.motion_id, spec=job.spec, seed=job.spec["seed"], model=IDENTITY,
+                                        motions=[])
+        content, media = MEDIA[job.fmt]
+        return JobResult(content, media, {"export": 0.1}, item, generated=job.item is None)
 
     def stop(self) -> None:
         self.gate.set()
@@ -176,6 +180,21 @@ def test_the_queue_serves_in_order_and_frees_its_slots():
         assert all(f.result().status_code == 200 for f in [first, *rest])
         assert [j.spec["seed"] for j in pool.jobs] == [1, 2, 3, 4]
         assert metric(url, "imos_workers_busy") == 0 and metric(url, "imos_queue_depth") == 0
+
+
+def test_a_rendered_gltf_is_sent_again_without_a_worker():
+    with gated_server() as (url, pool):
+        pool.gate.set()
+        first = httpx.post(f"{url}/v1/motions", json={**BODY, "seed": 5, "format": "glb"}, timeout=WAIT_S)
+        assert first.status_code == 200 and first.headers["X-Cache"] == "miss" and len(pool.jobs) == 1
+        again = httpx.post(f"{url}/v1/motions", json={**BODY, "seed": 5, "format": "glb"}, timeout=WAIT_S)
+        by_id = httpx.get(f"{url}/v1/motions/{first.headers['X-Motion-Id']}.glb", timeout=WAIT_S)
+        for r in (again, by_id):
+            assert r.status_code == 200 and r.headers["X-Cache"] == "hit" and r.content == first.content
+        assert len(pool.jobs) == 1
+        skeleton = httpx.post(f"{url}/v1/motions", json={**BODY, "seed": 5, "format": "glb", "include_mesh": False},
+                              timeout=WAIT_S)
+        assert skeleton.status_code == 200 and len(pool.jobs) == 2  # other options: rendered afresh
 
 
 # ---- connections --------------------------------------------------------------------------------------

@@ -157,7 +157,12 @@ class HeadAsGetMiddleware:
                 message = {"type": "http.response.body", "body": b""}
             await send(message)
 
-        await self.app({**scope, "method": "GET"}, receive, _send)
+        inner = {**scope, "method": "GET"}  # a copy: uvicorn reads the real method from its own scope
+        try:
+            await self.app(inner, receive, _send)
+        finally:
+            if "route" in inner:  # for the metrics' route label
+                scope["route"] = inner["route"]
 
 
 def create_app(settings: Settings | None = None, *, engine: Gateway | None = None, load: str = "background") -> FastAPI:

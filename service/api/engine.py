@@ -97,8 +97,10 @@ def _fingerprint(manifest: dict) -> str:
 
 class Engine:
     def __init__(self, settings: Settings, *, metrics: Metrics | None = None, store: MotionStore | None = None,
-                 synthesizer_factory: Callable[..., Any] | None = None) -> None:
+                 synthesizer_factory: Callable[..., Any] | None = None,
+                 render_cache_bytes: int = RENDER_CACHE_BYTES) -> None:
         self.settings = settings
+        self.render_cache_bytes = render_cache_bytes
         self.metrics = metrics or Metrics()
         self._store = store
         self._factory = synthesizer_factory or _default_synthesizer_factory
@@ -324,7 +326,7 @@ class Engine:
         with self._rendered_lock:
             self._rendered[key] = content
             self._rendered_bytes += len(content)
-            while self._rendered and self._rendered_bytes > RENDER_CACHE_BYTES:
+            while self._rendered and self._rendered_bytes > self.render_cache_bytes:
                 _, old = self._rendered.popitem(last=False)
                 self._rendered_bytes -= len(old)
 

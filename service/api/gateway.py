@@ -16,9 +16,10 @@ import logging
 import secrets
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from service.api.admission import Admission
@@ -31,6 +32,8 @@ from service.api.workers import Job, JobResult, WorkerCrashed, WorkerStartError,
 from service.config import Settings
 
 log = logging.getLogger("service.api")
+
+RENDERED_CACHE_BYTES = 64 * 2**20  # rendered glTF files kept here: a repeat is sent without a worker
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,8 @@ class Gateway:
         self._load_lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._io = ThreadPoolExecutor(2, thread_name_prefix="imos-store")
+        self._rendered: OrderedDict[tuple, tuple[bytes, str, StoredMotion]] = OrderedDict()
+        self._rendered_bytes = 0
 
     @property
     def store(self) -> MotionStore:
@@ -167,12 +172,16 @@ class Gateway:
                      gone: asyncio.Event | None = None) -> Served:
         """The motion for a spec, rendered: a store hit, else generated (and stored)."""
         motion_id = self.motion_id(spec)
+        if (hit := self._rendered_hit(motion_id, options)) is not None:
+            return hit
         item, store_ms = await self._lookup(motion_id)
         return await self._serve(motion_id, spec.model_dump(), item, options, store_ms, started, gone)
 
     async def fetch(self, motion_id: str, options: RenderOptions, *, started: float,
                     gone: asyncio.Event | None = None) -> Served:
         """A motion by id: from the store, else regenerated from its request record."""
+        if (hit := self._rendered_hit(motion_id, options)) is not None:
+            return hit
         item, store_ms = await self._lookup(motion_id)
         if item is not None:
             self._require_ready()
@@ -233,7 +242,36 @@ class Gateway:
             raise ApiError(**result.error)
         if result.generated:
             await self._put(result.item)
+        self._remember(motion_id, options, result)
         return Served(result.content, result.media_type, result.timings_ms, result.item, cached=not result.generated)
+
+    # ---- rendered glTF files, kept in this process -----------------------------------------------
+    def _rendered_hit(self, motion_id: str, options: RenderOptions) -> Served | None:
+        """A glTF rendered before (deterministic for its id and options): no store read, no worker."""
+        if options.fmt == "json":  # the JSON document carries this response's timings
+            return None
+        key = (motion_id, options.fmt, options.include_mesh)
+        hit = self._rendered.get(key)
+        if hit is None:
+            return None
+        self._rendered.move_to_end(key)
+        content, media_type, meta = hit
+        self.metrics.store.labels("hit").inc()
+        return Served(content, media_type, {"store": 0.0, "export": 0.0}, meta, cached=True)
+
+    def _remember(self, motion_id: str, options: RenderOptions, result: JobResult) -> None:
+        if options.fmt == "json":
+            return
+        key = (motion_id, options.fmt, options.include_mesh)
+        meta = replace(result.item, motions=[])  # the id, seed and spec the headers need
+        old = self._rendered.pop(key, None)
+        if old is not None:
+            self._rendered_bytes -= len(old[0])
+        self._rendered[key] = (result.content, result.media_type, meta)
+        self._rendered_bytes += len(result.content)
+        while self._rendered and self._rendered_bytes > RENDERED_CACHE_BYTES:
+            _, (content, _, _) = self._rendered.popitem(last=False)
+            self._rendered_bytes -= len(content)
 
     def _observe(self, job: Job, result: JobResult) -> None:
         m = self.metrics

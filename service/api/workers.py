@@ -95,7 +95,7 @@ def run_job(engine, job: Job) -> JobResult:
 def _load_engine(settings: Settings):
     from service.api.engine import Engine
 
-    engine = Engine(settings)
+    engine = Engine(settings, render_cache_bytes=0)  # the gateway keeps the rendered files
     engine.load()
     if not engine.ready:
         raise WorkerStartError(engine.error or "the model did not load")
