@@ -83,7 +83,7 @@ def server_url():
         proc.wait(30)
 
 
-def test_schemathesis_all_checks_find_nothing(server_url):
+def test_schemathesis_all_checks_find_nothing(server_url, tmp_path):
     """`schemathesis run --checks all` (examples, coverage, fuzzing and stateful phases; seed 1;
     IMOS_SCHEMATHESIS_EXAMPLES per operation, 10 by default) with schemathesis.toml and the
     hooks of tests/schemathesis_hooks.py: no failure, no warning."""
@@ -91,9 +91,10 @@ def test_schemathesis_all_checks_find_nothing(server_url):
     if not exe.is_file():
         pytest.fail("schemathesis is not installed (the test extra: pip install -c requirements.lock -e '.[test]')")
     env = {**os.environ, "SCHEMATHESIS_HOOKS": "tests.schemathesis_hooks", "PYTHONPATH": str(REPO)}
-    out = subprocess.run([str(exe), "run", f"{server_url}/openapi.json", "--checks", "all", "--max-examples",
-                          str(EXAMPLES), "--seed", "1", "--workers", "1", "--no-color", "--request-timeout", "60"],
-                         capture_output=True, text=True, timeout=1800, cwd=REPO, env=env)
+    out = subprocess.run([str(exe), "--config-file", str(REPO / "schemathesis.toml"), "--no-color", "run",
+                          f"{server_url}/openapi.json", "--checks", "all", "--max-examples", str(EXAMPLES), "--seed",
+                          "1", "--workers", "1", "--request-timeout", "60"],
+                         capture_output=True, text=True, timeout=1800, cwd=tmp_path, env=env)  # its cache: tmp_path
     text = out.stdout + out.stderr
     assert out.returncode == 0, text[-6000:]
     assert " passed" in text and "failed" not in text.split("SUMMARY")[-1] and "Warnings:" not in text, text[-3000:]
