@@ -447,6 +447,8 @@ def test_ids_are_matched_whole_and_echoed_short(client):
         assert "\n" not in r.headers.get("etag", "")
     b = _err(client.get("/v1/motions/" + "a" * 7000), 404)
     assert len(json.dumps(b)) < 400
+    b = _err(client.post("/v1/motions", json={**BASE, "k" * 3000: 1}), 422)  # an unknown field's name
+    assert len(json.dumps(b)) < 1000
 
 
 def test_if_none_match_on_an_unknown_id_is_404(client):

@@ -100,8 +100,8 @@ def _accepted(err: dict) -> Any:
 def validation_items(errors: list[dict], prefix: tuple = ()) -> list[dict]:
     items = []
     for e in errors:
-        item = {"loc": [*prefix, *[_plain(x) for x in e.get("loc", ())]], "msg": str(e.get("msg", "")),
-                "type": str(e.get("type", ""))}
+        loc = [short(x) if isinstance(x, str) else _plain(x) for x in e.get("loc", ())]  # a key may be the client's
+        item = {"loc": [*prefix, *loc], "msg": short(e.get("msg", ""), 300), "type": str(e.get("type", ""))}
         acc = _accepted(e)
         if acc is not None:
             item["accepted"] = _plain(acc)
