@@ -270,6 +270,22 @@ def test_generation_runs_in_worker_processes(real_server):
     assert len({r.headers["X-Motion-Id"] for r in results}) == 6
 
 
+def test_a_dead_worker_is_replaced(real_server):
+    from service.loadtest import _tree
+
+    url, proc = real_server
+    victim = next(p for p in _tree(proc.pid) if "spawn_main" in _cmdline(p))
+    os.kill(victim, 9)
+    until(lambda: not Path(f"/proc/{victim}").exists() or "Z" in Path(f"/proc/{victim}/stat").read_text().split()[2],
+          "the worker to die")
+    with ThreadPoolExecutor(4) as ex:  # both workers get jobs: the dead one is replaced first
+        results = list(ex.map(lambda seed: httpx.post(f"{url}/v1/motions", json={**BODY, "seed": seed}, timeout=300),
+                              range(200, 208)))
+    assert [r.status_code for r in results] == [200] * 8
+    workers = [p for p in _tree(proc.pid) if "spawn_main" in _cmdline(p)]
+    assert len(workers) == 2 and victim not in workers
+
+
 def _cmdline(pid: int) -> str:
     try:
         return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()

@@ -244,8 +244,15 @@ class ProcessWorkers:
 
     def _roundtrip(self, i: int, job: Job) -> JobResult:
         p = self._procs[i]
+        if p is not None and not p.proc.is_alive():  # died while idle: replace it before its next job
+            log.error("generation worker %s (pid %s) exited (status %s); starting another", i, p.proc.pid,
+                      p.proc.exitcode)
+            p.kill()
+            self._procs[i] = p = None
+            self._respawn(i)
+            p = self._procs[i]
         if p is None:
-            raise WorkerCrashed("the generation worker is restarting")
+            raise WorkerCrashed("the generation worker could not be restarted")
         try:
             p.conn.send(job)
             if not p.conn.poll(JOB_TIMEOUT_S):
