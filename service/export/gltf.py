@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import base64
 import json
+import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -130,6 +131,17 @@ def skin_influences(weights: np.ndarray, max_sets: int = 2) -> tuple[list[np.nda
     return [idx[:, 4 * s:4 * s + 4] for s in range(n_sets)], [top32[:, 4 * s:4 * s + 4] for s in range(n_sets)]
 
 
+_INFLUENCES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def body_influences(body) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """`skin_influences` of a body model's weights, computed once per body: they depend on the
+    weights alone and cost ~15 ms, half of a skinned glb export."""
+    if body not in _INFLUENCES:
+        _INFLUENCES[body] = skin_influences(body.skin_weights.detach().numpy())
+    return _INFLUENCES[body]
+
+
 def _material(name: str, colour) -> G.Material:
     return G.Material(name=name, pbrMetallicRoughness=G.PbrMetallicRoughness(
         baseColorFactor=[float(c) for c in colour], metallicFactor=0.0, roughnessFactor=0.8))
@@ -199,7 +211,7 @@ def motion_to_gltf(
             "POSITION": buf.add(verts, target=_ARRAY_BUFFER, minmax=True),
             "NORMAL": buf.add(vertex_normals(verts, faces), target=_ARRAY_BUFFER),
         }
-        joint_sets, weight_sets = skin_influences(body.skin_weights.detach().numpy())
+        joint_sets, weight_sets = body_influences(body)
         for s, (js, ws) in enumerate(zip(joint_sets, weight_sets)):
             attrs[f"JOINTS_{s}"] = buf.add(js, target=_ARRAY_BUFFER)
             attrs[f"WEIGHTS_{s}"] = buf.add(ws, target=_ARRAY_BUFFER)
