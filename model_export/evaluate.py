@@ -548,16 +548,22 @@ def aggregate(results: list[dict], recognizer: Recognizer, cfg: EvalConfig, inte
 SEED_METRICS = ("mpjpe", "mpjpe_frame1", "fid", "accuracy", "diversity", "multimodality", "semantic_ok_frac")
 
 
-def add_seed_means(rows: dict) -> None:
+def add_seed_means(rows: dict, own_seed: dict[str, str] | None = None) -> None:
     """A run trained with several seeds (rows RUN@seedS) gets the row RUN-seeds (RUN itself for an
-    ablation, which has no committed seed): each metric's mean and sd over the seeds, and the seeds."""
+    ablation, which has no committed seed): each metric's mean and sd over the seeds, and the seeds.
+    `own_seed` names the seed of a plain row that is one of them ({'ours': 'seed1'}: the committed
+    model is its run's seed 1, so it is not generated twice)."""
     runs: dict[str, list[str]] = {}
     for row in rows:
         if "@" in row:
             runs.setdefault(base_row(row), []).append(row)
     for run, seeds in runs.items():
+        label = {r: r.split("@", 1)[1] for r in seeds}
+        if run in rows and (own_seed or {}).get(run):
+            seeds = seeds + [run]
+            label[run] = own_seed[run]
         name = f"{run}-seeds" if run == "ours" or run in rows else run
-        out: dict = {"seeds": sorted(r.split("@", 1)[1] for r in seeds)}
+        out: dict = {"seeds": sorted(label.values())}
         for m in SEED_METRICS:
             vals = [rows[r][m]["mean"] for r in seeds if (rows[r].get(m) or {}).get("mean") is not None]
             if vals:
@@ -619,11 +625,14 @@ def evaluate(cfg: EvalConfig, bundles: dict[str, str], out: Path, *, classifier:
     results = run_sequences(cfg, bundles, indices, workers=workers, cache=folder, progress=progress)
     t_seq = time.perf_counter() - t0
     t0 = time.perf_counter()
+    seeds = {r: (json.loads((Path(p) / "manifest.json").read_text()).get("training") or {}).get("seed")
+             for r, p in bundles.items()}
+    seeds = {r: v for r, v in seeds.items() if v is not None}
     sets = {}
     for name, subset in split_sets(results, meta).items():
         if subset:
             sets[name] = aggregate(subset, recognizer, cfg, meta["intents"], rows)
-            add_seed_means(sets[name]["rows"])
+            add_seed_means(sets[name]["rows"], own_seed={"ours": f"seed{seeds['ours']}"} if "ours" in seeds else None)
     t_agg = time.perf_counter() - t0
     manifests = {r: json.loads((Path(p) / "manifest.json").read_text()) for r, p in bundles.items()}
     report = {

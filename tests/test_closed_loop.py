@@ -153,3 +153,16 @@ def test_training_selects_on_validation_served_by_the_runtime(dataset, tmp_path,
     assert 0.0 <= served["semantic_ok"] <= 1.0 and np.isfinite(served["mpjpe_mm"]) and served["mpjpe_mm"] > 0
     assert served["score"] == pytest.approx(served["mpjpe_mm"] + 100 * (1 - served["semantic_ok"]))
     assert run["best_val"] == pytest.approx(served["score"])
+
+
+def test_seed_rows_get_a_mean_and_sd_over_their_seeds():
+    from model_export.evaluate import add_seed_means
+
+    rows = {"ours": {"mpjpe": {"mean": 20.0}}, "ours@seed0": {"mpjpe": {"mean": 24.0}},
+            "no-attention@seed0": {"mpjpe": {"mean": 50.0}}, "no-attention@seed1": {"mpjpe": {"mean": 60.0}}}
+    add_seed_means(rows, own_seed={"ours": "seed1"})
+    assert rows["no-attention"]["seeds"] == ["seed0", "seed1"]
+    assert rows["no-attention"]["mpjpe"]["mean"] == pytest.approx(55.0)
+    assert rows["no-attention"]["mpjpe"]["sd"] == pytest.approx(np.std([50, 60], ddof=1))
+    assert rows["ours-seeds"]["seeds"] == ["seed0", "seed1"]  # the committed model is seed 1 of its run
+    assert rows["ours-seeds"]["mpjpe"]["mean"] == pytest.approx(22.0)
