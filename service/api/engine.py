@@ -244,7 +244,56 @@ class Engine:
         """The motion of a spec (no store): what a generation worker runs for a store miss."""
         return self._generate(spec, motion_id)
 
-    def _generate(self, spec: MotionSpec, motion_id: str) -> StoredMotion:
+    # ---- streaming ---------------------------------------------------------------------------
+    def stream(self, spec: MotionSpec, motion_id: str, emit: Callable[[bytes], None], *, prefix: str = "",
+               include_positions: bool = False, cancelled: Callable[[], bool] | None = None) -> StoredMotion:
+        """Generate while sending: emit(bytes) gets the header line with the grasp frame (before any
+        network runs), then each keyframe's output frames as soon as they exist (service.runtime.stream).
+        Returns the finished motion, equal to `generate`'s; raises StreamCancelled when `cancelled()`
+        turns true (checked at every keyframe). The closing line is the caller's (it stores first)."""
+        from service.export.stream_json import FrameEncoder
+        from service.runtime.stream import FrameAssembler, StreamCancelled
+
+        frames = FrameAssembler(spec.keyframes, self.identity.keyframe_fps, spec.fps, spec.in_place)
+        rest, head = self._stream_header(spec, motion_id, frames.num_frames, prefix)
+        encoder = FrameEncoder(self.body, rest, spec.num_samples, spec.fps, include_positions=include_positions)
+
+        def on_keyframe(t, *arrays) -> None:
+            if cancelled is not None and cancelled():
+                raise StreamCancelled(f"stream {motion_id} cancelled at keyframe {t}")
+            chunk = encoder.lines(frames.add(t, *arrays))
+            if t == 0:
+                chunk = head + chunk
+            if chunk:
+                emit(chunk)
+
+        return self._generate(spec, motion_id, on_keyframe=on_keyframe)
+
+    def stream_stored(self, item: StoredMotion, emit: Callable[[bytes], None], *, prefix: str = "",
+                      include_positions: bool = False) -> None:
+        """A stored motion as the same lines (header, then every frame), in batches."""
+        from service.export.stream_json import FrameEncoder, stored_batches
+
+        spec = MotionSpec.model_validate(item.spec)
+        rest, head = self._stream_header(spec, item.id, item.motions[0].num_frames, prefix, seed=item.seed,
+                                         model=item.model)
+        encoder = FrameEncoder(self.body, rest, len(item.motions), spec.fps, include_positions=include_positions)
+        emit(head)
+        for batch in stored_batches(item.motions):
+            emit(encoder.lines(batch))
+
+    def _stream_header(self, spec: MotionSpec, motion_id: str, num_frames: int, prefix: str, *,
+                       seed: int | None = None, model: dict | None = None) -> tuple[Any, bytes]:
+        from service.body.shape import shape_vector
+        from service.export.stream_json import header, line
+
+        rest = self.body.rest(shape_vector(spec.shape))
+        doc = header(motion_id=motion_id, seed=spec.seed if seed is None else seed,
+                     model=model or self.identity.as_dict(), spec=spec.model_dump(), body=self.body, rest=rest,
+                     num_frames=num_frames, fps=spec.fps, object_name=spec.object, prefix=prefix)
+        return rest, line(doc)
+
+    def _generate(self, spec: MotionSpec, motion_id: str, on_keyframe=None) -> StoredMotion:
         synth = self.synth if self.state == "warming" else self._require_ready()
         from service.runtime import MotionRequest
 
@@ -255,7 +304,10 @@ class Engine:
             num_samples=spec.num_samples, in_place=spec.in_place)
         t = time.perf_counter()
         try:
-            result = synth.generate(req)
+            result = synth.generate(req) if on_keyframe is None else synth.generate(req, on_keyframe=on_keyframe)
+        except _stream_cancelled():
+            self.metrics.generations.labels("cancelled").inc()
+            raise
         except _request_errors() as e:  # the runtime's request errors (unknown names, out of reach, ...)
             self.metrics.generations.labels("rejected").inc()
             raise _request_error(e) from e
@@ -340,6 +392,12 @@ def _request_errors() -> tuple[type[Exception], ...]:
     except ImportError:  # pragma: no cover
         return (ShapeError,)
     return (RequestError, ShapeError)
+
+
+def _stream_cancelled() -> type[Exception]:
+    from service.runtime.stream import StreamCancelled
+
+    return StreamCancelled
 
 
 def _stage_name(key: str) -> str:

@@ -116,7 +116,10 @@ def check_motions(motions: Sequence[Motion], num_joints: int) -> None:
 
 
 def _r(x, decimals: int) -> list:
-    return np.round(np.asarray(x, dtype=np.float64), decimals).tolist()
+    """Rounded to `decimals`, every zero written as 0.0 (+ 0.0 turns -0.0 into 0.0): a zero's sign
+    is noise of the arithmetic (slerp at weight 0 takes it from the next keyframe), and the streamed
+    frames (service.runtime.stream) must give the same bytes."""
+    return (np.round(np.asarray(x, dtype=np.float64), decimals) + 0.0).tolist()
 
 
 # ---- the JSON builder -----------------------------------------------------------------------

@@ -539,7 +539,12 @@ class Synthesizer:
         self.generate(MotionRequest(intent=self.intents[0] if "lift" not in self.intents else "lift",
                                     object="mug" if "mug" in self.objects else self.objects[0], keyframes=3))
 
-    def generate(self, req: MotionRequest) -> GenerationResult:
+    def generate(self, req: MotionRequest, *, on_keyframe=None) -> GenerationResult:
+        """on_keyframe(t, rotations, root, object_pose, holding), when given, is called with each
+        keyframe as soon as it is final (streaming): t = 0, the grasp, before any network runs, then
+        t = 1 .. keyframes-1; per sample, world frame, before in_place: local rotations relative to
+        rest (B, J, 3, 3), root (B, 3), object pose (B, 4, 4), holding [left, right] (B, 2). The
+        arrays are read-only views; an exception it raises stops the generation."""
         from service.body.shape import shape_vector
 
         timings: dict[str, float] = {}
@@ -577,6 +582,8 @@ class Synthesizer:
         offset = np.array([root_w0[0], 0.0, root_w0[2]], np.float32)
         obj_w0 = g.object_pose.detach().numpy().astype(np.float32)
         holding0 = np.array(["left" in hands, "right" in hands])
+        if on_keyframe is not None:
+            on_keyframe(0, *(np.broadcast_to(a, (b, *a.shape)) for a in (rot0, root_w0, obj_w0, holding0)))
 
         pose0 = matrix_to_rot6d_np(rot0[self._pose_idx])
         obj0 = np.concatenate([obj_w0[:3, 3] - offset, matrix_to_rot6d_np(obj_w0[:3, :3])])
@@ -636,6 +643,9 @@ class Synthesizer:
                 stage["fk"] += t2 - t1
                 stage["optimizer"] += t3 - t2
                 clock[0] = t3
+                if on_keyframe is not None:  # keyframe t is final (the stream's time is in no stage)
+                    on_keyframe(t, rot, root_w[:, t], obj_pose[:, t], holding[:, t])
+                    clock[0] = time.perf_counter()
                 return np.concatenate([pose_now[:, :3, 3] - offset, matrix_to_rot6d_np(pose_now[:, :3, :3])], -1)
 
             self.networks.rollout(phi, np.repeat(pose0[None], b, 0), np.repeat((root_w0 - offset)[None], b, 0),

@@ -1,0 +1,134 @@
+"""Output frames while a generation runs: keyframes in (Synthesizer.generate's `on_keyframe`),
+output-rate frames out, each as soon as the keyframes it is computed from exist.
+
+    frames = FrameAssembler(keyframes=15, keyframe_fps=8.0, fps=30.0, in_place=False)
+    batch = frames.add(t, rotations, root, object_pose, holding)   # -> FrameBatch or None
+
+The values are those of the finished motion bit for bit: the same functions as `generate` (the
+quaternions, in_place) and `interpolate_motion` (slerp, lerp, the nearest keyframe's holding
+hand), applied to the frames that are ready. Output frame j interpolates keyframes i0 and i0 + 1
+with weight w; it is ready once keyframe i0 + 1 exists, or keyframe i0 alone when w is exactly 0
+(slerp and lerp then return keyframe i0's values whatever the next keyframe holds, but for the
+sign of a zero: 1.0 * -0.0 + 0.0 * q1 is -0.0 or +0.0 as q1 is negative or not; the JSON writers
+write every zero as 0.0, so the documents are equal byte for byte). So the grasp frame is sent
+before any network runs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from service.motion import HOLD_LEFT, HOLD_RIGHT
+from service.runtime.interpolate import sample_times, slerp
+
+
+class StreamCancelled(Exception):
+    """The stream's client has gone: the generation stops at the next keyframe."""
+
+
+@dataclass
+class FrameBatch:
+    """Consecutive output frames of every sample; arrays are (samples, frames, ...)."""
+
+    index: np.ndarray  # (n,) output frame numbers
+    rotations: np.ndarray  # (B, n, J, 4) float32 quaternions [x, y, z, w] relative to rest
+    root: np.ndarray  # (B, n, 3) float32
+    object_translation: np.ndarray  # (B, n, 3) float32
+    object_rotation: np.ndarray  # (B, n, 4) float32
+    holding: np.ndarray  # (B, n) int64 HOLD_* codes
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+
+@dataclass
+class _Key:
+    quats: np.ndarray  # (B, J, 4)
+    root: np.ndarray  # (B, 3)
+    obj_t: np.ndarray  # (B, 3)
+    obj_q: np.ndarray  # (B, 4)
+    code: np.ndarray  # (B,)
+
+
+class FrameAssembler:
+    def __init__(self, keyframes: int, keyframe_fps: float, fps: float, in_place: bool = False) -> None:
+        self.keyframes, self.in_place = int(keyframes), bool(in_place)
+        # interpolate_motion's own test: the keyframes are the frames
+        self.direct = self.keyframes < 2 or abs(float(fps) - float(keyframe_fps)) < 1e-9
+        if self.direct:
+            self.num_frames = self.keyframes
+        else:
+            _, self._i0, self._w = sample_times(self.keyframes, float(keyframe_fps), float(fps))
+            self._i1 = np.minimum(self._i0 + 1, self.keyframes - 1)
+            self.num_frames = len(self._w)
+        self._keys: list[_Key] = []
+        self._root0: np.ndarray | None = None
+        self.sent = 0  # output frames handed out so far
+
+    @property
+    def done(self) -> bool:
+        return self.sent == self.num_frames
+
+    def add(self, t: int, rotations, root, object_pose, holding) -> FrameBatch | None:
+        """Keyframe t (they come in order, from 0); the output frames now ready, if any."""
+        from service.runtime.synthesizer import matrix_to_quat_np
+
+        if t != len(self._keys):
+            raise ValueError(f"keyframe {t} came after {len(self._keys)} keyframes")
+        root = np.asarray(root, np.float32)
+        obj_t = np.asarray(object_pose)[..., :3, 3].copy()
+        if self._root0 is None:
+            self._root0 = root.copy()
+        if self.in_place:  # as generate: minus the root's horizontal drift since keyframe 0
+            drift = root - self._root0
+            drift[..., 1] = 0.0
+            root, obj_t = root - drift, obj_t - drift
+        quats = matrix_to_quat_np(rotations)
+        obj_q = matrix_to_quat_np(np.asarray(object_pose)[..., :3, :3])
+        h = np.asarray(holding)
+        code = (h[..., 0] * HOLD_LEFT + h[..., 1] * HOLD_RIGHT).astype(np.int64)
+        self._keys.append(_Key(quats, root.astype(np.float32), obj_t.astype(np.float32), obj_q, code))
+        return self._ready()
+
+    def _is_ready(self, j: int) -> bool:
+        have = len(self._keys)
+        if self.direct:
+            return j < have
+        i0, i1 = int(self._i0[j]), int(self._i1[j])
+        if i1 < have:
+            return True
+        return i0 < have and self._w[j] == 0.0
+
+    def _ready(self) -> FrameBatch | None:
+        start = self.sent
+        while self.sent < self.num_frames and self._is_ready(self.sent):
+            self.sent += 1
+        if self.sent == start:
+            return None
+        frames = np.arange(start, self.sent)
+        stack = {name: np.stack([getattr(k, name) for k in self._keys], 1)
+                 for name in ("quats", "root", "obj_t", "obj_q", "code")}  # (B, keyframes so far, ...)
+        if self.direct:
+            return FrameBatch(frames, *(stack[n][:, frames] for n in ("quats", "root", "obj_t", "obj_q", "code")))
+        return self._interpolated(frames, stack)
+
+    def _interpolated(self, frames: np.ndarray, stack: dict[str, np.ndarray]) -> FrameBatch:
+        """interpolate_motion's arithmetic on these frames (a frame with w = 0 whose next keyframe
+        is not here yet takes keyframe i0 in its place: the weight-0 term does not change it)."""
+        i0, w = self._i0[frames], self._w[frames]
+        i1 = np.minimum(self._i1[frames], len(self._keys) - 1)
+        b, n = stack["quats"].shape[0], len(frames)
+        joints = stack["quats"].shape[2]
+
+        def lerp(a: np.ndarray) -> np.ndarray:
+            ww = w.reshape(1, -1, *([1] * (a.ndim - 2)))
+            return ((1 - ww) * a[:, i0] + ww * a[:, i1]).astype(np.float32)
+
+        w_joint = np.broadcast_to(w[None, :, None], (b, n, joints))
+        rot = slerp(stack["quats"][:, i0], stack["quats"][:, i1], w_joint).astype(np.float32)
+        obj_q = slerp(stack["obj_q"][:, i0], stack["obj_q"][:, i1], np.broadcast_to(w[None], (b, n)))
+        nearest = np.where(w < 0.5, i0, self._i1[frames])
+        return FrameBatch(frames, rot, lerp(stack["root"]), lerp(stack["obj_t"]), obj_q.astype(np.float32),
+                          stack["code"][:, nearest].copy())
