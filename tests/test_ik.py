@@ -69,3 +69,61 @@ def test_shoulder_girdle_extends_the_reach(body):
     err = pb.solve_arm("right", ahead[None], torch.eye(3)[None], elbow_pole("right")[None])
     assert float(err) < 0.01
     assert math.degrees(float(_angle(pb.local_rotations()[0, JOINT_INDEX["clavicle_r"]]))) > 1.0
+
+
+def _arc(body, side: str, n: int = 60):
+    """A hand sweeping at arm's length from ahead of the belly, up past the face, to overhead and
+    behind, turning about the vertical as it goes: where the elbow must swing out of the way."""
+    rest = body.rest(shape_vector({}))
+    pb = PoseBuilder(body, rest, n)
+    shoulder = pb.positions()[0, JOINT_INDEX[f"upperarm_{side[0]}"]]
+    s = torch.linspace(0, 1, n)
+    phi = torch.deg2rad(-30 + 170 * s)
+    inward = (-0.3 if side == "left" else 0.3) * torch.ones_like(s)
+    wrist = shoulder + 0.45 * torch.stack([inward, torch.sin(phi), torch.cos(phi)], 1)
+    rot = roma.rotvec_to_rotmat(torch.tensor([0.0, 1.0, 0.0]) * (0.8 * math.pi * s)[:, None])
+    return pb, wrist, rot, s
+
+
+def _worst_step_deg(pb: PoseBuilder) -> float:
+    local = pb.local_rotations()
+    return math.degrees(float(_angle(local[:-1].transpose(-1, -2) @ local[1:]).max()))
+
+
+def test_one_motion_keeps_the_arm_continuous(body):
+    """Frames that are one motion (times set) get one smooth arm: no joint turns more than the
+    data check's 30 degrees between 1/30 s frames, within the limits; the same targets solved
+    frame by frame (independent candidates) flip the elbow between solutions."""
+    for side in ("left", "right"):
+        pb, wrist, rot, s = _arc(body, side)
+        pb.times = s * 2.0  # 60 frames over 2 s: 1/30 s apart
+        pb.solve_arm(side, wrist, rot, elbow_pole(side).expand(len(s), 3))
+        assert _worst_step_deg(pb) < 30, side
+        local = pb.local_rotations()
+        for name in ARM:
+            j = JOINT_INDEX[f"{name}_{side[0]}"]
+            assert math.degrees(float(_angle(local[:, j]).max())) <= joint_limit_deg(JOINT_NAMES[j]) + 1e-3
+        apart, wrist2, rot2, _ = _arc(body, side)
+        apart.solve_arm(side, wrist2, rot2, elbow_pole(side).expand(len(s), 3))
+        assert _worst_step_deg(apart) > 30, side  # what the tracking is for
+
+
+def test_tracked_choice_follows_a_moving_optimum_within_the_rate():
+    import numpy as np
+
+    from service.ik import TRACK_RATE, smooth_choice
+
+    # the per-frame best choice leaps from one end of the grid to the other at frame 10
+    values = np.linspace(-1.0, 1.0, 21)
+    f = 20
+    best = np.where(np.arange(f) < 10, 0, 20)
+    cost = 5.0 * np.abs(values[None, :] - values[best][:, None])
+    dt = np.full(f, 1 / 30.0)
+    pick = smooth_choice(cost, np.broadcast_to(values, (f, 21)), (np.arange(f), dt))
+    steps = np.abs(np.diff(values[pick]))
+    assert steps.max() <= TRACK_RATE / 30 + 0.1 + 1e-9  # one grid step (0.1) of slack
+    assert pick[0] == 0 and pick[-1] == 20  # it still gets there
+    # frames handed over out of time order are tracked in time order
+    perm = np.random.default_rng(0).permutation(f)
+    pick2 = smooth_choice(cost[perm], np.broadcast_to(values, (f, 21)), (np.argsort(perm), dt))
+    assert np.array_equal(pick2, pick[perm])
