@@ -28,7 +28,7 @@ from service import __version__
 from service.api.errors import error_body, install_error_handlers
 from service.api.gateway import Gateway
 from service.api.metrics import Metrics, MetricsMiddleware
-from service.api.routers import docs, health, motions, viewer, vocabulary
+from service.api.routers import docs, health, motions, streams, viewer, vocabulary
 from service.config import Settings, get_settings
 
 log = logging.getLogger("service.api")
@@ -165,6 +165,25 @@ class HeadAsGetMiddleware:
                 scope["route"] = inner["route"]
 
 
+def _document_models(app: FastAPI, models: tuple) -> None:
+    """Put models that only a `$ref` names (the stream's messages) into the OpenAPI components."""
+    base = app.openapi
+
+    def openapi() -> dict:
+        if app.openapi_schema:
+            return app.openapi_schema
+        doc = base()
+        schemas = doc.setdefault("components", {}).setdefault("schemas", {})
+        for model in models:
+            schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
+            for name, sub in schema.pop("$defs", {}).items():
+                schemas.setdefault(name, sub)
+            schemas.setdefault(model.__name__, schema)
+        return doc
+
+    app.openapi = openapi
+
+
 def create_app(settings: Settings | None = None, *, engine: Gateway | None = None, load: str = "background") -> FastAPI:
     settings = settings or get_settings()
     if load not in ("background", "sync", "none"):
@@ -194,11 +213,13 @@ def create_app(settings: Settings | None = None, *, engine: Gateway | None = Non
     app.state.engine = engine if engine is not None else Gateway(settings, metrics=metrics)
     install_error_handlers(app)
     app.include_router(motions.router)
+    app.include_router(streams.router)
     app.include_router(vocabulary.router)
     app.include_router(health.router)
     app.include_router(viewer.router)
     app.include_router(docs.router)
     viewer.mount_static(app)
+    _document_models(app, streams.MESSAGES)
     origins = [o.strip() for o in settings.cors_origins.split(",") if o.strip()]
     if origins:
         app.add_middleware(CORSMiddleware, allow_origins=origins, allow_methods=["GET", "POST", "OPTIONS"],

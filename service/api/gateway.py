@@ -3,6 +3,7 @@
     gateway = Gateway(settings)       # app.state.engine; the routers reach it through deps.get_engine
     gateway.start(background=True)    # workers load and warm their models; /readyz turns 200
     served = await gateway.obtain(spec, options, gone=event, started=t0)
+    stream = await gateway.open_stream(spec, options, gone=event, started=t0)   # service.api.streaming
 
 Nothing here blocks the event loop: the store's file reads and writes run on a small thread pool
 of their own, generation and rendering on the workers (service.api.workers) behind the bounded
@@ -22,13 +23,14 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any
 
-from service.api.admission import Admission
-from service.api.engine import ModelIdentity, now_ms
+from service.api.admission import Admission, ClientGone
+from service.api.engine import ModelIdentity, links, now_ms
 from service.api.errors import ApiError, short
 from service.api.metrics import Metrics
 from service.api.schemas import SEED_MAX, MotionCreate, MotionSpec, output_frames
 from service.api.store import MotionStore, StoredMotion, make_store
-from service.api.workers import Job, JobResult, WorkerCrashed, WorkerStartError, make_pool
+from service.api.streaming import MotionStream, StreamEnd
+from service.api.workers import STREAM, Job, JobResult, WorkerCrashed, WorkerStartError, make_pool
 from service.config import Settings
 
 log = logging.getLogger("service.api")
@@ -208,6 +210,58 @@ class Gateway:
                            "POST the request again")
         return spec
 
+    # ---- streams ---------------------------------------------------------------------------------
+    async def open_stream(self, spec: MotionSpec, options: RenderOptions, *, started: float,
+                          gone: asyncio.Event | None = None) -> MotionStream:
+        """A stream of the spec's motion: generated on a worker behind the same admission as
+        POST /v1/motions (or a stored motion's lines), its chunks arriving as they are made."""
+        motion_id = self.motion_id(spec)
+        item, store_ms = await self._lookup(motion_id)
+        job = Job(motion_id, spec.model_dump() if item is None else item.spec, STREAM,
+                  include_positions=options.include_positions, prefix=options.prefix, item=item,
+                  timings_ms={"store": store_ms})
+        stream = MotionStream(cancel=lambda: self.pool.cancel(job))
+        stream.task = asyncio.ensure_future(self._run_stream(job, stream, options, started, gone))
+        return stream
+
+    async def _run_stream(self, job: Job, stream: MotionStream, options: RenderOptions, started: float,
+                          gone: asyncio.Event | None) -> None:
+        try:
+            result = await self._admit(job, started, gone, sink=stream.push_threadsafe)
+            self._observe(job, result)
+            if result.error is not None:
+                raise ApiError(**result.error)
+            if result.generated:
+                await self._put(result.item)
+        except (ApiError, ClientGone) as e:
+            stream.finish(e)
+            return
+        except Exception as e:  # a bug: the stream ends with an error line, the server carries on
+            log.exception("stream %s failed", job.motion_id)
+            stream.finish(e)
+            return
+        item = result.item
+        stream.finish(StreamEnd({"type": "end", "id": item.id, "links": links(options.prefix, item.id),
+                                 "flags": [list(m.flags) for m in item.motions], "cached": not result.generated},
+                                dict(result.timings_ms)))
+
+    async def _admit(self, job: Job, started: float, gone: asyncio.Event | None, sink=None) -> JobResult:
+        """The job through admission (503 + Retry-After when refused) onto a worker."""
+        queued = time.perf_counter()
+
+        async def start() -> JobResult:
+            job.timings_ms["queue"] = now_ms(queued)
+            job.before_ms = now_ms(started)
+            fut = self.pool.submit(job) if sink is None else self.pool.submit(job, sink=sink)
+            return await asyncio.wrap_future(fut)
+
+        deadline = time.monotonic() - (time.perf_counter() - started) + self.settings.deadline_s
+        try:
+            return await self.admission.run(start, deadline=deadline, gone=gone)
+        except WorkerCrashed as e:
+            self.metrics.generations.labels("failed").inc()
+            raise ApiError(500, "worker_failed", f"{e}; retry the request", headers={"Retry-After": "1"}) from None
+
     # ---- the work ----------------------------------------------------------------------------------
     async def _run_io(self, fn, *args):
         return await asyncio.get_running_loop().run_in_executor(self._io, fn, *args)
@@ -224,19 +278,7 @@ class Gateway:
                      store_ms: float, started: float, gone: asyncio.Event | None) -> Served:
         job = Job(motion_id, spec, options.fmt, options.include_mesh, options.include_positions, options.prefix,
                   item=item, timings_ms={"store": store_ms})
-        queued = time.perf_counter()
-
-        async def start() -> JobResult:
-            job.timings_ms["queue"] = now_ms(queued)
-            job.before_ms = now_ms(started)
-            return await asyncio.wrap_future(self.pool.submit(job))
-
-        deadline = time.monotonic() - (time.perf_counter() - started) + self.settings.deadline_s
-        try:
-            result: JobResult = await self.admission.run(start, deadline=deadline, gone=gone)
-        except WorkerCrashed as e:
-            self.metrics.generations.labels("failed").inc()
-            raise ApiError(500, "worker_failed", f"{e}; retry the request", headers={"Retry-After": "1"}) from None
+        result = await self._admit(job, started, gone)
         self._observe(job, result)
         if result.error is not None:
             raise ApiError(**result.error)
@@ -277,7 +319,8 @@ class Gateway:
         m = self.metrics
         m.stage("queue", job.timings_ms.get("queue", 0.0))
         if result.error is not None:
-            m.generations.labels("rejected" if result.error["status"] < 500 else "failed").inc()
+            status = result.error["status"]
+            m.generations.labels("cancelled" if status == 499 else "rejected" if status < 500 else "failed").inc()
             return
         t = result.timings_ms
         if result.generated:
@@ -286,7 +329,7 @@ class Gateway:
                     m.stage(k, v)
             m.generations.labels("ok").inc()
             m.samples.inc(len(result.item.motions))
-        if "export" in t:
+        if "export" in t and job.fmt != STREAM:
             m.stage(f"export_{job.fmt}", t["export"])
 
     async def _put(self, item: StoredMotion) -> None:

@@ -3,6 +3,8 @@
     pool = make_pool(settings)          # ProcessWorkers (default) or ThreadWorkers
     identity = pool.start()             # blocks until every worker has loaded and warmed its model
     future = pool.submit(job)           # concurrent.futures.Future -> JobResult
+    future = pool.submit(job, sink=f)   # a stream (job.fmt "ndjson"): f(bytes) gets each chunk as made
+    pool.cancel(job)                    # a stream's client left: the worker stops at the next keyframe
     pool.stop()
 
 `process` (IMOS_WORKER_MODE, the default): each worker is its own process (spawned, so no torch or
@@ -12,12 +14,19 @@ frame code of a generation is mostly numpy and Python, which a GIL would seriali
 it on every core. `thread`: the workers are threads of the server process, each with its own
 engine (tests, or a machine with one core).
 
+A stream's chunks come back over the same pipe as ("chunk", bytes) messages ahead of its
+JobResult, and the feeding thread hands each to the job's sink at once; a cancel is a job number
+the server writes into the worker's shared cancel slot (a RawValue), which the worker reads at
+every keyframe (a cancelled job ends with the error `cancelled`, status 499, and is not stored).
+
 A worker that dies (or runs past JOB_TIMEOUT_S) fails its job with a 500 and is replaced; the
 pool never has more jobs running than workers: admission (service.api.admission) keeps the queue.
+A stream's JOB_TIMEOUT_S counts from its last chunk.
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
 import os
 import queue
@@ -48,6 +57,8 @@ class Job:
     item: Any = None  # StoredMotion: a store hit, only rendered
     timings_ms: dict[str, float] = field(default_factory=dict)  # the request's stages so far (store, queue)
     before_ms: float = 0.0  # the request's time before the job
+    seq: int = 0  # the pool's number for the job (what a cancel names)
+    cancelled: bool = False  # set by pool.cancel (read here; a worker process reads its cancel slot)
 
 
 @dataclass
@@ -69,13 +80,35 @@ class WorkerStartError(RuntimeError):
     """A worker could not load its model: the message is the worker's reason."""
 
 
-def run_job(engine, job: Job) -> JobResult:
-    """What a worker does with a job; every failure comes back as data (never raised)."""
+STREAM = "ndjson"  # Job.fmt of a stream
+CANCELLED = {"status": 499, "code": "cancelled", "message": "the client left; the generation was stopped"}
+
+
+def run_stream(engine, job: Job, emit, cancelled) -> JobResult:
+    """A stream: generate while emitting (or emit a stored motion's lines); the motion comes back."""
+    from service.api.schemas import MotionSpec
+
+    item, generated = job.item, job.item is None
+    if generated:
+        item = engine.stream(MotionSpec.model_validate(job.spec), job.motion_id, emit, prefix=job.prefix,
+                             include_positions=job.include_positions, cancelled=cancelled)
+    else:
+        engine.stream_stored(item, emit, prefix=job.prefix, include_positions=job.include_positions)
+    return JobResult(b"", "application/x-ndjson", {**item.timings_ms, **job.timings_ms}, item, generated,
+                     worker=os.getpid())
+
+
+def run_job(engine, job: Job, emit=None, cancelled=None) -> JobResult:
+    """What a worker does with a job; every failure comes back as data (never raised). A stream
+    (fmt "ndjson") sends its lines through emit(bytes) and stops when cancelled() turns true."""
     from service.api.errors import ApiError
     from service.api.schemas import MotionSpec
+    from service.runtime.stream import StreamCancelled
 
     started = time.perf_counter()
     try:
+        if job.fmt == STREAM:
+            return run_stream(engine, job, emit or (lambda chunk: None), cancelled)
         item, generated = job.item, False
         if item is None:
             item, generated = engine.generate(MotionSpec.model_validate(job.spec), job.motion_id), True
@@ -83,6 +116,8 @@ def run_job(engine, job: Job) -> JobResult:
                                  cached=not generated, prefix=job.prefix, extra_timings=job.timings_ms,
                                  started=started, before_ms=job.before_ms)
         return JobResult(rendered.content, rendered.media_type, rendered.timings_ms, item, generated, worker=os.getpid())
+    except StreamCancelled:
+        return JobResult(error=dict(CANCELLED), worker=os.getpid())
     except ApiError as e:
         return JobResult(error={"status": e.status, "code": e.code, "message": e.message, "details": e.details,
                                 "accepted": e.accepted}, worker=os.getpid())
@@ -126,14 +161,18 @@ class ThreadWorkers:
             item = self._jobs.get()
             if item is None:
                 return
-            job, fut = item
+            job, fut, sink = item
             if fut.set_running_or_notify_cancel():
-                fut.set_result(run_job(engine, job))
+                fut.set_result(JobResult(error=dict(CANCELLED)) if job.cancelled
+                               else run_job(engine, job, sink, lambda: job.cancelled))
 
-    def submit(self, job: Job) -> Future:
+    def submit(self, job: Job, sink=None) -> Future:
         fut: Future = Future()
-        self._jobs.put((job, fut))
+        self._jobs.put((job, fut, sink))
         return fut
+
+    def cancel(self, job: Job) -> None:
+        job.cancelled = True
 
     def pids(self) -> list[int]:
         return [os.getpid()] * len(self._threads)
@@ -145,8 +184,10 @@ class ThreadWorkers:
 
 
 # ---- processes ----------------------------------------------------------------------------------
-def _worker_main(conn, settings: Settings) -> None:
-    """The body of a worker process: load, say so, then answer jobs until the pipe closes."""
+def _worker_main(conn, settings: Settings, cancel=None) -> None:
+    """The body of a worker process: load, say so, then answer jobs until the pipe closes; a
+    stream's chunks go out as ("chunk", bytes) before its result. `cancel`: the shared slot
+    holding the number of the job to stop."""
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(var, str(settings.torch_threads))
     try:
@@ -160,13 +201,17 @@ def _worker_main(conn, settings: Settings) -> None:
             job = conn.recv()
         except (EOFError, OSError, KeyboardInterrupt):
             return
-        conn.send(run_job(engine, job))
+        emit = lambda chunk: conn.send(("chunk", chunk))  # noqa: E731
+        stop = (lambda job=job: cancel.value == job.seq) if cancel is not None else None
+        conn.send(run_job(engine, job, emit, stop))
 
 
 class _Process:
     def __init__(self, ctx, settings: Settings, index: int) -> None:
         self.conn, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_worker_main, args=(child, settings), name=f"imos-worker-{index}", daemon=True)
+        self.cancel = ctx.RawValue("q", 0)  # the number of the job to stop (read by the worker per keyframe)
+        self.proc = ctx.Process(target=_worker_main, args=(child, settings, self.cancel), name=f"imos-worker-{index}",
+                                daemon=True)
         self.proc.start()
         child.close()
 
@@ -208,6 +253,8 @@ class ProcessWorkers:
         self.identity: dict | None = None
         self.restarts = 0
         self._stopping = False
+        self._seq = itertools.count(1)
+        self._running: dict[int, Job] = {}  # slot -> the job it runs
 
     def start(self) -> dict:
         procs = [_Process(self._ctx, self.settings, i) for i in range(self.n)]
@@ -232,17 +279,20 @@ class ProcessWorkers:
             item = self._jobs.get()
             if item is None:
                 return
-            job, fut = item
+            job, fut, sink = item
             if not fut.set_running_or_notify_cancel():
                 continue
+            if job.cancelled:
+                fut.set_result(JobResult(error=dict(CANCELLED)))
+                continue
             try:
-                fut.set_result(self._roundtrip(i, job))
+                fut.set_result(self._roundtrip(i, job, sink))
             except WorkerCrashed as e:
                 fut.set_exception(e)
                 if not self._stopping:
                     self._respawn(i)
 
-    def _roundtrip(self, i: int, job: Job) -> JobResult:
+    def _roundtrip(self, i: int, job: Job, sink=None) -> JobResult:
         p = self._procs[i]
         if p is not None and not p.proc.is_alive():  # died while idle: replace it before its next job
             log.error("generation worker %s (pid %s) exited (status %s); starting another", i, p.proc.pid,
@@ -253,16 +303,26 @@ class ProcessWorkers:
             p = self._procs[i]
         if p is None:
             raise WorkerCrashed("the generation worker could not be restarted")
+        self._running[i] = job
         try:
             p.conn.send(job)
-            if not p.conn.poll(JOB_TIMEOUT_S):
-                raise TimeoutError(f"no answer within {JOB_TIMEOUT_S:.0f} s")
-            return p.conn.recv()
+            if job.cancelled:  # cancelled while it was being sent
+                p.cancel.value = job.seq
+            while True:
+                if not p.conn.poll(JOB_TIMEOUT_S):
+                    raise TimeoutError(f"no answer within {JOB_TIMEOUT_S:.0f} s")
+                message = p.conn.recv()
+                if isinstance(message, JobResult):
+                    return message
+                if sink is not None:  # ("chunk", bytes) of a stream
+                    sink(message[1])
         except (EOFError, OSError, TimeoutError) as e:
             log.error("generation worker %s (pid %s) lost: %s; starting another", i, p.proc.pid, e)
             p.kill()
             self._procs[i] = None
             raise WorkerCrashed(f"the generation worker stopped ({type(e).__name__})") from None
+        finally:
+            self._running.pop(i, None)
 
     def _respawn(self, i: int) -> None:
         """A new process in slot i (this slot's feeding thread waits for it)."""
@@ -279,10 +339,19 @@ class ProcessWorkers:
         self._procs[i] = p
         self.restarts += 1
 
-    def submit(self, job: Job) -> Future:
+    def submit(self, job: Job, sink=None) -> Future:
+        job.seq = next(self._seq)
         fut: Future = Future()
-        self._jobs.put((job, fut))
+        self._jobs.put((job, fut, sink))
         return fut
+
+    def cancel(self, job: Job) -> None:
+        """Stop a job: before it starts (it is never sent), or at its worker's next keyframe."""
+        job.cancelled = True
+        for i, running in list(self._running.items()):
+            p = self._procs[i]
+            if running is job and p is not None:
+                p.cancel.value = job.seq
 
     def pids(self) -> list[int]:
         return [p.proc.pid for p in self._procs if p is not None]
