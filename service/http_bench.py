@@ -10,6 +10,16 @@ Each timed request has a fresh seed, so every one is generated (no store hits), 
 client-side wall time (connection kept alive), plus the server's own stage medians from
 `timings_ms` of the JSON responses and the store-hit latencies. `imos bench --json` merges this.
 Targets: http_json_ms_p50 <= 50, http_glb_ms_p50 <= 90. `imos loadtest` measures concurrency.
+
+Streams (POST /v1/motions/stream, the same request, fresh seeds, the grasp cached by the warm-up):
+  stream_first_frame_ms_p50/p95   the server's own: from the request's arrival to the first frame's
+                                  bytes handed to the socket (the closing line's timings_ms.first_frame)
+  stream_first_frame_client_ms_p50  the client's: from sending the request to reading the first frame
+  stream_frame_gap_ms_p50/p95/max the client's time between consecutive frame lines (frames come in
+                                  bursts: those between two keyframes arrive together)
+  stream_keyframe_gap_ms_p50      between consecutive bursts (one per keyframe)
+  stream_total_ms_p50             the client's time to the closing line
+Target: stream_first_frame_ms_p50 <= 5.
 """
 
 from __future__ import annotations
@@ -22,7 +32,8 @@ import sys
 import time
 from pathlib import Path
 
-TARGETS_MS = {"http_json_ms_p50": 50.0, "http_glb_ms_p50": 90.0}
+TARGETS_MS = {"http_json_ms_p50": 50.0, "http_glb_ms_p50": 90.0, "stream_first_frame_ms_p50": 5.0}
+BURST_MS = 1.0  # frame lines closer than this arrived in one burst (one keyframe's frames)
 REQUEST = {"intent": "drink", "object": "mug", "keyframes": 15, "fps": 30, "num_samples": 1}
 
 
@@ -69,6 +80,48 @@ def _p50(xs: list[float]) -> float:
     return round(statistics.median(xs), 2) if xs else float("nan")
 
 
+def _pct(xs: list[float], q: float) -> float:
+    return round(float(sorted(xs)[min(len(xs) - 1, int(q * len(xs)))]), 2) if xs else float("nan")
+
+
+def _timed_stream(client, body: dict) -> tuple[list[float], dict]:
+    """One stream: the client's ms (from sending) at each frame line, and the closing message."""
+    import orjson
+
+    t = time.perf_counter()
+    arrivals, end = [], None
+    with client.stream("POST", "/v1/motions/stream", json=body) as r:
+        if r.status_code != 200:
+            raise RuntimeError(f"POST /v1/motions/stream {body} -> {r.status_code}: {r.read()[:300]!r}")
+        for text in r.iter_lines():
+            if text.startswith('{"type":"frame"'):
+                arrivals.append((time.perf_counter() - t) * 1000.0)
+            elif text:
+                message = orjson.loads(text)
+                end = message if message["type"] in ("end", "error") else end
+    if end is None or end["type"] != "end":
+        raise RuntimeError(f"stream {body} ended without its closing line: {end}")
+    return arrivals, end
+
+
+def measure_streams(client, repeats: int, seed0: int) -> dict:
+    first, first_client, gaps, bursts, totals = [], [], [], [], []
+    _timed_stream(client, {**REQUEST, "seed": seed0 - 1})  # untimed: first-call paths
+    for i in range(repeats):
+        arrivals, end = _timed_stream(client, {**REQUEST, "seed": seed0 + i})
+        first.append(end["timings_ms"]["first_frame"])
+        first_client.append(arrivals[0])
+        steps = [b - a for a, b in zip(arrivals, arrivals[1:])]
+        gaps += steps
+        bursts += [g for g in steps if g >= BURST_MS]
+        totals.append(end["timings_ms"]["total"])
+    return {"stream_first_frame_ms_p50": _p50(first), "stream_first_frame_ms_p95": _pct(first, 0.95),
+            "stream_first_frame_client_ms_p50": _p50(first_client), "stream_frame_gap_ms_p50": _p50(gaps),
+            "stream_frame_gap_ms_p95": _pct(gaps, 0.95), "stream_frame_gap_ms_max": round(max(gaps), 2),
+            "stream_keyframe_gap_ms_p50": _p50(bursts), "stream_total_ms_p50": _p50(totals),
+            "stream_frames": len(arrivals), "stream_repeats": repeats}
+
+
 def measure(url: str, repeats: int = 21, seed0: int = 1_000_000) -> dict:
     import httpx
 
@@ -103,6 +156,7 @@ def measure(url: str, repeats: int = 21, seed0: int = 1_000_000) -> dict:
                         server_stages.setdefault(k, []).append(float(v))
                 ms, _ = post(body, media)  # the same request again: a store hit
                 cached[kind].append(ms)
+        out.update(measure_streams(client, repeats, seed0 + 10 * repeats + 100))
     out["http_json_ms_p50"] = _p50(times["json"])
     out["http_glb_ms_p50"] = _p50(times["glb"])
     out["http_glb_skeleton_ms_p50"] = _p50(times["glb_skeleton"])

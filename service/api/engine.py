@@ -40,6 +40,7 @@ except ImportError:  # pragma: no cover
 
 
 RENDER_CACHE_BYTES = 64 * 2**20  # rendered glTF files kept in memory (per process)
+REST_CACHE_SIZE = 64  # body shapes whose rest body a stream's header keeps
 MEDIA_TYPES = {"json": "application/json", "glb": "model/gltf-binary", "gltf": "model/gltf+json"}
 
 
@@ -114,6 +115,7 @@ class Engine:
         self._rendered: OrderedDict[tuple, bytes] = OrderedDict()
         self._rendered_bytes = 0
         self._rendered_lock = threading.Lock()
+        self._rests: OrderedDict[tuple, tuple] = OrderedDict()
         self._load_lock = threading.Lock()
         self._thread: threading.Thread | None = None
 
@@ -255,8 +257,9 @@ class Engine:
         from service.runtime.stream import FrameAssembler, StreamCancelled
 
         frames = FrameAssembler(spec.keyframes, self.identity.keyframe_fps, spec.fps, spec.in_place)
-        rest, head = self._stream_header(spec, motion_id, frames.num_frames, prefix)
-        encoder = FrameEncoder(self.body, rest, spec.num_samples, spec.fps, include_positions=include_positions)
+        rest, bind, head = self._stream_header(spec, motion_id, frames.num_frames, prefix)
+        encoder = FrameEncoder(self.body, rest, spec.num_samples, spec.fps, include_positions=include_positions,
+                               bind=bind)
 
         def on_keyframe(t, *arrays) -> None:
             if cancelled is not None and cancelled():
@@ -275,23 +278,32 @@ class Engine:
         from service.export.stream_json import FrameEncoder, stored_batches
 
         spec = MotionSpec.model_validate(item.spec)
-        rest, head = self._stream_header(spec, item.id, item.motions[0].num_frames, prefix, seed=item.seed,
-                                         model=item.model)
-        encoder = FrameEncoder(self.body, rest, len(item.motions), spec.fps, include_positions=include_positions)
+        rest, bind, head = self._stream_header(spec, item.id, item.motions[0].num_frames, prefix, seed=item.seed,
+                                               model=item.model)
+        encoder = FrameEncoder(self.body, rest, len(item.motions), spec.fps, include_positions=include_positions,
+                               bind=bind)
         emit(head)
         for batch in stored_batches(item.motions):
             emit(encoder.lines(batch))
 
     def _stream_header(self, spec: MotionSpec, motion_id: str, num_frames: int, prefix: str, *,
-                       seed: int | None = None, model: dict | None = None) -> tuple[Any, bytes]:
+                       seed: int | None = None, model: dict | None = None) -> tuple[Any, tuple, bytes]:
+        """The rest body of the spec's shape, its bind transforms and the header line."""
         from service.body.shape import shape_vector
+        from service.export.motion_json import bind_local
         from service.export.stream_json import header, line
 
-        rest = self.body.rest(shape_vector(spec.shape))
+        key = tuple(spec.shape.items())
+        if key not in self._rests:  # the rest body and its bind transforms, kept per shape (read-only)
+            rest = self.body.rest(shape_vector(spec.shape))
+            self._rests[key] = (rest, bind_local(rest))
+            while len(self._rests) > REST_CACHE_SIZE:
+                self._rests.popitem(last=False)
+        rest, bind = self._rests[key]
         doc = header(motion_id=motion_id, seed=spec.seed if seed is None else seed,
-                     model=model or self.identity.as_dict(), spec=spec.model_dump(), body=self.body, rest=rest,
+                     model=model or self.identity.as_dict(), spec=spec.model_dump(), body=self.body, bind=bind,
                      num_frames=num_frames, fps=spec.fps, object_name=spec.object, prefix=prefix)
-        return rest, line(doc)
+        return rest, bind, line(doc)
 
     def _generate(self, spec: MotionSpec, motion_id: str, on_keyframe=None) -> StoredMotion:
         synth = self.synth if self.state == "warming" else self._require_ready()

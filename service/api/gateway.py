@@ -216,7 +216,11 @@ class Gateway:
         """A stream of the spec's motion: generated on a worker behind the same admission as
         POST /v1/motions (or a stored motion's lines), its chunks arriving as they are made."""
         motion_id = self.motion_id(spec)
-        item, store_ms = await self._lookup(motion_id)
+        item, store_ms = None, 0.0
+        if self.store.has_record(motion_id):  # the store's index is in memory: a miss costs no thread hop
+            item, store_ms = await self._lookup(motion_id)
+        else:
+            self.metrics.store.labels("miss").inc()
         job = Job(motion_id, spec.model_dump() if item is None else item.spec, STREAM,
                   include_positions=options.include_positions, prefix=options.prefix, item=item,
                   timings_ms={"store": store_ms})

@@ -75,10 +75,11 @@ class SignContinuity:
 class FrameEncoder:
     """Frame batches -> NDJSON frame lines, for one request (one body shape)."""
 
-    def __init__(self, body, rest, num_samples: int, fps: float, *, include_positions: bool = False) -> None:
+    def __init__(self, body, rest, num_samples: int, fps: float, *, include_positions: bool = False,
+                 bind: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.body, self.rest, self.fps = body, rest, float(fps)
         self.include_positions = include_positions
-        _, bind_q = bind_local(rest)
+        _, bind_q = bind if bind is not None else bind_local(rest)
         self._bind = torch.as_tensor(bind_q, dtype=torch.float64)
         self._rot = [SignContinuity() for _ in range(num_samples)]
         self._obj = [SignContinuity() for _ in range(num_samples)]
@@ -112,10 +113,11 @@ class FrameEncoder:
         return cols
 
 
-def header(*, motion_id: str, seed: int, model: dict, spec: dict, body, rest, num_frames: int, fps: float,
-           object_name: str, prefix: str = "", intent: dict | None = None) -> dict:
-    """The first line: what the frames need (skeleton, conventions) and what the motion is."""
-    bind_t, bind_q = bind_local(rest)
+def header(*, motion_id: str, seed: int, model: dict, spec: dict, body, bind: tuple[np.ndarray, np.ndarray],
+           num_frames: int, fps: float, object_name: str, prefix: str = "", intent: dict | None = None) -> dict:
+    """The first line: what the frames need (skeleton, conventions) and what the motion is.
+    bind: motion_json.bind_local(rest) of the request's body shape."""
+    bind_t, bind_q = bind
     out = {
         "type": "header", "id": motion_id, "seed": int(seed), "model": model, "fps": float(fps),
         "num_frames": int(num_frames), "duration_s": round((num_frames - 1) / float(fps), DECIMALS),

@@ -43,13 +43,7 @@ class FrameBatch:
         return len(self.index)
 
 
-@dataclass
-class _Key:
-    quats: np.ndarray  # (B, J, 4)
-    root: np.ndarray  # (B, 3)
-    obj_t: np.ndarray  # (B, 3)
-    obj_q: np.ndarray  # (B, 4)
-    code: np.ndarray  # (B,)
+_FIELDS = ("quats", "root", "obj_t", "obj_q", "code")
 
 
 class FrameAssembler:
@@ -63,7 +57,8 @@ class FrameAssembler:
             _, self._i0, self._w = sample_times(self.keyframes, float(keyframe_fps), float(fps))
             self._i1 = np.minimum(self._i0 + 1, self.keyframes - 1)
             self.num_frames = len(self._w)
-        self._keys: list[_Key] = []
+        self._keys: dict[str, np.ndarray] = {}  # per field (B, keyframes, ...), filled as keyframes come
+        self._have = 0  # keyframes in
         self._root0: np.ndarray | None = None
         self.sent = 0  # output frames handed out so far
 
@@ -75,8 +70,8 @@ class FrameAssembler:
         """Keyframe t (they come in order, from 0); the output frames now ready, if any."""
         from service.runtime.synthesizer import matrix_to_quat_np
 
-        if t != len(self._keys):
-            raise ValueError(f"keyframe {t} came after {len(self._keys)} keyframes")
+        if t != self._have:
+            raise ValueError(f"keyframe {t} came after {self._have} keyframes")
         root = np.asarray(root, np.float32)
         obj_t = np.asarray(object_pose)[..., :3, 3].copy()
         if self._root0 is None:
@@ -89,11 +84,16 @@ class FrameAssembler:
         obj_q = matrix_to_quat_np(np.asarray(object_pose)[..., :3, :3])
         h = np.asarray(holding)
         code = (h[..., 0] * HOLD_LEFT + h[..., 1] * HOLD_RIGHT).astype(np.int64)
-        self._keys.append(_Key(quats, root.astype(np.float32), obj_t.astype(np.float32), obj_q, code))
+        values = dict(zip(_FIELDS, (quats, root.astype(np.float32), obj_t.astype(np.float32), obj_q, code)))
+        if not self._keys:
+            self._keys = {k: np.zeros((v.shape[0], self.keyframes, *v.shape[1:]), v.dtype) for k, v in values.items()}
+        for k, v in values.items():
+            self._keys[k][:, t] = v
+        self._have += 1
         return self._ready()
 
     def _is_ready(self, j: int) -> bool:
-        have = len(self._keys)
+        have = self._have
         if self.direct:
             return j < have
         i0, i1 = int(self._i0[j]), int(self._i1[j])
@@ -108,17 +108,15 @@ class FrameAssembler:
         if self.sent == start:
             return None
         frames = np.arange(start, self.sent)
-        stack = {name: np.stack([getattr(k, name) for k in self._keys], 1)
-                 for name in ("quats", "root", "obj_t", "obj_q", "code")}  # (B, keyframes so far, ...)
         if self.direct:
-            return FrameBatch(frames, *(stack[n][:, frames] for n in ("quats", "root", "obj_t", "obj_q", "code")))
-        return self._interpolated(frames, stack)
+            return FrameBatch(frames, *(self._keys[n][:, frames] for n in _FIELDS))
+        return self._interpolated(frames, self._keys)
 
     def _interpolated(self, frames: np.ndarray, stack: dict[str, np.ndarray]) -> FrameBatch:
         """interpolate_motion's arithmetic on these frames (a frame with w = 0 whose next keyframe
         is not here yet takes keyframe i0 in its place: the weight-0 term does not change it)."""
         i0, w = self._i0[frames], self._w[frames]
-        i1 = np.minimum(self._i1[frames], len(self._keys) - 1)
+        i1 = np.minimum(self._i1[frames], self._have - 1)
         b, n = stack["quats"].shape[0], len(frames)
         joints = stack["quats"].shape[2]
 
