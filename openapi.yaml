@@ -111,7 +111,9 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape)'
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
           content:
             application/json:
               schema:
@@ -150,42 +152,13 @@ paths:
         required: true
         schema:
           type: string
+          minLength: 1
           maxLength: 64
-          description: an intent word
+          description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
           examples:
           - drink
-          enum:
-          - pass
-          - offhand
-          - lift
-          - inspect
-          - drink
-          - pour
-          - toast
-          - eat
-          - peel
-          - brush
-          - squeeze
-          - see
-          - takepicture
-          - browse
-          - wear
-          - clean
-          - call
-          - play
-          - fly
-          - 'on'
-          - cook
-          - chop
-          - use
-          - staple
-          - stamp
-          - screw
-          - shake
-          - open
-          - set
           title: Intent
-        description: an intent word
+        description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
       - name: object
         in: query
         required: true
@@ -435,7 +408,9 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape)'
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
           content:
             application/json:
               schema:
@@ -474,42 +449,13 @@ paths:
         required: true
         schema:
           type: string
+          minLength: 1
           maxLength: 64
-          description: an intent word
+          description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
           examples:
           - drink
-          enum:
-          - pass
-          - offhand
-          - lift
-          - inspect
-          - drink
-          - pour
-          - toast
-          - eat
-          - peel
-          - brush
-          - squeeze
-          - see
-          - takepicture
-          - browse
-          - wear
-          - clean
-          - call
-          - play
-          - fly
-          - 'on'
-          - cook
-          - chop
-          - use
-          - staple
-          - stamp
-          - screw
-          - shake
-          - open
-          - set
           title: Intent
-        description: an intent word
+        description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
       - name: object
         in: query
         required: true
@@ -758,7 +704,9 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape)'
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
           content:
             application/json:
               schema:
@@ -797,42 +745,13 @@ paths:
         required: true
         schema:
           type: string
+          minLength: 1
           maxLength: 64
-          description: an intent word
+          description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
           examples:
           - drink
-          enum:
-          - pass
-          - offhand
-          - lift
-          - inspect
-          - drink
-          - pour
-          - toast
-          - eat
-          - peel
-          - brush
-          - squeeze
-          - see
-          - takepicture
-          - browse
-          - wear
-          - clean
-          - call
-          - play
-          - fly
-          - 'on'
-          - cook
-          - chop
-          - use
-          - staple
-          - stamp
-          - screw
-          - shake
-          - open
-          - set
           title: Intent
-        description: an intent word
+        description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
       - name: object
         in: query
         required: true
@@ -1076,7 +995,9 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape)'
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1169,7 +1090,9 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape)'
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1261,7 +1184,9 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape)'
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1348,7 +1273,9 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape)'
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1448,7 +1375,9 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape)'
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1468,6 +1397,95 @@ paths:
           description: 'not ready (the model is loading or failed to load), or shed: the queue is full
             (error overloaded) or the request could not start before its deadline (error deadline); always
             with Retry-After'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions/stream:
+    post:
+      tags:
+      - motions
+      summary: Synthesise a motion, streamed frame by frame (NDJSON)
+      description: 'The body of POST /v1/motions; the motion comes as newline-delimited JSON while it
+        is made:
+
+        a header line, one line per output frame as soon as the keyframes on either side of it exist
+
+        (the grasp frame first), and a closing line with the links to the stored motion. Refusals
+
+        (503 + Retry-After) and invalid requests (422) are answered before anything is streamed. A
+
+        client that disconnects stops the generation. `format` and `include_mesh` are ignored.'
+      operationId: stream_motion_v1_motions_stream_post
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/MotionCreate'
+        required: true
+      responses:
+        '200':
+          description: 'newline-delimited JSON (application/x-ndjson), one message a line: a `header`,
+            a `frame` per output frame as soon as it exists (the grasp frame first), then `end` with the
+            links to the stored motion, or `error` if the generation fails after the header. Headers X-Motion-Id
+            and X-Motion-Seed name the motion.'
+          content:
+            application/x-ndjson:
+              schema:
+                oneOf:
+                - $ref: '#/components/schemas/StreamHeaderMessage'
+                - $ref: '#/components/schemas/StreamFrameMessage'
+                - $ref: '#/components/schemas/StreamEndMessage'
+        '400':
+          description: the body is not well-formed JSON (error malformed_json)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: the body is not sent as application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
           content:
             application/json:
               schema:
@@ -1713,6 +1731,16 @@ components:
           - type: 'null'
           title: Nearest
           description: nearest valid names
+        scores:
+          anyOf:
+          - items:
+              additionalProperties: true
+              type: object
+            type: array
+          - type: 'null'
+          title: Scores
+          description: 'intent_unresolved: the nearest intents with their cosine similarity to the text
+            ([{intent, similarity}])'
       type: object
       required:
       - loc
@@ -1820,39 +1848,16 @@ components:
       properties:
         intent:
           type: string
-          enum:
-          - pass
-          - offhand
-          - lift
-          - inspect
-          - drink
-          - pour
-          - toast
-          - eat
-          - peel
-          - brush
-          - squeeze
-          - see
-          - takepicture
-          - browse
-          - wear
-          - clean
-          - call
-          - play
-          - fly
-          - 'on'
-          - cook
-          - chop
-          - use
-          - staple
-          - stamp
-          - screw
-          - shake
-          - open
-          - set
           maxLength: 64
+          minLength: 1
           title: Intent
-          description: an intent word (GET /v1/vocabulary)
+          description: 'an intent word (GET /v1/vocabulary), or free text ("take a sip"): resolved to
+            the nearest intent by the shipped sentence encoder when its cosine similarity reaches IMOS_INTENT_MIN_SIMILARITY
+            (0.45), else 422 (type intent_unresolved) with the nearest intents and their scores; the response
+            says what it understood (resolved_intent, intent_similarity)'
+          examples:
+          - drink
+          - take a sip
         object:
           type: string
           enum:
@@ -2032,6 +2037,22 @@ components:
         seed:
           type: integer
           title: Seed
+        resolved_intent:
+          type: string
+          title: Resolved Intent
+          description: the intent the motion was made for (the request's word, or what its free text was
+            resolved to)
+        intent_similarity:
+          type: number
+          title: Intent Similarity
+          description: cosine similarity of the request's free text to resolved_intent (1 for a vocabulary
+            word)
+        intent_text:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Intent Text
+          description: the request's free text (null for a vocabulary word)
         model:
           $ref: '#/components/schemas/ModelInfo'
         fps:
@@ -2078,6 +2099,8 @@ components:
       required:
       - id
       - seed
+      - resolved_intent
+      - intent_similarity
       - model
       - fps
       - num_frames
@@ -2128,6 +2151,19 @@ components:
         in_place:
           type: boolean
           title: In Place
+        intent_text:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Intent Text
+          description: the request's intent in the user's words, when it was not a vocabulary word (`intent`
+            is what it was resolved to)
+        intent_similarity:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Intent Similarity
+          description: cosine similarity of intent_text to the resolved intent (not part of the id)
       additionalProperties: false
       type: object
       required:
@@ -2534,6 +2570,216 @@ components:
       - formats
       - limits
       title: Vocabulary
+    StreamObject:
+      properties:
+        name:
+          title: Name
+          type: string
+        mesh:
+          description: URL of the object's mesh (glb)
+          title: Mesh
+          type: string
+      required:
+      - name
+      - mesh
+      title: StreamObject
+      type: object
+    StreamHeaderMessage:
+      description: 'The first message: what the frames need and what the motion is.'
+      properties:
+        type:
+          const: header
+          title: Type
+          type: string
+        id:
+          pattern: ^[0-9a-f]{32}$
+          title: Id
+          type: string
+        seed:
+          title: Seed
+          type: integer
+        resolved_intent:
+          title: Resolved Intent
+          type: string
+        intent_similarity:
+          title: Intent Similarity
+          type: number
+        intent_text:
+          anyOf:
+          - type: string
+          - type: 'null'
+          default: null
+          title: Intent Text
+        model:
+          $ref: '#/components/schemas/ModelInfo'
+        fps:
+          title: Fps
+          type: number
+        num_frames:
+          title: Num Frames
+          type: integer
+        duration_s:
+          title: Duration S
+          type: number
+        convention:
+          $ref: '#/components/schemas/Convention'
+          description: 'Public frame: glTF''s, right-handed, +Y up, metres, the character facing +Z, its
+            left at +X. Rotations are unit quaternions [x, y, z, w], local to the parent joint (node-local
+            = bind rotation composed with the motion''s rotation, exactly what the glTF animates).'
+        request:
+          $ref: '#/components/schemas/MotionSpec'
+        skeleton:
+          $ref: '#/components/schemas/Skeleton'
+        object:
+          $ref: '#/components/schemas/StreamObject'
+        num_samples:
+          title: Num Samples
+          type: integer
+      required:
+      - type
+      - id
+      - seed
+      - resolved_intent
+      - intent_similarity
+      - model
+      - fps
+      - num_frames
+      - duration_s
+      - convention
+      - request
+      - skeleton
+      - object
+      - num_samples
+      title: StreamHeaderMessage
+      type: object
+    StreamFrameSample:
+      properties:
+        root_translation:
+          description: world position of the root joint
+          items:
+            type: number
+          maxItems: 3
+          minItems: 3
+          title: Root Translation
+          type: array
+        rotations:
+          description: 'per joint: node-local rotation'
+          items:
+            description: unit quaternion [x, y, z, w]
+            items:
+              type: number
+            maxItems: 4
+            minItems: 4
+            type: array
+          title: Rotations
+          type: array
+        positions:
+          anyOf:
+          - items:
+              items:
+                type: number
+              maxItems: 3
+              minItems: 3
+              type: array
+            type: array
+          - type: 'null'
+          default: null
+          description: 'per joint: world position (only with include_positions)'
+          title: Positions
+        object:
+          additionalProperties:
+            items:
+              type: number
+            type: array
+          description: translation [3] and rotation [4] of the object frame
+          title: Object
+          type: object
+        holding:
+          enum:
+          - none
+          - left
+          - right
+          - both
+          title: Holding
+          type: string
+      required:
+      - root_translation
+      - rotations
+      - object
+      - holding
+      title: StreamFrameSample
+      type: object
+    StreamFrameMessage:
+      description: One output frame of every sample, sent as soon as it exists; frames come in order.
+      properties:
+        type:
+          const: frame
+          title: Type
+          type: string
+        frame:
+          description: the frame's number, from 0
+          title: Frame
+          type: integer
+        time_s:
+          title: Time S
+          type: number
+        samples:
+          items:
+            $ref: '#/components/schemas/StreamFrameSample'
+          title: Samples
+          type: array
+      required:
+      - type
+      - frame
+      - time_s
+      - samples
+      title: StreamFrameMessage
+      type: object
+    StreamEndMessage:
+      description: 'The last message: the motion is stored; the links fetch what POST /v1/motions returns.'
+      properties:
+        type:
+          const: end
+          title: Type
+          type: string
+        id:
+          pattern: ^[0-9a-f]{32}$
+          title: Id
+          type: string
+        links:
+          additionalProperties:
+            type: string
+          description: URLs of this motion as json, glb and gltf
+          title: Links
+          type: object
+        flags:
+          description: 'per sample: flags from the object optimizer and the runtime'
+          items:
+            items:
+              type: string
+            type: array
+          title: Flags
+          type: array
+        cached:
+          description: streamed from the motion store (not generated for this request)
+          title: Cached
+          type: boolean
+        timings_ms:
+          additionalProperties:
+            type: number
+          description: 'server time per stage; first_frame: from the request''s arrival to the first frame''s
+            bytes handed to the socket'
+          title: Timings Ms
+          type: object
+      required:
+      - type
+      - id
+      - links
+      - flags
+      - cached
+      - timings_ms
+      title: StreamEndMessage
+      type: object
 tags:
 - name: motions
   description: generate and fetch motions

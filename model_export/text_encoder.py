@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-# GRAB's compound action words, spelled out for the text model; every other word is used as is.
-INTENT_PHRASES: dict[str, str] = {"takepicture": "take a picture", "on": "switch on", "offhand": "hand off"}
+# GRAB's compound action words, spelled out for the text model; every other word is used as is
+# (one definition, in service.vocabulary: the service's free-text intents use it too).
+from service.vocabulary import INTENT_PHRASES  # noqa: E402
 
 
 class TextEncoderUnavailable(RuntimeError):

@@ -120,6 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_lazy(sub, "train", "train the IMoS networks", "model_export.train", "add_train_arguments", "run_train")
     _add_lazy(sub, "export", "export a checkpoint to a model bundle (ONNX graphs + manifest)",
               "model_export.export", "add_export_arguments", "run_export")
+    _add_lazy(sub, "export-text-encoder", "export the sentence encoder to ONNX (int8) for free-text intents",
+              "model_export.text_encoder_export", "add_text_encoder_arguments", "run_export_text_encoder")
     _add_lazy(sub, "bench", "benchmarks (networks, rollout, optimizer, HTTP) as one JSON object",
               "service.bench", "add_bench_arguments", "run_bench")
     _add_lazy(sub, "train-classifier", "train the recognition classifier of the evaluation (FID, accuracy)",

@@ -62,6 +62,12 @@ class Settings:
     body_timeout_s: float = field(default_factory=lambda: float(_env("IMOS_BODY_TIMEOUT_S", "10")))
     keep_alive_s: float = field(default_factory=lambda: float(_env("IMOS_KEEP_ALIVE_S", "5")))
     max_connections: int = field(default_factory=lambda: int(_env("IMOS_MAX_CONNECTIONS", "1024")))
+    # Free-text intents (service.intents): the shipped sentence encoder, and the least cosine
+    # similarity to an intent's phrasings for a text to be taken as that intent (else 422).
+    text_encoder_dir: Path = field(
+        default_factory=lambda: Path(_env("IMOS_TEXT_ENCODER_DIR", str(PACKAGE_DIR / "models" / "text_encoder")))
+    )
+    intent_min_similarity: float = field(default_factory=lambda: float(_env("IMOS_INTENT_MIN_SIMILARITY", "0.45")))
 
     def __post_init__(self) -> None:
         problems = [f"{name} = {value!r} must be {what}" for name, value, what in (

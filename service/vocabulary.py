@@ -75,6 +75,54 @@ ASSISTED_PAIRS: frozenset[tuple[str, str]] = frozenset(
 )
 
 
+# ---- intents in words (free text: service.intents) ----------------------------------------------
+# GRAB's compound action words spelled out for the text model: what the bundle's intent embeddings
+# were computed from (model_export.text_encoder); every other word is used as is.
+INTENT_PHRASES: dict[str, str] = {"takepicture": "take a picture", "on": "switch on", "offhand": "hand off"}
+
+# How an object is said in a sentence.
+OBJECT_WORDS: dict[str, str] = {
+    "alarmclock": "alarm clock", "waterbottle": "water bottle", "wineglass": "wine glass", "eyeglasses": "glasses",
+    "gamecontroller": "game controller", "fryingpan": "frying pan", "lightbulb": "light bulb",
+    "piggybank": "piggy bank", "doorknob": "door knob", "mouse": "computer mouse", "airplane": "toy airplane",
+    "train": "toy train",
+}
+
+# Each use-action said with each of its objects ({o}: the object's words), and the basic intents
+# described: with the intent's own words, the phrasings a free-text intent is compared with.
+ACTION_TEMPLATES: dict[str, str] = {
+    "drink": "drink from the {o}", "pour": "pour from the {o}", "toast": "toast with the {o}",
+    "eat": "eat the {o}", "peel": "peel the {o}", "brush": "brush with the {o}", "squeeze": "squeeze the {o}",
+    "see": "look through the {o}", "takepicture": "take a picture with the {o}",
+    "browse": "browse the photos on the {o}", "wear": "wear the {o}", "clean": "clean the {o}",
+    "call": "make a call on the {o}", "play": "play the {o}", "fly": "fly the {o}", "on": "switch on the {o}",
+    "cook": "cook with the {o}", "chop": "chop with the {o}", "use": "use the {o}", "staple": "staple with the {o}",
+    "stamp": "stamp with the {o}", "screw": "screw in the {o}", "shake": "shake the {o}", "open": "open the {o}",
+    "set": "set the {o}",
+}
+# More ways to say some actions (added while tuning on tests/data/paraphrases_tuning.json).
+ACTION_TEMPLATES_MORE: dict[str, str] = {"wear": "put on the {o}", "toast": "clink the {o}"}
+PAIR_TEMPLATES: dict[tuple[str, str], str] = {("see", "alarmclock"): "look at the alarm clock"}
+BASIC_TEMPLATES: dict[str, tuple[str, ...]] = {
+    "pass": ("give the object to another person", "hand the object over to someone"),
+    "offhand": ("move the object to the other hand",),
+    "lift": ("lift the object up",),
+    "inspect": ("inspect the object", "look closely at the object"),
+}
+
+
+def _templates() -> dict[str, tuple[str, ...]]:
+    out = dict(BASIC_TEMPLATES)
+    for action, objects in USE_ACTIONS.items():
+        forms = [ACTION_TEMPLATES[action]] + ([ACTION_TEMPLATES_MORE[action]] if action in ACTION_TEMPLATES_MORE else [])
+        out[action] = tuple(PAIR_TEMPLATES.get((action, o)) if (action, o) in PAIR_TEMPLATES and form is forms[0]
+                            else form.format(o=OBJECT_WORDS.get(o, o)) for form in forms for o in objects)
+    return out
+
+
+INTENT_TEMPLATES: dict[str, tuple[str, ...]] = _templates()
+
+
 def nearest(name: str, choices: tuple[str, ...], n: int = 3) -> list[str]:
     """The closest valid names, for error messages."""
     return difflib.get_close_matches(name.lower(), choices, n=n, cutoff=0.0)[:n]

@@ -12,7 +12,7 @@ import json
 
 import schemathesis
 
-COMBINED_LIMITS = {"work_limit", "output_limit", "position_reach"}
+COMBINED_LIMITS = {"work_limit", "output_limit", "position_reach", "intent_unresolved"}
 
 
 @schemathesis.check

@@ -315,7 +315,7 @@ def test_unknown_names_give_the_nearest(client):
     ({"keyframes": 1}, "keyframes"), ({"keyframes": 61}, "keyframes"), ({"keyframes": "many"}, "keyframes"),
     ({"seed": -1}, "seed"), ({"seed": 2**40}, "seed"), ({"seed": 1.5}, "seed"), ({"seed": True}, "seed"),
     ({"seed": "3"}, "seed"), ({"keyframes": 4.5}, "keyframes"), ({"fps": "30"}, "fps"), ({"fps": True}, "fps"),
-    ({"in_place": 0}, "in_place"), ({"include_mesh": "yes"}, "include_mesh"), ({"intent": "Drink"}, "intent"),
+    ({"in_place": 0}, "in_place"), ({"include_mesh": "yes"}, "include_mesh"), ({"intent": ""}, "intent"),
     ({"shape": {"height": True}}, "height"), ({"object_position": [0.1, True, 0.3]}, "object_position"),
     ({"shape": {"height": 1.5}}, "height"), ({"shape": {"height": -0.1}}, "height"),
     ({"shape": {"tallness": 0.5}}, "tallness"), ({"shape": [0.5, 0.5]}, "shape"),

@@ -28,7 +28,8 @@ def test_openapi_documents_the_api():
     doc = yaml.safe_load(OPENAPI_PATH.read_text(encoding="utf-8"))
     paths = doc["paths"]
     for p in ("/v1/motions", "/v1/motions.glb", "/v1/motions.json", "/v1/motions/{motion_id}",
-              "/v1/motions/{motion_id}.glb", "/v1/vocabulary", "/healthz", "/readyz", "/metrics", "/viewer"):
+              "/v1/motions/{motion_id}.glb", "/v1/motions/stream", "/v1/vocabulary", "/healthz", "/readyz", "/metrics",
+              "/viewer"):
         assert p in paths, p
     post = paths["/v1/motions"]["post"]
     content = post["responses"]["200"]["content"]
@@ -37,7 +38,11 @@ def test_openapi_documents_the_api():
     schemas = doc["components"]["schemas"]
     req = schemas["MotionCreate"]["properties"]
     assert req["fps"]["minimum"] == 1 and req["fps"]["maximum"] == 120 and req["num_samples"]["maximum"] == 16
-    assert "mug" in req["object"]["enum"] and "drink" in req["intent"]["enum"]
+    assert "mug" in req["object"]["enum"] and "free text" in req["intent"]["description"]  # intents: words or text
+    stream = paths["/v1/motions/stream"]["post"]["responses"]
+    assert "application/x-ndjson" in stream["200"]["content"] and "Retry-After" in stream["503"]["headers"]
+    for message in ("StreamHeaderMessage", "StreamFrameMessage", "StreamEndMessage"):
+        assert message in schemas, message
     assert "+Y up" in schemas["MotionResponse"]["properties"]["convention"]["description"]
     assert "[x, y, z, w]" in doc["info"]["description"]
 
@@ -47,11 +52,11 @@ def test_openapi_spells_out_the_strict_request_and_its_errors():
     post = doc["paths"]["/v1/motions"]["post"]
     assert {"400", "413", "415", "422", "503"} <= set(post["responses"])
     assert "Retry-After" in post["responses"]["503"]["headers"]
-    for t in ("work_limit", "output_limit", "position_reach"):  # the combined limits, documented with their 422
+    for t in ("work_limit", "output_limit", "position_reach", "intent_unresolved"):  # documented with their 422
         assert t in post["responses"]["422"]["description"], t
     query = {p["name"]: p for p in doc["paths"]["/v1/motions.glb"]["get"]["parameters"]}
     assert query["object_position"]["schema"]["anyOf"][0]["pattern"].startswith("^")
-    assert "mug" in query["object"]["schema"]["enum"] and "drink" in query["intent"]["schema"]["enum"]
+    assert "mug" in query["object"]["schema"]["enum"] and "free text" in query["intent"]["description"]
     by_id = doc["paths"]["/v1/motions/{motion_id}"]["get"]["parameters"][0]
     assert by_id["schema"]["pattern"] == "^[0-9a-f]{32}$"
     req = doc["components"]["schemas"]["MotionCreate"]["properties"]

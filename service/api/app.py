@@ -223,7 +223,7 @@ def create_app(settings: Settings | None = None, *, engine: Gateway | None = Non
     origins = [o.strip() for o in settings.cors_origins.split(",") if o.strip()]
     if origins:
         app.add_middleware(CORSMiddleware, allow_origins=origins, allow_methods=["GET", "POST", "OPTIONS"],
-                           allow_headers=["*"], expose_headers=["ETag", "X-Motion-Id", "X-Motion-Seed",
+                           allow_headers=["*"], expose_headers=["ETag", "X-Motion-Id", "X-Motion-Seed", "X-Resolved-Intent", "X-Intent-Similarity",
                                                                 "Server-Timing", "Content-Location"])
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes, timeout=settings.body_timeout_s)
     app.add_middleware(HeadAsGetMiddleware)

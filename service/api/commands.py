@@ -5,11 +5,12 @@ this module while it builds its parser; the heavy imports happen when a command 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
 
-FORMAT_BY_SUFFIX = {".glb": "glb", ".gltf": "gltf", ".json": "json"}
+FORMAT_BY_SUFFIX = {".glb": "glb", ".gltf": "gltf", ".json": "json", ".ndjson": "ndjson"}
 
 
 def parse_shape(text: str) -> dict[str, float]:
@@ -39,7 +40,8 @@ def parse_position(text: str) -> list[float]:
 
 
 def add_generate_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--intent", required=True, help="an intent word (imos vocabulary: GET /v1/vocabulary)")
+    p.add_argument("--intent", required=True, help="an intent word (GET /v1/vocabulary), or free text such as "
+                   "'take a sip' (resolved to the nearest intent, as the API does)")
     p.add_argument("--object", required=True, help="an object name")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: one is picked and printed)")
     p.add_argument("--samples", type=int, default=1, help="independent samples, 1-16")
@@ -52,7 +54,9 @@ def add_generate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--in-place", action="store_true", help="remove the root's horizontal translation")
     p.add_argument("--no-mesh", action="store_true", help="glTF: skeleton only")
     p.add_argument("--positions", action="store_true", help="JSON: world joint positions")
-    p.add_argument("-o", "--out", required=True, help="output file: .glb, .gltf or .json")
+    p.add_argument("--stream", action="store_true", help="write the stream's NDJSON lines (as POST "
+                   "/v1/motions/stream sends them) as they are made; -o - for standard output")
+    p.add_argument("-o", "--out", required=True, help="output file: .glb, .gltf, .json or (with --stream) .ndjson")
 
 
 def generate_to_file(args: argparse.Namespace) -> dict:
@@ -61,19 +65,21 @@ def generate_to_file(args: argparse.Namespace) -> dict:
     import time
     from dataclasses import replace
 
-    from service.api.engine import Engine
+    from service.api.engine import Engine, intent_fields
     from service.api.errors import ApiError, request_validation_error
     from service.api.schemas import MotionCreate
     from service.config import get_settings
     from pydantic import ValidationError
 
     out = Path(args.out)
-    fmt = FORMAT_BY_SUFFIX.get(out.suffix.lower())
-    if fmt is None:
-        raise ApiError(422, "invalid_request", f"-o {out}: the suffix picks the format; accepted: .glb, .gltf, .json")
+    fmt = "ndjson" if getattr(args, "stream", False) else FORMAT_BY_SUFFIX.get(out.suffix.lower())
+    if fmt is None or fmt == "ndjson" and not getattr(args, "stream", False):
+        raise ApiError(422, "invalid_request", f"-o {out}: the suffix picks the format; accepted: .glb, .gltf, .json "
+                       "(.ndjson with --stream)")
     data = {"intent": args.intent, "object": args.object, "seed": args.seed, "num_samples": args.samples,
             "fps": args.fps, "keyframes": args.keyframes, "shape": args.shape, "hands": args.hands,
-            "object_position": args.object_position, "in_place": args.in_place, "format": fmt,
+            "object_position": args.object_position, "in_place": args.in_place,
+            "format": "json" if fmt == "ndjson" else fmt,
             "include_mesh": not args.no_mesh, "include_positions": args.positions}
     try:
         req = MotionCreate.model_validate({k: v for k, v in data.items() if v is not None})
@@ -84,14 +90,45 @@ def generate_to_file(args: argparse.Namespace) -> dict:
     engine.load()
     if not engine.ready:
         raise ApiError(503, "not_ready", f"the model failed to load: {engine.error}")
-    item, _, _ = engine.obtain(engine.spec_for(req))
-    rendered = engine.render(item, fmt, include_mesh=req.include_mesh, include_positions=req.include_positions,
-                             started=started)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_bytes(rendered.content)
-    return {"id": item.id, "seed": item.seed, "out": str(out), "format": fmt, "bytes": len(rendered.content),
-            "samples": len(item.motions), "frames": item.motions[0].num_frames, "fps": float(item.spec["fps"]),
-            "model": item.model, "timings_ms": rendered.timings_ms}
+    spec = engine.spec_for(req)
+    if fmt == "ndjson":
+        item, size, timings = stream_to_file(engine, spec, out, include_positions=req.include_positions,
+                                             started=started)
+    else:
+        item, _, _ = engine.obtain(spec)
+        rendered = engine.render(item, fmt, include_mesh=req.include_mesh, include_positions=req.include_positions,
+                                 started=started)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_bytes(rendered.content)
+        size, timings = len(rendered.content), rendered.timings_ms
+    return {"id": item.id, "seed": item.seed, **intent_fields(item.spec), "out": str(out), "format": fmt,
+            "bytes": size, "samples": len(item.motions), "frames": item.motions[0].num_frames,
+            "fps": float(item.spec["fps"]), "model": item.model, "timings_ms": timings}
+
+
+def stream_to_file(engine, spec, out: Path, *, include_positions: bool, started: float):
+    """The stream's lines (header, frames as they are made, the closing line) into `out` ("-":
+    standard output), flushed line by line; returns (motion, bytes written, timings)."""
+    from service.api.engine import links, now_ms
+    from service.export.stream_json import line
+
+    sink = sys.stdout.buffer if str(out) == "-" else None
+    if sink is None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    written = [0]
+    with open(out, "wb") if sink is None else contextlib.nullcontext(sink) as f:
+        def emit(chunk: bytes) -> None:
+            f.write(chunk)
+            f.flush()
+            written[0] += len(chunk)
+
+        motion_id = engine.motion_id(spec)
+        item = engine.stream(spec, motion_id, emit, include_positions=include_positions)
+        timings = {**item.timings_ms, "total": now_ms(started)}
+        emit(line({"type": "end", "id": item.id, "links": links("", item.id),
+                   "flags": [list(m.flags) for m in item.motions], "cached": False, "timings_ms": timings}))
+    return item, written[0], timings
+
 
 
 def run_generate(args: argparse.Namespace) -> int:
@@ -102,7 +139,7 @@ def run_generate(args: argparse.Namespace) -> int:
     except ApiError as e:
         print(json.dumps({"error": e.code, "message": e.message, "details": e.details}), file=sys.stderr)
         return 2
-    print(json.dumps(summary))
+    print(json.dumps(summary), file=sys.stderr if args.out == "-" else sys.stdout)  # -o -: stdout has the lines
     return 0
 
 

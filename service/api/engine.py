@@ -116,6 +116,7 @@ class Engine:
         self._rendered_bytes = 0
         self._rendered_lock = threading.Lock()
         self._rests: OrderedDict[tuple, tuple] = OrderedDict()
+        self._resolver = None  # free-text intents (service.intents), loaded on the first one
         self._load_lock = threading.Lock()
         self._thread: threading.Thread | None = None
 
@@ -205,8 +206,13 @@ class Engine:
 
     # ---- requests --------------------------------------------------------------------------
     def spec_for(self, req: MotionCreate) -> MotionSpec:
+        """The request normalised; a free-text intent is resolved here (422 when it cannot be)."""
+        if self._resolver is None and not _is_intent(req.intent):
+            self._resolver = load_resolver(self.settings)
+        resolution = resolve_or_raise(self._resolver, req.intent)
         seed = req.seed if req.seed is not None else secrets.randbelow(SEED_MAX + 1)
-        return MotionSpec.from_request(req, seed)
+        return MotionSpec.from_request(req, seed, None if resolution is None else
+                                       (resolution.intent, resolution.similarity))
 
     def motion_id(self, spec: MotionSpec) -> str:
         self._require_ready()
@@ -300,9 +306,11 @@ class Engine:
             while len(self._rests) > REST_CACHE_SIZE:
                 self._rests.popitem(last=False)
         rest, bind = self._rests[key]
+        dump = spec.model_dump()
         doc = header(motion_id=motion_id, seed=spec.seed if seed is None else seed,
-                     model=model or self.identity.as_dict(), spec=spec.model_dump(), body=self.body, bind=bind,
-                     num_frames=num_frames, fps=spec.fps, object_name=spec.object, prefix=prefix)
+                     model=model or self.identity.as_dict(), spec=dump, body=self.body, bind=bind,
+                     num_frames=num_frames, fps=spec.fps, object_name=spec.object, prefix=prefix,
+                     intent=intent_fields(dump))
         return rest, bind, line(doc)
 
     def _generate(self, spec: MotionSpec, motion_id: str, on_keyframe=None) -> StoredMotion:
@@ -406,6 +414,71 @@ def _request_errors() -> tuple[type[Exception], ...]:
     return (RequestError, ShapeError)
 
 
+def _is_intent(text: str) -> bool:
+    from service.vocabulary import INTENTS
+
+    return text in INTENTS
+
+
+def load_resolver(settings: Settings):
+    """The free-text intent resolver, or the reason it is unavailable (a string)."""
+    from service.intents import IntentResolver, TextEncoder, TextEncoderError
+
+    try:
+        return IntentResolver(TextEncoder(settings.text_encoder_dir, threads=settings.ort_threads),
+                              settings.intent_min_similarity)
+    except (TextEncoderError, OSError, ImportError, ValueError, RuntimeError) as e:
+        log.warning("free-text intents unavailable: %s", e)
+        return f"{type(e).__name__}: {e}"
+
+
+def resolve_or_raise(resolver, text: str, loc: str = "body"):
+    """None for a vocabulary word (as it is: no encoder call); the Resolution of free text; a 422
+    ApiError when no intent is near enough, or free text is unavailable (`resolver` is the reason)."""
+    from service.intents import IntentUnresolved
+
+    if _is_intent(text):
+        return None
+    if resolver is None or isinstance(resolver, str):
+        raise intent_unavailable_error(text, resolver or "the text encoder is not loaded", loc)
+    try:
+        return resolver.resolve(text)
+    except IntentUnresolved as e:
+        raise intent_unresolved_error(e, loc) from None
+
+
+def intent_unresolved_error(e, loc: str = "body") -> ApiError:
+    """422: the nearest intents by meaning (with their scores), after any spelled alike (a typo)."""
+    import difflib
+
+    from service.api.errors import short
+    from service.vocabulary import INTENTS
+
+    spelled = difflib.get_close_matches(e.text.strip().lower(), INTENTS, n=3, cutoff=0.6)
+    scores = [{"intent": i, "similarity": s} for i, s in e.nearest]
+    msg = (f"no intent is near enough {short(e.text)!r}: the nearest is "
+           + (f"{e.nearest[0][0]} at a cosine similarity of {e.nearest[0][1]:.2f}" if e.nearest else "none")
+           + f", {e.threshold:.2f} is needed (IMOS_INTENT_MIN_SIMILARITY)"
+           + (f"; spelled alike: {', '.join(spelled)}" if spelled else "")
+           + "; say it another way, or use a word of GET /v1/vocabulary")
+    nearest = spelled + [i for i, _ in e.nearest if i not in spelled]
+    return ApiError(422, "unresolved_intent", msg, details=[{
+        "loc": [loc, "intent"], "msg": msg, "type": "intent_unresolved", "nearest": nearest,
+        "scores": scores, "accepted": f"an intent word, or text with a cosine similarity >= {e.threshold:.2f} to one"}],
+        accepted={"min_similarity": e.threshold})
+
+
+def intent_unavailable_error(text: str, reason: str, loc: str = "body") -> ApiError:
+    from service.api.errors import short
+    from service.vocabulary import INTENTS, nearest
+
+    near = nearest(text.strip().lower(), INTENTS)
+    msg = (f"unknown intent {short(text)!r}; nearest valid names: {', '.join(near)}; free text is unavailable on "
+           f"this server ({short(reason, 200)})")
+    return ApiError(422, "invalid_request", msg, details=[{"loc": [loc, "intent"], "msg": msg, "type": "unknown_intent",
+                                                           "nearest": near}])
+
+
 def _stream_cancelled() -> type[Exception]:
     from service.runtime.stream import StreamCancelled
 
@@ -438,6 +511,13 @@ def links(prefix: str, motion_id: str) -> dict[str, str]:
     return {"json": base, "glb": f"{base}.glb", "gltf": f"{base}.gltf"}
 
 
+def intent_fields(spec: dict) -> dict:
+    """What the response says it understood: the resolved intent, the similarity, the free text."""
+    text = spec.get("intent_text")
+    return {"resolved_intent": spec["intent"], "intent_similarity": 1.0 if text is None else spec["intent_similarity"],
+            "intent_text": text}
+
+
 def json_document(item: StoredMotion, doc: dict, *, cached: bool, prefix: str, timings: dict[str, float]) -> dict:
     for s in doc["samples"]:
         obj = s["object"]
@@ -446,6 +526,7 @@ def json_document(item: StoredMotion, doc: dict, *, cached: bool, prefix: str, t
     return {
         "id": item.id,
         "seed": item.seed,
+        **intent_fields(item.spec),
         "model": item.model,
         "fps": doc["fps"],
         "num_frames": doc["num_frames"],

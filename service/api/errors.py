@@ -78,6 +78,8 @@ def _accepted(err: dict) -> Any:
         return f"a string matching {ctx.get('pattern')}"
     if t == "string_too_long":
         return f"at most {ctx.get('max_length')} characters"
+    if t == "string_too_short":
+        return f"at least {ctx.get('min_length')} characters"
     if t in ("int_parsing", "int_type", "int_from_float"):
         return "an integer"
     if t in ("float_parsing", "float_type"):

@@ -24,7 +24,8 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from service.api.admission import Admission, ClientGone
-from service.api.engine import ModelIdentity, links, now_ms
+from service.api.engine import (ModelIdentity, intent_unresolved_error, links, load_resolver, now_ms,
+                                resolve_or_raise)
 from service.api.errors import ApiError, short
 from service.api.metrics import Metrics
 from service.api.schemas import SEED_MAX, MotionCreate, MotionSpec, output_frames
@@ -71,6 +72,8 @@ class Gateway:
         self._load_lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._io = ThreadPoolExecutor(2, thread_name_prefix="imos-store")
+        self._text = ThreadPoolExecutor(1, thread_name_prefix="imos-text")  # the free-text encoder, off the loop
+        self.resolver = None  # service.intents.IntentResolver, or why free text is unavailable (str)
         self._rendered: OrderedDict[tuple, tuple[bytes, str, StoredMotion]] = OrderedDict()
         self._rendered_bytes = 0
 
@@ -110,6 +113,7 @@ class Gateway:
                 pool = self._pool_factory(self.settings)
                 self.identity = ModelIdentity(**pool.start())
                 self.pool = pool
+                self.resolver = load_resolver(self.settings)
             except Exception as e:
                 self.error = str(e) if isinstance(e, WorkerStartError) else f"{type(e).__name__}: {e}"
                 self.state = "failed"
@@ -142,9 +146,30 @@ class Gateway:
                            headers={"Retry-After": "5"})
 
     # ---- requests --------------------------------------------------------------------------------
-    def spec_for(self, req: MotionCreate) -> MotionSpec:
+    def spec_for(self, req: MotionCreate, resolution=None) -> MotionSpec:
+        """The request normalised (a vocabulary intent, or `resolution` of its free text)."""
         seed = req.seed if req.seed is not None else secrets.randbelow(SEED_MAX + 1)
-        return MotionSpec.from_request(req, seed)
+        return MotionSpec.from_request(req, seed, None if resolution is None else
+                                       (resolution.intent, resolution.similarity))
+
+    async def resolve(self, req: MotionCreate, loc: str = "body") -> MotionSpec:
+        """spec_for with a free-text intent resolved (the encoder on its own thread; 422 when
+        no intent is near enough). A vocabulary word is taken as it is."""
+        return self.spec_for(req, await self._resolve_intent(req.intent, loc))
+
+    async def _resolve_intent(self, text: str, loc: str):
+        from service.intents import IntentResolver, IntentUnresolved
+
+        resolver = self.resolver
+        if not isinstance(resolver, IntentResolver):
+            return resolve_or_raise(resolver, text, loc)  # a word, or 422: free text unavailable
+        try:
+            hit = resolver.cached(text)
+        except IntentUnresolved as e:
+            raise intent_unresolved_error(e, loc) from None
+        if hit is not None:
+            return None if hit.exact else hit
+        return await asyncio.get_running_loop().run_in_executor(self._text, resolve_or_raise, resolver, text, loc)
 
     def motion_id(self, spec: MotionSpec) -> str:
         self._require_ready()

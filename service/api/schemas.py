@@ -16,7 +16,7 @@ from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, StrictBool,
 from pydantic_core import PydanticCustomError
 
 from service.body.shape import DEFAULT_SHAPE, PHENOTYPES, SHAPE_DOC, SHAPE_RANGE
-from service.vocabulary import INTENTS, OBJECTS, nearest
+from service.vocabulary import OBJECTS, nearest
 
 # ---- limits (also in GET /v1/vocabulary and in the OpenAPI document) ------------------------
 KEYFRAMES_MIN, KEYFRAMES_MAX, KEYFRAMES_DEFAULT = 2, 60, 15
@@ -120,8 +120,12 @@ class MotionCreate(BaseModel):
          "format": "glb", "hands": "right", "object_position": [0.25, 0.9, 0.35]},
     ]})
 
-    intent: str = Field(..., max_length=64, description="an intent word (GET /v1/vocabulary)",
-                        json_schema_extra={"enum": list(INTENTS)})
+    intent: str = Field(..., min_length=1, max_length=64, description="an intent word (GET /v1/vocabulary), or "
+                        "free text (\"take a sip\"): resolved to the nearest intent by the shipped sentence encoder when "
+                        "its cosine similarity reaches IMOS_INTENT_MIN_SIMILARITY (0.45), else 422 (type "
+                        "intent_unresolved) with the nearest intents and their scores; the response says what it "
+                        "understood (resolved_intent, intent_similarity)",
+                        examples=["drink", "take a sip"])
     object: str = Field(..., max_length=64, description="an object name (GET /v1/vocabulary)",
                         json_schema_extra={"enum": list(OBJECTS)})
     shape: Shape = Field(default_factory=Shape, description="body shape (Anny phenotypes)")  # type: ignore[valid-type]
@@ -142,11 +146,6 @@ class MotionCreate(BaseModel):
     include_mesh: StrictBool = Field(True, description="glTF: the skinned body mesh (false: skeleton only)")
     include_positions: StrictBool = Field(False, description="JSON: world joint positions per frame")
     in_place: StrictBool = Field(False, description="remove the root's horizontal translation")
-
-    @field_validator("intent")
-    @classmethod
-    def _intent(cls, v: str) -> str:
-        return _vocab_check("intent", v, INTENTS)
 
     @field_validator("object")
     @classmethod
@@ -178,12 +177,19 @@ class MotionSpec(BaseModel):
     seed: int
     num_samples: int
     in_place: bool
+    intent_text: str | None = Field(None, description="the request's intent in the user's words, when it was not "
+                                    "a vocabulary word (`intent` is what it was resolved to)")
+    intent_similarity: float | None = Field(None, description="cosine similarity of intent_text to the resolved "
+                                            "intent (not part of the id)")
 
     @classmethod
-    def from_request(cls, req: MotionCreate, seed: int) -> MotionSpec:
+    def from_request(cls, req: MotionCreate, seed: int, resolved: tuple[str, float] | None = None) -> MotionSpec:
+        """resolved: (intent, similarity) when req.intent is free text resolved to a vocabulary intent."""
         shape = req.shape.model_dump()
+        free = resolved is not None and resolved[0] != req.intent
         return cls(
-            intent=req.intent, object=req.object,
+            intent=resolved[0] if free else req.intent, object=req.object,
+            intent_text=req.intent if free else None, intent_similarity=round(float(resolved[1]), 4) if free else None,
             shape={n: round(float(shape[n]), SHAPE_DECIMALS) for n in PHENOTYPES},
             object_position=None if req.object_position is None else [
                 round(float(x), POSITION_DECIMALS) + 0.0 for x in req.object_position],
@@ -192,8 +198,12 @@ class MotionSpec(BaseModel):
         )
 
     def motion_id(self, model_name: str, model_version: str, model_fingerprint: str = "") -> str:
-        """sha256 of the canonical JSON of this spec and the model identity: 32 hex digits."""
-        doc = {"request": self.model_dump(), "model": [model_name, model_version, model_fingerprint]}
+        """sha256 of the canonical JSON of this spec and the model identity: 32 hex digits. The
+        similarity is left out, and intent_text when there is none (ids of vocabulary words as before)."""
+        request = self.model_dump(exclude={"intent_similarity"})
+        if request["intent_text"] is None:
+            del request["intent_text"]
+        doc = {"request": request, "model": [model_name, model_version, model_fingerprint]}
         canon = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(canon.encode("utf-8")).hexdigest()[:32]
 
@@ -250,6 +260,11 @@ class MotionResponse(BaseModel):
     id: str = Field(description="deterministic id: same request, seed and model give the same id",
                     pattern=MOTION_ID_PATTERN)
     seed: int
+    resolved_intent: str = Field(description="the intent the motion was made for (the request's word, or what its "
+                                 "free text was resolved to)")
+    intent_similarity: float = Field(description="cosine similarity of the request's free text to resolved_intent "
+                                     "(1 for a vocabulary word)")
+    intent_text: str | None = Field(None, description="the request's free text (null for a vocabulary word)")
     model: ModelInfo
     fps: float
     num_frames: int
@@ -276,6 +291,9 @@ class StreamHeaderMessage(BaseModel):
     type: Literal["header"]
     id: str = Field(pattern=MOTION_ID_PATTERN)
     seed: int
+    resolved_intent: str
+    intent_similarity: float
+    intent_text: str | None = None
     model: ModelInfo
     fps: float
     num_frames: int
@@ -322,6 +340,8 @@ class ErrorItem(BaseModel):
     type: str
     accepted: Any | None = Field(None, description="what is accepted there")
     nearest: list[str] | None = Field(None, description="nearest valid names")
+    scores: list[dict[str, Any]] | None = Field(None, description="intent_unresolved: the nearest intents with their "
+                                                "cosine similarity to the text ([{intent, similarity}])")
 
 
 class ErrorResponse(BaseModel):

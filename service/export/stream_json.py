@@ -1,7 +1,7 @@
 """The streamed form of a motion: newline-delimited JSON, one message a line.
 
-    {"type": "header", "id", "seed", "model", "fps", "num_frames", "duration_s", "convention",
-     "request", "skeleton", "object": {"name", "mesh"}, "num_samples", "intent"}
+    {"type": "header", "id", "seed", "resolved_intent", "intent_similarity", "intent_text", "model", "fps",
+     "num_frames", "duration_s", "convention", "request", "skeleton", "object": {"name", "mesh"}, "num_samples"}
     {"type": "frame", "frame": j, "time_s", "samples": [{"root_translation": [3],
      "rotations": [J][4], "positions"?: [J][3], "object": {"translation": [3], "rotation": [4]},
      "holding": "none" | "left" | "right" | "both"}, ...]}             one per output frame, in order
@@ -116,10 +116,11 @@ class FrameEncoder:
 def header(*, motion_id: str, seed: int, model: dict, spec: dict, body, bind: tuple[np.ndarray, np.ndarray],
            num_frames: int, fps: float, object_name: str, prefix: str = "", intent: dict | None = None) -> dict:
     """The first line: what the frames need (skeleton, conventions) and what the motion is.
-    bind: motion_json.bind_local(rest) of the request's body shape."""
+    bind: motion_json.bind_local(rest) of the request's body shape; intent: the resolved intent's
+    fields (resolved_intent, intent_similarity, intent_text)."""
     bind_t, bind_q = bind
     out = {
-        "type": "header", "id": motion_id, "seed": int(seed), "model": model, "fps": float(fps),
+        "type": "header", "id": motion_id, "seed": int(seed), **(intent or {}), "model": model, "fps": float(fps),
         "num_frames": int(num_frames), "duration_s": round((num_frames - 1) / float(fps), DECIMALS),
         "convention": dict(CONVENTION), "request": spec,
         "skeleton": {"joints": list(body.joint_names), "parents": list(body.parents),
@@ -127,8 +128,6 @@ def header(*, motion_id: str, seed: int, model: dict, spec: dict, body, bind: tu
         "object": {"name": object_name, "mesh": f"{prefix}/v1/objects/{object_name}.glb"},
         "num_samples": int(spec["num_samples"]),
     }
-    if intent is not None:
-        out["intent"] = intent
     return out
 
 

@@ -13,7 +13,7 @@ from pydantic import ValidationError
 from service import __version__
 from service.api.admission import ClientGone
 from service.api.deps import client_watch, get_engine, url_prefix
-from service.api.engine import MEDIA_TYPES, now_ms
+from service.api.engine import MEDIA_TYPES, intent_fields, now_ms
 from service.api.errors import ApiError, request_validation_error, short
 from service.api.gateway import Gateway, RenderOptions, Served
 from service.api.schemas import (
@@ -32,7 +32,7 @@ from service.api.schemas import (
     MotionResponse,
 )
 from service.body.shape import PHENOTYPES, SHAPE_DOC
-from service.vocabulary import INTENTS, OBJECTS
+from service.vocabulary import OBJECTS
 
 router = APIRouter(prefix="/v1", tags=["motions"])
 
@@ -45,7 +45,8 @@ _ERRORS = {
           "(nearest valid names for an unknown intent or object). Also for a schema-valid request over a "
           "combined limit (details[].type): work_limit (num_samples x keyframes <= 240), output_limit "
           "(frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES), position_reach (object_position out of reach "
-          "for the body shape)"},
+          "for the body shape); and for free text near no intent: intent_unresolved (details[].nearest and "
+          "details[].scores: the nearest intents and their cosine similarity)"},
     500: {"model": ErrorResponse, "description": "a generation worker failed (a fault, never bad input)"},
     503: {"model": ErrorResponse, "headers": _RETRY_AFTER, "description": "not ready (the model is loading or "
           "failed to load), or shed: the queue is full (error overloaded) or the request could not start "
@@ -133,6 +134,8 @@ def _respond(engine: Gateway, request: Request, served: Served, *, started: floa
     headers = {
         "X-Motion-Id": item.id,
         "X-Motion-Seed": str(item.seed),
+        "X-Resolved-Intent": item.spec["intent"],
+        "X-Intent-Similarity": str(intent_fields(item.spec)["intent_similarity"]),
         "Content-Location": f"{url_prefix(request)}/v1/motions/{item.id}{ext}",
         "Server-Timing": _server_timing(timings),
         "Cache-Control": cache_control,
@@ -181,7 +184,7 @@ async def create_motion(request: Request, body: MotionCreate = Body(...),
     """
     started = _started(request)
     fmt = negotiate(request.headers.get("accept"), body.format)
-    spec = engine.spec_for(body)
+    spec = await engine.resolve(body)
     engine.check_output(spec)
     options = RenderOptions(fmt, body.include_mesh, body.include_positions, url_prefix(request))
     served = await _serve(request, lambda gone: engine.obtain(spec, options, started=started, gone=gone))
@@ -199,8 +202,8 @@ def _started(request: Request) -> float:
 
 # ---- GET /v1/motions.{glb,gltf,json}?intent=...&object=... ----------------------------------
 async def _query_request(
-    intent: str = Query(..., max_length=64, description="an intent word", examples=["drink"],
-                        json_schema_extra={"enum": list(INTENTS)}),
+    intent: str = Query(..., min_length=1, max_length=64, description="an intent word, or free text resolved "
+                        "to the nearest intent (as in POST /v1/motions)", examples=["drink"]),
     object: str = Query(..., max_length=64, description="an object name", examples=["mug"],
                         json_schema_extra={"enum": list(OBJECTS)}),
     seed: int = Query(0, ge=0, le=SEED_MAX, description="random seed (0 when left out, so the URL is cacheable)"),
@@ -242,7 +245,7 @@ def _get_by_query(fmt: str):
     async def handler(request: Request, req: MotionCreate = Depends(_query_request),
                       engine: Gateway = Depends(get_engine)) -> Response:
         started = _started(request)
-        spec = engine.spec_for(req)
+        spec = await engine.resolve(req, loc="query")
         motion_id = engine.motion_id(spec)
         engine.check_output(spec, loc="query")
         cache = f"public, max-age={engine.settings.cache_max_age_s}"

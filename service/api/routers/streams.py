@@ -54,7 +54,7 @@ def _options(request_or_ws, body: MotionCreate) -> RenderOptions:
 async def _open(engine: Gateway, body: MotionCreate, options: RenderOptions, started: float,
                 gone: asyncio.Event | None) -> tuple[MotionStream, bytes, dict]:
     """Admit and start the stream; its first chunk (or the request's error, raised)."""
-    spec = engine.spec_for(body)
+    spec = await engine.resolve(body)
     engine.check_output(spec)
     stream = await engine.open_stream(spec, options, started=started, gone=gone)
     first = await stream.first(gone)
