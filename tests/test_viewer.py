@@ -71,19 +71,15 @@ def test_viewer_page_serves_its_assets(server):
     assert "javascript" in httpx.get(f"{server}/static/viewer.js").headers["content-type"]
 
 
-@pytest.fixture(scope="module")
-def rendered(server):
+def open_page(server: str, query: str, budget_ms: int = 8000) -> tuple[dict, np.ndarray]:
+    """Headless Chromium on /viewer?query: the page's status (JSON) and a screenshot."""
     exe = chromium()
-    query = "intent=drink&object=mug&seed=3&num_samples=2&t=0.6&paused=1"
-    # generate once before the browser asks (then the page's fetch is a store hit)
-    r = httpx.get(f"{server}/v1/motions.glb?intent=drink&object=mug&seed=3&num_samples=2", timeout=120)
-    assert r.status_code == 200, r.text[:300]
     with tempfile.TemporaryDirectory(prefix="imos_viewer_") as profile:
         shot = Path(profile) / "shot.png"
         cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-dev-shm-usage",
                "--use-angle=swiftshader", "--enable-unsafe-swiftshader", f"--user-data-dir={profile}/user",
-               f"--window-size={W},{H}", "--hide-scrollbars", "--virtual-time-budget=8000",
+               f"--window-size={W},{H}", "--hide-scrollbars", f"--virtual-time-budget={budget_ms}",
                f"--screenshot={shot}", "--dump-dom", f"{server}/viewer?{query}"]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         dom = proc.stdout
@@ -97,6 +93,28 @@ def rendered(server):
         if os.environ.get("IMOS_KEEP_SCREENSHOT"):
             shutil.copy(shot, os.environ["IMOS_KEEP_SCREENSHOT"])
     return status, image
+
+
+@pytest.fixture(scope="module")
+def rendered(server):
+    query = "intent=drink&object=mug&seed=3&num_samples=2&t=0.6&paused=1"
+    # generate once before the browser asks (then the page's fetch is a store hit)
+    r = httpx.get(f"{server}/v1/motions.glb?intent=drink&object=mug&seed=3&num_samples=2", timeout=120)
+    assert r.status_code == 200, r.text[:300]
+    return open_page(server, query)
+
+
+def test_viewer_plays_a_motion_while_it_streams(server):
+    """?stream=1: the page reads POST /v1/motions/stream line by line, draws the grasp frame as
+    soon as it arrives (before the closing line), then loads the finished glb by the closing
+    line's link."""
+    status, _ = open_page(server, "intent=pass&object=camera&seed=12&stream=1")
+    assert status.get("ok"), status.get("error")
+    stream = status["stream"]
+    assert stream["done"] and stream["frames"] == stream["numFrames"] > 1
+    assert stream["readsAfterFirstFrame"] >= 1 and stream["firstFrameMs"] is not None  # frames kept coming
+    assert stream["endId"] == stream["id"] == status["motionId"]  # the glb is the streamed motion's
+    assert status["skinnedMeshes"] == 1 and status["clips"][0]["name"] == "sample_0"
 
 
 def test_viewer_loads_and_plays_the_motion(rendered):

@@ -1,4 +1,6 @@
 // The IMoS viewer: fetches /v1/motions.glb and plays it with three.js (vendored, see viewer.html).
+// With "stream" ticked (?stream=1) it POSTs /v1/motions/stream and plays the skeleton and the object
+// frame by frame as the lines arrive (the grasp frame at once), then loads the finished glb.
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
@@ -91,58 +93,158 @@ function frameCamera() {
   return box;
 }
 
-async function generate() {
-  const q = new URLSearchParams({
+function query() {
+  return new URLSearchParams({
     intent: $('intent').value, object: $('object').value,
     seed: String(Math.max(0, parseInt($('seed').value || '0', 10) || 0)),
     num_samples: String(Math.min(16, Math.max(1, parseInt($('samples').value || '1', 10) || 1))),
   });
+}
+
+async function generate() {
+  const q = query();
   $('generate').disabled = true;
   message('generating\u2026');
-  report({ ok: false, state: 'loading', error: undefined, request: Object.fromEntries(q) });
+  report({ ok: false, state: 'loading', error: undefined, request: Object.fromEntries(q), stream: undefined });
   try {
-    const url = api('./v1/motions.glb?' + q);
-    const started = performance.now();
-    const res = await fetch(url);
-    if (!res.ok) {
-      const err = await res.json().catch(() => ({ message: res.statusText }));
-      throw new Error(`${res.status}: ${err.message}`);
+    if ($('stream').checked) {
+      const end = await streamMotion(q);
+      await loadGlb(api('.' + end.links.glb.replace(/^.*\/v1\//, '/v1/')), q);
+    } else {
+      await loadGlb(api('./v1/motions.glb?' + q), q);
     }
-    const buffer = await res.arrayBuffer();
-    const gltf = await loader.parseAsync(buffer, '');
-    if (model) scene.remove(model);
-    model = gltf.scene;
-    scene.add(model);
-    let skinned = 0, bones = 0, meshes = 0;
-    model.traverse((o) => {
-      if (o.isSkinnedMesh) { skinned += 1; bones = o.skeleton.bones.length; o.frustumCulled = false; }
-      if (o.isMesh) meshes += 1;
-    });
-    mixer = new THREE.AnimationMixer(model);
-    actions = Object.fromEntries(gltf.animations.map((c) => [c.name, mixer.clipAction(c)]));
-    $('clip').replaceChildren(...gltf.animations.map((c, i) => new Option(`${i + 1}`, c.name)));
-    current = null;
-    selectClip(gltf.animations[0].name);
-    seek(0);
-    const box = frameCamera();
-    if (downloadUrl) URL.revokeObjectURL(downloadUrl);
-    downloadUrl = URL.createObjectURL(new Blob([buffer], { type: 'model/gltf-binary' }));
-    $('download').href = downloadUrl;
-    $('download').download = `${q.get('intent')}-${q.get('object')}-${q.get('seed')}.glb`;
-    message('');
-    report({
-      ok: true, error: undefined, motionId: res.headers.get('X-Motion-Id'), seed: Number(res.headers.get('X-Motion-Seed')),
-      fetchMs: Math.round(performance.now() - started), bytes: buffer.byteLength,
-      clips: gltf.animations.map((c) => ({ name: c.name, duration: c.duration, tracks: c.tracks.length })),
-      skinnedMeshes: skinned, bones, meshes, box: { min: box.min.toArray(), max: box.max.toArray() },
-    });
-    setPlaying(playing);
   } catch (e) {
     message(String(e.message || e));
     report({ ok: false, state: 'error', error: String(e.message || e) });
   } finally {
     $('generate').disabled = false;
   }
+}
+
+// ---- streaming: the skeleton and the object, frame by frame as they arrive ----------------------
+let live = null;  // { bones, group, object, frames, fps, t, done }
+
+function skeletonOf(head) {
+  const sk = head.skeleton;
+  const bones = sk.joints.map((name, j) => {
+    const b = new THREE.Bone();
+    b.name = name;
+    b.position.fromArray(sk.bind_translations[j]);
+    b.quaternion.fromArray(sk.bind_rotations[j]);
+    return b;
+  });
+  const group = new THREE.Group();
+  sk.parents.forEach((p, j) => (p >= 0 ? bones[p] : group).add(bones[j]));
+  const helper = new THREE.SkeletonHelper(group);
+  helper.material.linewidth = 2;
+  group.add(helper);
+  return { bones, group };
+}
+
+function showFrame(frame) {
+  const s = frame.samples[0];
+  live.bones.forEach((b, j) => b.quaternion.fromArray(s.rotations[j]));
+  live.bones[0].position.fromArray(s.root_translation);
+  if (live.object) {
+    live.object.position.fromArray(s.object.translation);
+    live.object.quaternion.fromArray(s.object.rotation);
+  }
+  live.shown = frame.frame;
+}
+
+async function onHeader(head) {
+  if (model) scene.remove(model);
+  if (live) scene.remove(live.group);
+  mixer = null; current = null;
+  live = { ...skeletonOf(head), object: null, frames: [], fps: head.fps, t: 0, done: false, shown: -1 };
+  scene.add(live.group);
+  loader.loadAsync(api('.' + head.object.mesh.replace(/^.*\/v1\//, '/v1/'))).then((g) => {
+    if (!live) return;
+    live.object = g.scene;
+    scene.add(live.object);
+    if (live.shown >= 0) showFrame(live.frames[live.shown]);
+  });
+}
+
+async function streamMotion(q) {
+  const started = performance.now();
+  const body = { intent: q.get('intent'), object: q.get('object'), seed: Number(q.get('seed')),
+                 num_samples: Number(q.get('num_samples')) };
+  const res = await fetch(api('./v1/motions/stream'), { method: 'POST', headers: { 'content-type': 'application/json' },
+                                                         body: JSON.stringify(body) });
+  if (!res.ok) {
+    const err = await res.json().catch(() => ({ message: res.statusText }));
+    throw new Error(`${res.status}: ${err.message}`);
+  }
+  // readsAfterFirstFrame: reads that brought frames after the first was drawn (the page did not wait)
+  const state = { frames: 0, firstFrameMs: null, readsAfterFirstFrame: 0 };
+  const reader = res.body.getReader(), decoder = new TextDecoder();
+  let buffer = '', end = null;
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (done) break;
+    buffer += decoder.decode(value, { stream: true });
+    const before = state.frames;
+    let i;
+    while ((i = buffer.indexOf('\n')) >= 0) {
+      const m = JSON.parse(buffer.slice(0, i));
+      buffer = buffer.slice(i + 1);
+      if (m.type === 'header') { await onHeader(m); state.numFrames = m.num_frames; state.id = m.id; }
+      else if (m.type === 'frame') {
+        live.frames.push(m);
+        state.frames += 1;
+        if (state.frames === 1) {  // played at once: the grasp frame before the rest exists
+          state.firstFrameMs = Math.round(performance.now() - started);
+          showFrame(m);
+        }
+      } else if (m.type === 'end') { end = m; live.done = true; }
+      else if (m.type === 'error') throw new Error(`${m.status}: ${m.message}`);
+    }
+    if (before > 0 && state.frames > before) state.readsAfterFirstFrame += 1;
+    report({ state: 'streaming', stream: { ...state } });
+  }
+  if (!end) throw new Error('the stream ended without its closing line');
+  report({ stream: { ...state, done: true, endId: end.id, shownAtEnd: live.shown } });
+  return end;
+}
+
+async function loadGlb(url, q) {
+  const started = performance.now();
+  const res = await fetch(url);
+  if (!res.ok) {
+    const err = await res.json().catch(() => ({ message: res.statusText }));
+    throw new Error(`${res.status}: ${err.message}`);
+  }
+  const buffer = await res.arrayBuffer();
+  const gltf = await loader.parseAsync(buffer, '');
+  if (model) scene.remove(model);
+  if (live) { scene.remove(live.group); if (live.object) scene.remove(live.object); live = null; }
+  model = gltf.scene;
+  scene.add(model);
+  let skinned = 0, bones = 0, meshes = 0;
+  model.traverse((o) => {
+    if (o.isSkinnedMesh) { skinned += 1; bones = o.skeleton.bones.length; o.frustumCulled = false; }
+    if (o.isMesh) meshes += 1;
+  });
+  mixer = new THREE.AnimationMixer(model);
+  actions = Object.fromEntries(gltf.animations.map((c) => [c.name, mixer.clipAction(c)]));
+  $('clip').replaceChildren(...gltf.animations.map((c, i) => new Option(`${i + 1}`, c.name)));
+  current = null;
+  selectClip(gltf.animations[0].name);
+  seek(0);
+  const box = frameCamera();
+  if (downloadUrl) URL.revokeObjectURL(downloadUrl);
+  downloadUrl = URL.createObjectURL(new Blob([buffer], { type: 'model/gltf-binary' }));
+  $('download').href = downloadUrl;
+  $('download').download = `${q.get('intent')}-${q.get('object')}-${q.get('seed')}.glb`;
+  message('');
+  report({
+    ok: true, error: undefined, motionId: res.headers.get('X-Motion-Id'), seed: Number(res.headers.get('X-Motion-Seed')),
+    fetchMs: Math.round(performance.now() - started), bytes: buffer.byteLength,
+    clips: gltf.animations.map((c) => ({ name: c.name, duration: c.duration, tracks: c.tracks.length })),
+    skinnedMeshes: skinned, bones, meshes, box: { min: box.min.toArray(), max: box.max.toArray() },
+  });
+  setPlaying(playing);
 }
 
 // ---- the controls -------------------------------------------------------------------------------
@@ -169,6 +271,11 @@ function tick(now) {
   const dt = Math.min((now - last) / 1000, 0.1);
   last = now;
   if (mixer && current && playing) mixer.update(dt);
+  if (live && playing && live.frames.length) {  // the stream: at its fps, never past the last frame in
+    live.t += dt;
+    const k = Math.min(Math.floor(live.t * live.fps), live.frames.length - 1);
+    if (k !== live.shown) showFrame(live.frames[k]);
+  }
   if (current) {
     const d = current.getClip().duration || 1;
     const t = current.time % d;
@@ -190,6 +297,7 @@ async function main() {
   $('seed').value = params.get('seed') || '0';
   $('samples').value = params.get('num_samples') || params.get('samples') || '1';
   if (params.get('paused') === '1') playing = false;
+  $('stream').checked = params.get('stream') === '1';
   requestAnimationFrame(tick);
   await generate();
   if (params.has('t')) seek(parseFloat(params.get('t')) || 0);
