@@ -44,6 +44,95 @@ info:
     '
   version: 0.1.0
 paths:
+  /v1/motions/stream:
+    post:
+      tags:
+      - motions
+      summary: Synthesise a motion, streamed frame by frame (NDJSON)
+      description: 'The body of POST /v1/motions; the motion comes as newline-delimited JSON while it
+        is made:
+
+        a header line, one line per output frame as soon as the keyframes on either side of it exist
+
+        (the grasp frame first), and a closing line with the links to the stored motion. Refusals
+
+        (503 + Retry-After) and invalid requests (422) are answered before anything is streamed. A
+
+        client that disconnects stops the generation. `format` and `include_mesh` are ignored.'
+      operationId: stream_motion_v1_motions_stream_post
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/MotionCreate'
+        required: true
+      responses:
+        '200':
+          description: 'newline-delimited JSON (application/x-ndjson), one message a line: a `header`,
+            a `frame` per output frame as soon as it exists (the grasp frame first), then `end` with the
+            links to the stored motion, or `error` if the generation fails after the header. Headers X-Motion-Id
+            and X-Motion-Seed name the motion.'
+          content:
+            application/x-ndjson:
+              schema:
+                oneOf:
+                - $ref: '#/components/schemas/StreamHeaderMessage'
+                - $ref: '#/components/schemas/StreamFrameMessage'
+                - $ref: '#/components/schemas/StreamEndMessage'
+        '400':
+          description: the body is not well-formed JSON (error malformed_json)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: the body is not sent as application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
   /v1/motions:
     post:
       tags:
@@ -157,6 +246,41 @@ paths:
           description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
           examples:
           - drink
+          anyOf:
+          - type: string
+            enum:
+            - pass
+            - offhand
+            - lift
+            - inspect
+            - drink
+            - pour
+            - toast
+            - eat
+            - peel
+            - brush
+            - squeeze
+            - see
+            - takepicture
+            - browse
+            - wear
+            - clean
+            - call
+            - play
+            - fly
+            - 'on'
+            - cook
+            - chop
+            - use
+            - staple
+            - stamp
+            - screw
+            - shake
+            - open
+            - set
+          - type: string
+            minLength: 1
+            maxLength: 64
           title: Intent
         description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
       - name: object
@@ -454,6 +578,41 @@ paths:
           description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
           examples:
           - drink
+          anyOf:
+          - type: string
+            enum:
+            - pass
+            - offhand
+            - lift
+            - inspect
+            - drink
+            - pour
+            - toast
+            - eat
+            - peel
+            - brush
+            - squeeze
+            - see
+            - takepicture
+            - browse
+            - wear
+            - clean
+            - call
+            - play
+            - fly
+            - 'on'
+            - cook
+            - chop
+            - use
+            - staple
+            - stamp
+            - screw
+            - shake
+            - open
+            - set
+          - type: string
+            minLength: 1
+            maxLength: 64
           title: Intent
         description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
       - name: object
@@ -750,6 +909,41 @@ paths:
           description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
           examples:
           - drink
+          anyOf:
+          - type: string
+            enum:
+            - pass
+            - offhand
+            - lift
+            - inspect
+            - drink
+            - pour
+            - toast
+            - eat
+            - peel
+            - brush
+            - squeeze
+            - see
+            - takepicture
+            - browse
+            - wear
+            - clean
+            - call
+            - play
+            - fly
+            - 'on'
+            - cook
+            - chop
+            - use
+            - staple
+            - stamp
+            - screw
+            - shake
+            - open
+            - set
+          - type: string
+            minLength: 1
+            maxLength: 64
           title: Intent
         description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
       - name: object
@@ -1401,95 +1595,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
-  /v1/motions/stream:
-    post:
-      tags:
-      - motions
-      summary: Synthesise a motion, streamed frame by frame (NDJSON)
-      description: 'The body of POST /v1/motions; the motion comes as newline-delimited JSON while it
-        is made:
-
-        a header line, one line per output frame as soon as the keyframes on either side of it exist
-
-        (the grasp frame first), and a closing line with the links to the stored motion. Refusals
-
-        (503 + Retry-After) and invalid requests (422) are answered before anything is streamed. A
-
-        client that disconnects stops the generation. `format` and `include_mesh` are ignored.'
-      operationId: stream_motion_v1_motions_stream_post
-      requestBody:
-        content:
-          application/json:
-            schema:
-              $ref: '#/components/schemas/MotionCreate'
-        required: true
-      responses:
-        '200':
-          description: 'newline-delimited JSON (application/x-ndjson), one message a line: a `header`,
-            a `frame` per output frame as soon as it exists (the grasp frame first), then `end` with the
-            links to the stored motion, or `error` if the generation fails after the header. Headers X-Motion-Id
-            and X-Motion-Seed name the motion.'
-          content:
-            application/x-ndjson:
-              schema:
-                oneOf:
-                - $ref: '#/components/schemas/StreamHeaderMessage'
-                - $ref: '#/components/schemas/StreamFrameMessage'
-                - $ref: '#/components/schemas/StreamEndMessage'
-        '400':
-          description: the body is not well-formed JSON (error malformed_json)
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '406':
-          description: the Accept header names no format this endpoint serves
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '413':
-          description: request body too large
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '415':
-          description: the body is not sent as application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '422':
-          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
-            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '500':
-          description: a generation worker failed (a fault, never bad input)
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
-        '503':
-          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
-            (error overloaded) or the request could not start before its deadline (error deadline); always
-            with Retry-After'
-          headers:
-            Retry-After:
-              description: seconds to wait before retrying
-              schema:
-                type: integer
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorResponse'
   /v1/vocabulary:
     get:
       tags:
@@ -1847,6 +1952,41 @@ components:
     MotionCreate:
       properties:
         intent:
+          anyOf:
+          - type: string
+            enum:
+            - pass
+            - offhand
+            - lift
+            - inspect
+            - drink
+            - pour
+            - toast
+            - eat
+            - peel
+            - brush
+            - squeeze
+            - see
+            - takepicture
+            - browse
+            - wear
+            - clean
+            - call
+            - play
+            - fly
+            - 'on'
+            - cook
+            - chop
+            - use
+            - staple
+            - stamp
+            - screw
+            - shake
+            - open
+            - set
+          - type: string
+            maxLength: 64
+            minLength: 1
           type: string
           maxLength: 64
           minLength: 1

@@ -212,8 +212,8 @@ def create_app(settings: Settings | None = None, *, engine: Gateway | None = Non
     app.state.metrics = metrics
     app.state.engine = engine if engine is not None else Gateway(settings, metrics=metrics)
     install_error_handlers(app)
+    app.include_router(streams.router)  # first: /v1/motions/stream is not a {motion_id} (OPTIONS's Allow: POST)
     app.include_router(motions.router)
-    app.include_router(streams.router)
     app.include_router(vocabulary.router)
     app.include_router(health.router)
     app.include_router(viewer.router)

@@ -16,7 +16,7 @@ from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, StrictBool,
 from pydantic_core import PydanticCustomError
 
 from service.body.shape import DEFAULT_SHAPE, PHENOTYPES, SHAPE_DOC, SHAPE_RANGE
-from service.vocabulary import OBJECTS, nearest
+from service.vocabulary import INTENTS, OBJECTS, nearest
 
 # ---- limits (also in GET /v1/vocabulary and in the OpenAPI document) ------------------------
 KEYFRAMES_MIN, KEYFRAMES_MAX, KEYFRAMES_DEFAULT = 2, 60, 15
@@ -95,6 +95,11 @@ Shape = create_model(
 )
 
 
+# intent: a vocabulary word, or free text (resolved by meaning; 422 intent_unresolved when near none)
+INTENT_SCHEMA = {"anyOf": [{"type": "string", "enum": list(INTENTS)}, {"type": "string", "minLength": 1,
+                                                                        "maxLength": 64}]}
+
+
 def _vocab_check(kind: str, value: str, choices: tuple[str, ...]) -> str:
     """Names as the vocabulary spells them (lower case, exactly: the schema's enum)."""
     v = value
@@ -125,7 +130,7 @@ class MotionCreate(BaseModel):
                         "its cosine similarity reaches IMOS_INTENT_MIN_SIMILARITY (0.45), else 422 (type "
                         "intent_unresolved) with the nearest intents and their scores; the response says what it "
                         "understood (resolved_intent, intent_similarity)",
-                        examples=["drink", "take a sip"])
+                        examples=["drink", "take a sip"], json_schema_extra=INTENT_SCHEMA)
     object: str = Field(..., max_length=64, description="an object name (GET /v1/vocabulary)",
                         json_schema_extra={"enum": list(OBJECTS)})
     shape: Shape = Field(default_factory=Shape, description="body shape (Anny phenotypes)")  # type: ignore[valid-type]

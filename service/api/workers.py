@@ -42,6 +42,7 @@ log = logging.getLogger("service.api")
 
 JOB_TIMEOUT_S = 120.0  # a job that runs longer than this is a hung worker: it is killed and replaced
 START_TIMEOUT_S = 900.0  # the first start may build the body model cache (1-2 min on a small CPU)
+STOP_JOIN_S = 10.0  # how long stop() waits for a thread worker to finish its job
 
 
 @dataclass
@@ -180,6 +181,8 @@ class ThreadWorkers:
     def stop(self) -> None:
         for _ in self._threads:
             self._jobs.put(None)
+        for t in self._threads:  # joined: a thread left in native code at interpreter exit can abort it
+            t.join(STOP_JOIN_S)
         self._threads.clear()
 
 

@@ -27,6 +27,7 @@ from service.api.schemas import (
     POSITION_QUERY_PATTERN,
     SAMPLES_MAX,
     SEED_MAX,
+    INTENT_SCHEMA,
     ErrorResponse,
     MotionCreate,
     MotionResponse,
@@ -203,7 +204,8 @@ def _started(request: Request) -> float:
 # ---- GET /v1/motions.{glb,gltf,json}?intent=...&object=... ----------------------------------
 async def _query_request(
     intent: str = Query(..., min_length=1, max_length=64, description="an intent word, or free text resolved "
-                        "to the nearest intent (as in POST /v1/motions)", examples=["drink"]),
+                        "to the nearest intent (as in POST /v1/motions)", examples=["drink"],
+                        json_schema_extra=INTENT_SCHEMA),
     object: str = Query(..., max_length=64, description="an object name", examples=["mug"],
                         json_schema_extra={"enum": list(OBJECTS)}),
     seed: int = Query(0, ge=0, le=SEED_MAX, description="random seed (0 when left out, so the URL is cacheable)"),

@@ -99,6 +99,20 @@ async def stream_motion(request: Request, body: MotionCreate = Body(...),
                              headers={**headers, "Cache-Control": "no-store", "X-Accel-Buffering": "no"})
 
 
+@router.get("/motions/stream", include_in_schema=False)
+async def stream_motion_get() -> Response:
+    """Not a motion id: the stream is POST only (405, where GET /v1/motions/{id} would say 404)."""
+    raise ApiError(405, "method_not_allowed", "POST /v1/motions/stream takes the body of POST /v1/motions",
+                   headers={"Allow": "POST"})
+
+
+@router.get("/motions/ws", include_in_schema=False)
+async def stream_motion_ws_http() -> Response:
+    """The WebSocket's URL asked over plain HTTP: 426, upgrade to a WebSocket."""
+    raise ApiError(426, "upgrade_required", "/v1/motions/ws is a WebSocket: connect with Upgrade: websocket",
+                   headers={"Upgrade": "websocket", "Connection": "Upgrade"})
+
+
 # ---- WebSocket ------------------------------------------------------------------------------------
 def _parse(text: str) -> MotionCreate:
     try:
