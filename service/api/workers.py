@@ -209,6 +209,18 @@ def _worker_main(conn, settings: Settings, cancel=None) -> None:
         conn.send(run_job(engine, job, emit, stop))
 
 
+def _deliver(sink, chunk: bytes, job: Job):
+    """Hand a stream's chunk on; a sink that fails (its event loop closed) gets no more, and the
+    job is cancelled: the feeding thread must live on for the next job."""
+    try:
+        sink(chunk)
+        return sink
+    except Exception as e:
+        log.warning("stream %s: its chunks cannot be delivered (%s); cancelling it", job.motion_id, e)
+        job.cancelled = True
+        return None
+
+
 class _Process:
     def __init__(self, ctx, settings: Settings, index: int) -> None:
         self.conn, child = ctx.Pipe(duplex=True)
@@ -318,7 +330,9 @@ class ProcessWorkers:
                 if isinstance(message, JobResult):
                     return message
                 if sink is not None:  # ("chunk", bytes) of a stream
-                    sink(message[1])
+                    sink = _deliver(sink, message[1], job)
+                    if sink is None:
+                        p.cancel.value = job.seq
         except (EOFError, OSError, TimeoutError) as e:
             log.error("generation worker %s (pid %s) lost: %s; starting another", i, p.proc.pid, e)
             p.kill()
