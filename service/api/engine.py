@@ -96,7 +96,43 @@ def _fingerprint(manifest: dict) -> str:
     return str(digest)[:16]
 
 
-class Engine:
+class BackgroundLoaded:
+    """What an engine and a gateway share: a lazily opened motion store, and a `load()` run once,
+    in a background thread by default, with `state` saying where it is. Subclasses set
+    `settings`, `state`, `_store`, `_load_lock`, `_thread` and `LOAD_THREAD`, and define `load`."""
+
+    LOAD_THREAD = "imos-load"
+
+    @property
+    def store(self) -> MotionStore:
+        """The motion store, made on first use (so an app that never serves touches no disk)."""
+        if self._store is None:
+            self._store = make_store(self.settings)
+        return self._store
+
+    @property
+    def ready(self) -> bool:
+        return self.state == "ready"
+
+    def start(self, background: bool = True) -> None:
+        if background:
+            self._thread = threading.Thread(target=self.load, name=self.LOAD_THREAD, daemon=True)
+            self._thread.start()
+        else:
+            self.load()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        if self._thread is not None:
+            self._thread.join(timeout)
+        return self.ready
+
+    def load(self) -> None:
+        raise NotImplementedError
+
+
+class Engine(BackgroundLoaded):
+    LOAD_THREAD = "imos-model-load"
+
     def __init__(self, settings: Settings, *, metrics: Metrics | None = None, store: MotionStore | None = None,
                  synthesizer_factory: Callable[..., Any] | None = None,
                  render_cache_bytes: int = RENDER_CACHE_BYTES) -> None:
@@ -120,30 +156,7 @@ class Engine:
         self._load_lock = threading.Lock()
         self._thread: threading.Thread | None = None
 
-    @property
-    def store(self) -> MotionStore:
-        """The motion store, made on first use (so an app that never serves touches no disk)."""
-        if self._store is None:
-            self._store = make_store(self.settings)
-        return self._store
-
     # ---- loading ---------------------------------------------------------------------------
-    @property
-    def ready(self) -> bool:
-        return self.state == "ready"
-
-    def start(self, background: bool = True) -> None:
-        if background:
-            self._thread = threading.Thread(target=self.load, name="imos-model-load", daemon=True)
-            self._thread.start()
-        else:
-            self.load()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        if self._thread is not None:
-            self._thread.join(timeout)
-        return self.ready
-
     def load(self) -> None:
         with self._load_lock:
             if self.state in ("ready", "failed"):

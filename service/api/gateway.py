@@ -24,12 +24,12 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from service.api.admission import Admission, ClientGone
-from service.api.engine import (ModelIdentity, intent_unresolved_error, links, load_resolver, now_ms,
+from service.api.engine import (BackgroundLoaded, ModelIdentity, intent_unresolved_error, links, load_resolver, now_ms,
                                 resolve_or_raise)
 from service.api.errors import ApiError, short
 from service.api.metrics import Metrics
 from service.api.schemas import SEED_MAX, MotionCreate, MotionSpec, output_frames
-from service.api.store import MotionStore, StoredMotion, make_store
+from service.api.store import MotionStore, StoredMotion
 from service.api.streaming import MotionStream, StreamEnd
 from service.api.workers import STREAM, Job, JobResult, WorkerCrashed, WorkerStartError, make_pool
 from service.config import Settings
@@ -56,7 +56,9 @@ class Served:
     cached: bool
 
 
-class Gateway:
+class Gateway(BackgroundLoaded):
+    LOAD_THREAD = "imos-workers-start"
+
     def __init__(self, settings: Settings, *, metrics: Metrics | None = None, store: MotionStore | None = None,
                  pool_factory: Callable[[Settings], Any] | None = None) -> None:
         self.settings = settings
@@ -77,30 +79,7 @@ class Gateway:
         self._rendered: OrderedDict[tuple, tuple[bytes, str, StoredMotion]] = OrderedDict()
         self._rendered_bytes = 0
 
-    @property
-    def store(self) -> MotionStore:
-        """The motion store, made on first use (so an app that never serves touches no disk)."""
-        if self._store is None:
-            self._store = make_store(self.settings)
-        return self._store
-
     # ---- lifecycle -------------------------------------------------------------------------------
-    @property
-    def ready(self) -> bool:
-        return self.state == "ready"
-
-    def start(self, background: bool = True) -> None:
-        if background:
-            self._thread = threading.Thread(target=self.load, name="imos-workers-start", daemon=True)
-            self._thread.start()
-        else:
-            self.load()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        if self._thread is not None:
-            self._thread.join(timeout)
-        return self.ready
-
     def load(self) -> None:
         """Start the workers (each loads and warms its model); any failure is reported by /readyz."""
         with self._load_lock:
