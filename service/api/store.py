@@ -8,8 +8,9 @@ Two kinds of entry per motion id:
            fetched out first) and max_age_s (since it was stored).
 
 Backends: `DiskStore` (the default, a local folder with its index in memory: O(1) writes, no
-folder scans after it opens; writes are atomic renames) and `MemoryStore` (per process). Both
-belong to the server process; the generation workers never touch them.
+folder scans after it opens; writes are atomic renames), `MemoryStore` (per process), and
+`SharedDirStore` (service/api/shared_store.py: one folder for many server processes, the Ray Serve
+replicas). Each belongs to a server process; the generation workers never touch them.
 """
 
 from __future__ import annotations
@@ -75,6 +76,23 @@ def _item_from(record: dict, motions: list[Motion]) -> StoredMotion:
     return StoredMotion(id=record["id"], spec=record["spec"], seed=int(record["seed"]), model=record["model"],
                         motions=motions, timings_ms=dict(record.get("timings_ms") or {}),
                         keyframe_fps=record.get("keyframe_fps"), created=float(record["created"]))
+
+
+def motions_npz(item: StoredMotion) -> bytes:
+    """The samples' arrays as one .npz file (what a motion file on disk holds)."""
+    buf = io.BytesIO()
+    np.savez(buf, **{f"s{i}_{k}": np.asarray(getattr(m, k)) for i, m in enumerate(item.motions) for k in _ARRAYS})
+    return buf.getvalue()
+
+
+def read_item(record: dict, npz_path: Path) -> StoredMotion | None:
+    """The stored motion from its record and its .npz file; None when the file is gone or torn."""
+    try:
+        with np.load(npz_path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        return _item_from(record, _motions_from(record, arrays))
+    except (FileNotFoundError, OSError, ValueError, KeyError):
+        return None
 
 
 # ---- memory ---------------------------------------------------------------------------------
@@ -235,17 +253,10 @@ class DiskStore:
         record = self.get_record(motion_id)
         if record is None:
             return None
-        try:
-            with np.load(self._motion_path(motion_id), allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-            return _item_from(record, _motions_from(record, arrays))
-        except (FileNotFoundError, OSError, ValueError, KeyError):
-            return None
+        return read_item(record, self._motion_path(motion_id))
 
     def put(self, item: StoredMotion) -> None:
-        buf = io.BytesIO()
-        np.savez(buf, **{f"s{i}_{k}": np.asarray(getattr(m, k)) for i, m in enumerate(item.motions) for k in _ARRAYS})
-        data = buf.getvalue()
+        data = motions_npz(item)
         _atomic_write(self._motion_path(item.id), data)
         _atomic_write(self._record_path(item.id), json.dumps(item.record()).encode())
         with self._lock:
@@ -290,4 +301,9 @@ def make_store(settings) -> MotionStore:
     if settings.store_backend == "disk":
         return DiskStore(settings.store_dir, settings.store_max_items, settings.store_max_bytes,
                          settings.store_max_age_s)
-    raise ValueError(f"IMOS_STORE_BACKEND={settings.store_backend!r}; accepted: disk, memory")
+    if settings.store_backend == "shared":  # many processes or hosts on one folder (service/api/shared_store.py)
+        from service.api.shared_store import SharedDirStore
+
+        return SharedDirStore(settings.store_dir, settings.store_max_items, settings.store_max_bytes,
+                              settings.store_max_age_s)
+    raise ValueError(f"IMOS_STORE_BACKEND={settings.store_backend!r}; accepted: disk, memory, shared")
