@@ -34,6 +34,7 @@ class LossWeights:
     root: float = 1.0  # metres
     contact: float = 0.1
     free_bits: float = 8.0  # nats per frame over all latent dimensions (0: plain KL)
+    object: float = 0.0  # metres: the object carried by the predicted hands against the data's
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -87,10 +88,36 @@ def imos_loss(out: dict, batch: dict, weights: LossWeights, joints: JointPositio
     if joints is not None and weights.joints > 0:
         pos = joints(batch["rest_idx"], out["pose"], out["root"])
         terms["joints"] = (pos - batch["joints"][:, 1:]).abs().mean()
+    if joints is not None and weights.object > 0:
+        terms["object"] = carried_object_error(out, batch, joints)
     total = sum(getattr(weights, name) * value for name, value in terms.items())
     floats = {name: float(v.detach()) for name, v in terms.items()}
     floats["kl_nats"] = float(out["kl"].detach().sum(-1).mean())  # the KL itself, per frame
     return total, floats
+
+
+# Points on a 10 cm cross in the object's frame: their error sees the object's turn as well as its
+# place. The wrist's rotation moves no core joint, so joint and pose losses barely see it, yet it
+# decides how a carried cup tilts (pour) or a phone faces the ear.
+OBJECT_PROBE = torch.tensor([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]])  # (4, 3)
+
+
+def carried_object_error(out: dict, batch: dict, joints: JointPositions) -> torch.Tensor:
+    """L1 (metres) between the probe points of the object carried by the predicted hands (each
+    hand holding it as the data does at that frame, the runtime's carry rule) and of the data's
+    object, over the generated frames where a hand holds."""
+    from service.runtime.carry import carried_pose
+
+    hands = joints.hands(batch["rest_idx"], out["pose"], out["root"])  # (B, T-1, 2, 4, 4)
+    b, t = hands.shape[:2]
+    held = batch["contact"][:, 1:] > 0.5  # (B, T-1, 2)
+    carried = carried_pose(hands.reshape(b * t, 2, 4, 4), batch["attach"][:, 1:].reshape(b * t, 2, 4, 4),
+                           held.reshape(b * t, 2)).reshape(b, t, 4, 4)
+    gt = batch["obj_matrix"][:, 1:]  # (B, T-1, 4, 4)
+    probe = OBJECT_PROBE.to(carried)
+    err = ((carried[..., :3, :3] - gt[..., :3, :3]) @ probe.T).transpose(-1, -2) + (carried - gt)[..., None, :3, 3]
+    mask = held.any(-1).to(err)[..., None, None]  # (B, T-1, 1, 1)
+    return (err.abs() * mask).sum() / (mask.sum() * err.shape[-2] * 3).clamp_min(1.0)
 
 
 def free_bits_kl(kl: torch.Tensor, free_bits: float) -> torch.Tensor:

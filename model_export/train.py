@@ -34,7 +34,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from model_export.closed_loop import ObjectCarry, hand_attachments
+from model_export.closed_loop import ObjectCarry, hand_attachments, object_matrix
 from model_export.dataset import load_meta, load_split
 from model_export.losses import JointPositions, LossWeights, imos_loss, mpjpe
 from model_export.model import ABLATIONS, PRESETS, IMoS, ModelConfig, build_model, unroll
@@ -67,6 +67,7 @@ class TrainConfig:
     threads: int = 1
     val_every: int = 2  # epochs between runtime validations (0: none; best.pt on the torch rollout)
     val_limit: int = 240  # validation takes served per runtime validation
+    balance: float = 0.0  # draw takes with weight count(intent)^-balance (0: each take once an epoch)
 
     def resume_key(self) -> dict:  # what must match to resume (epochs and time budget may change)
         d = asdict(self)
@@ -131,6 +132,17 @@ def add_joints(data: dict, joints: JointPositions) -> None:
     with torch.no_grad():
         data["joints"] = joints(data["rest_idx"], data["pose"], data["root"])  # (N, T, 23, 3)
     data["attach"] = hand_attachments(joints, data)  # (N, T, 2, 4, 4)
+    data["obj_matrix"] = object_matrix(data["obj"])  # (N, T, 4, 4)
+
+
+def intent_weights(data: dict, balance: float) -> torch.Tensor | None:
+    """Per-take sampling weights count(intent)^-balance: the synthetic data has ~800 takes of each
+    common intent (pass, lift, inspect, offhand) and 16 of most others; balance 0.5 shrinks that
+    50:1 ratio to 7:1 so the rare intents are learned, not averaged away."""
+    if balance <= 0:
+        return None
+    counts = torch.bincount(data["intent"]).to(torch.float64)
+    return counts[data["intent"]] ** -balance
 
 
 def subset(data: dict, idx: torch.Tensor) -> dict:
@@ -174,7 +186,7 @@ def train_loss(model, batch, text_table, weights, joints, p_own, gen):
     return imos_loss(out, batch, weights, joints)
 
 
-ROLLOUT_TERMS = ("pose", "velocity", "root", "contact", "joints")  # the rollout loss: no KL (z from the prior)
+ROLLOUT_TERMS = ("pose", "velocity", "root", "contact", "joints", "object")  # the rollout loss: no KL (z from the prior)
 
 
 @torch.no_grad()
@@ -198,8 +210,9 @@ def evaluate(model, data, text_table, weights, joints, chunk: int = 512) -> dict
     return terms
 
 
-def batches(n: int, size: int, gen: torch.Generator) -> list[torch.Tensor]:
-    perm = torch.randperm(n, generator=gen)
+def batches(n: int, size: int, gen: torch.Generator, weights: torch.Tensor | None = None) -> list[torch.Tensor]:
+    """One epoch's batches: a permutation, or with `weights` (n,) n draws with replacement."""
+    perm = torch.randperm(n, generator=gen) if weights is None else torch.multinomial(weights, n, True, generator=gen)
     if n <= size:
         return [perm]
     return [perm[i:i + size] for i in range(0, n - size + 1, size)]  # drop the ragged last batch
@@ -356,7 +369,7 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
         t0, c0 = time.perf_counter(), time.process_time()
         p_own = own_fraction(epoch, cfg)
         sums, n_batches = {}, 0
-        for idx in batches(len(train_d["pose"]), cfg.batch_size, gen):
+        for idx in batches(len(train_d["pose"]), cfg.batch_size, gen, intent_weights(train_d, cfg.balance)):
             loss, terms = train_loss(model, subset(train_d, idx), table, cfg.weights, joints, p_own, gen)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -455,6 +468,10 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--val-limit", type=int, default=240, help="validation takes served per validation")
     parser.add_argument("--free-bits", type=float, default=LossWeights().free_bits,
                         help="KL free bits, nats per frame over the latent (0: plain KL)")
+    parser.add_argument("--balance", type=float, default=TrainConfig.balance,
+                        help="draw takes with weight count(intent)^-BALANCE (0: each take once an epoch)")
+    parser.add_argument("--object-weight", type=float, default=LossWeights.object,
+                        help="weight of the carried-object loss (metres, 0: off)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a ModelConfig field, e.g. --set residual_body=true --set body_hidden=256")
     parser.add_argument("--restart", action="store_true", help="start over even if --out holds a checkpoint")
@@ -480,8 +497,8 @@ def run_train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, size=args.size,
                       ablation=args.ablation, text_encoder=args.text_encoder, max_minutes=args.max_minutes,
                       threads=args.threads, model_overrides=parse_overrides(getattr(args, "set", [])),
-                      val_every=args.val_every, val_limit=args.val_limit,
-                      weights=LossWeights(free_bits=args.free_bits))
+                      val_every=args.val_every, val_limit=args.val_limit, balance=args.balance,
+                      weights=LossWeights(free_bits=args.free_bits, object=args.object_weight))
     run = train(args.data, args.out, cfg, restart=args.restart, progress=not args.no_progress)
     print(json.dumps({k: run[k] for k in ("best_epoch", "best_val", "train_seconds", "parameters")}))
     return 0

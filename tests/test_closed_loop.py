@@ -166,3 +166,45 @@ def test_seed_rows_get_a_mean_and_sd_over_their_seeds():
     assert rows["no-attention"]["mpjpe"]["sd"] == pytest.approx(np.std([50, 60], ddof=1))
     assert rows["ours-seeds"]["seeds"] == ["seed0", "seed1"]  # the committed model is seed 1 of its run
     assert rows["ours-seeds"]["mpjpe"]["mean"] == pytest.approx(22.0)
+
+
+def test_the_object_loss_sees_a_wrist_turn_that_moves_no_core_joint(data):
+    """The wrist's own rotation moves none of the 23 core joints, so the joint loss is blind to it;
+    the carried-object loss is zero on the data's own pose and grows with the turn."""
+    from model_export.losses import carried_object_error
+    from service.body.rotations import matrix_to_rot6d, rot6d_to_matrix
+    from service.body.skeleton import ARM_IDX, BODY_IDX, JOINT_INDEX
+
+    train_d, joints = data
+    batch = {k: v[:6].clone() for k, v in train_d.items()}
+    batch["contact"][:] = torch.tensor([0.0, 1.0])
+    batch["attach"] = hand_attachments(joints, batch)
+    batch["obj_matrix"] = object_matrix(batch["obj"])
+    exact = {"pose": batch["pose"][:, 1:], "root": batch["root"][:, 1:]}
+    assert float(carried_object_error(exact, batch, joints)) < 1e-6
+
+    col = (ARM_IDX + BODY_IDX).index(JOINT_INDEX["hand_r"])
+    errors = []
+    for deg in (20.0, 60.0):
+        a = torch.deg2rad(torch.tensor(deg))
+        turn = torch.tensor([[1.0, 0, 0], [0, torch.cos(a), -torch.sin(a)], [0, torch.sin(a), torch.cos(a)]])
+        pose = exact["pose"].clone()
+        pose[:, :, col] = matrix_to_rot6d(rot6d_to_matrix(pose[:, :, col]) @ turn)
+        turned = {"pose": pose, "root": exact["root"]}
+        assert torch.allclose(joints(batch["rest_idx"], pose, exact["root"]),
+                              joints(batch["rest_idx"], exact["pose"], exact["root"]), atol=1e-5)
+        errors.append(float(carried_object_error(turned, batch, joints)))
+    assert 0.005 < errors[0] < errors[1]
+
+
+def test_intent_balancing_draws_rare_intents_more_often():
+    from model_export.train import batches, intent_weights
+
+    data = {"intent": torch.tensor([0] * 90 + [1] * 10)}
+    assert intent_weights(data, 0.0) is None
+    w = intent_weights(data, 1.0)
+    gen = torch.Generator().manual_seed(0)
+    assert len(torch.cat(batches(100, 10, gen, w))) == 100  # an epoch keeps its size
+    picks = torch.cat([torch.cat(batches(100, 10, gen, w)) for _ in range(20)])
+    rare = float((data["intent"][picks] == 1).float().mean())
+    assert 0.4 < rare < 0.6  # balance 1: each intent half the draws, against 0.1 in the data
