@@ -22,6 +22,7 @@ from service.motion import HOLD_NAMES, Motion
 
 JS_DIR = Path(__file__).resolve().parent / "js"
 NUM_JOINTS = 53
+PROP = NUM_JOINTS  # the prop bone's node (service/export/gltf.py)
 F, FPS = 30, 30.0
 
 
@@ -137,6 +138,19 @@ def gltf_world(g, blob, anim: int, frame: int, parents) -> np.ndarray:
     return world
 
 
+def prop_world(g, blob, anim: int, frame: int) -> np.ndarray:
+    """The prop bone's world transform (4, 4) at keyframe `frame`: the root node's animated
+    transform @ the prop's animated local transform."""
+    ch = channels(g, blob, anim)
+    out = np.eye(4)
+    for node in (0, PROP):
+        local = np.eye(4)
+        local[:3, :3] = quat_matrix(ch[(node, "rotation")][1][frame].astype(np.float64))
+        local[:3, 3] = ch[(node, "translation")][1][frame]
+        out = out @ local
+    return out
+
+
 def validate(*paths: Path) -> list[dict]:
     node = shutil.which("node")
     require_tool(node is not None, "node")
@@ -174,7 +188,7 @@ def test_library_objects_export_and_validate(body, rest, shape, tmp_path):
         data = motion_to_gltf([m], body, rest, include_mesh=False)
         g, blob = load(data)
         obj = g.nodes[-1]
-        assert obj.name == f"object:{name}"
+        assert obj.name == f"object_{name}" and obj.skin == 0
         pos = accessor(g, blob, g.meshes[obj.mesh].primitives[0].attributes.POSITION)
         assert np.abs(pos - np.asarray(objects.get_object(name).mesh.vertices)).max() < 1e-6
         (tmp_path / f"{name}.glb").write_bytes(data)
@@ -201,11 +215,12 @@ def test_validator_harness_sees_errors(glb, tmp_path):
 def test_structure(body, rest, motions, glb):
     g, blob = load(glb)
     assert g.asset.version == "2.0" and g.asset.generator.startswith("imos-service")
-    assert len(g.nodes) == NUM_JOINTS + 2  # joints, body mesh node, object node
+    assert len(g.nodes) == NUM_JOINTS + 3  # joints, the prop bone, body mesh node, object node
     assert [n.name for n in g.nodes[:NUM_JOINTS]] == list(body.joint_names)
-    assert g.nodes[NUM_JOINTS].mesh is not None and g.nodes[NUM_JOINTS].skin == 0
-    assert g.nodes[NUM_JOINTS + 1].name == "object:box" and g.nodes[NUM_JOINTS + 1].skin is None
-    assert sorted(g.scenes[g.scene].nodes) == [0, NUM_JOINTS, NUM_JOINTS + 1]
+    assert g.nodes[PROP].name == "prop" and PROP in g.nodes[0].children and g.nodes[PROP].mesh is None
+    assert g.nodes[NUM_JOINTS + 1].mesh is not None and g.nodes[NUM_JOINTS + 1].skin == 0
+    assert g.nodes[NUM_JOINTS + 2].name == "object_box" and g.nodes[NUM_JOINTS + 2].skin == 0
+    assert sorted(g.scenes[g.scene].nodes) == [0, NUM_JOINTS + 1, NUM_JOINTS + 2]
     for j, p in enumerate(body.parents):  # the hierarchy
         if p >= 0:
             assert j in g.nodes[p].children
@@ -216,12 +231,17 @@ def test_structure(body, rest, motions, glb):
         assert np.allclose(quat_matrix(g.nodes[j].rotation), local[j, :3, :3], atol=1e-6)
     # skin
     (skin,) = g.skins
-    assert skin.joints == list(range(NUM_JOINTS)) and skin.skeleton == 0
+    assert skin.joints == list(range(NUM_JOINTS + 1)) and skin.skeleton == 0
     ibm = accessor(g, blob, skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)  # column-major
     inv_rest = torch.linalg.inv(rest.bone_poses[0].double()).numpy()
-    assert ibm.shape == (NUM_JOINTS, 4, 4) and np.abs(ibm - inv_rest).max() < 1e-5
+    assert ibm.shape == (NUM_JOINTS + 1, 4, 4) and np.abs(ibm[:NUM_JOINTS] - inv_rest).max() < 1e-5
+    assert np.array_equal(ibm[PROP], np.eye(4))  # the prop's bind pose: the world origin
+    # the object: rigidly bound to the prop
+    oprim = g.meshes[g.nodes[NUM_JOINTS + 2].mesh].primitives[0]
+    assert (accessor(g, blob, oprim.attributes.JOINTS_0)[:, 0] == PROP).all()
+    assert (accessor(g, blob, oprim.attributes.WEIGHTS_0) == [1, 0, 0, 0]).all()
     # body mesh: rest vertices of this shape, two influence sets summing to 1
-    prim = g.meshes[g.nodes[NUM_JOINTS].mesh].primitives[0]
+    prim = g.meshes[g.nodes[NUM_JOINTS + 1].mesh].primitives[0]
     attrs = prim.attributes
     pos = accessor(g, blob, attrs.POSITION)
     assert np.abs(pos - rest.vertices[0].numpy()).max() < 1e-6
@@ -255,11 +275,12 @@ def test_structure(body, rest, motions, glb):
             q = ch[(j, "rotation")][1].astype(np.float64)
             assert ((q[1:] * q[:-1]).sum(1) >= 0).all()
             assert np.abs(np.linalg.norm(q, axis=1) - 1).max() < 1e-6
-        obj_t = ch[(NUM_JOINTS + 1, "translation")][1]
-        obj_q = ch[(NUM_JOINTS + 1, "rotation")][1].astype(np.float64)
-        assert np.array_equal(obj_t, m.object_translation)
-        assert np.abs(quat_matrix(obj_q) - quat_matrix(m.object_rotation)).max() < 1e-6
+        obj_q = ch[(PROP, "rotation")][1].astype(np.float64)
         assert ((obj_q[1:] * obj_q[:-1]).sum(1) >= 0).all()
+        for k in (0, 11, F - 1):  # the prop's world transform (root @ prop local) = the object's pose
+            world = prop_world(g, blob, a, k)
+            assert np.abs(world[:3, 3] - m.object_translation[k]).max() < 1e-5
+            assert np.abs(world[:3, :3] - quat_matrix(m.object_rotation[k])).max() < 1e-5
 
 
 def test_gltf_json_form_matches_glb(body, rest, motions, glb):
@@ -275,6 +296,7 @@ def test_gltf_forward_kinematics_and_skinning_reproduce_the_motion(body, rest, m
     joints = np.concatenate([accessor(g, blob, prim.attributes.JOINTS_0), accessor(g, blob, prim.attributes.JOINTS_1)], 1)
     weights = np.concatenate([accessor(g, blob, prim.attributes.WEIGHTS_0), accessor(g, blob, prim.attributes.WEIGHTS_1)], 1)
     ibm = accessor(g, blob, g.skins[0].inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)
+    ibm = ibm[:NUM_JOINTS]  # the body's joints (the body has no weight on the prop)
     verts = accessor(g, blob, prim.attributes.POSITION).astype(np.float64)
     for a, m in enumerate(motions):
         with torch.no_grad():
@@ -295,9 +317,10 @@ def test_gltf_forward_kinematics_and_skinning_reproduce_the_motion(body, rest, m
 
 def test_skeleton_only(body, rest, motions):
     g, blob = load(motion_to_gltf(motions, body, rest, include_mesh=False, object_mesh=object_mesh()))
-    assert len(g.nodes) == NUM_JOINTS + 1 and not g.skins
-    assert all(n.mesh is None for n in g.nodes[:NUM_JOINTS])
-    assert len(g.meshes) == 1 and g.meshes[0].primitives[0].attributes.JOINTS_0 is None
+    # No body mesh, but the skin stays (the object is bound to the prop), so tools import a rig.
+    assert len(g.nodes) == NUM_JOINTS + 2 and len(g.skins) == 1 and g.skins[0].joints == list(range(NUM_JOINTS + 1))
+    assert all(n.mesh is None for n in g.nodes[:NUM_JOINTS + 1])
+    assert len(g.meshes) == 1 and g.nodes[-1].skin == 0
     assert len(g.animations) == 2
     world = gltf_world(g, blob, 0, 5, body.parents)
     with torch.no_grad():

@@ -1,20 +1,27 @@
-"""glTF 2.0 export of synthesised motions: a skinned body, the joint hierarchy, the object, and
-one animation per sample. Binary (.glb) or JSON (.gltf with the buffer as a data URI).
+"""glTF 2.0 export of synthesised motions: a skinned body, the joint hierarchy, the held object
+as part of the rig, and one animation per sample. Binary (.glb) or JSON (.gltf with the buffer as
+a data URI). The FBX and BVH writers start from this file (service/export/fbx.py, bvh.py).
 
 Layout of the file (node indices are stable; consumers and tests rely on them):
     nodes[0 .. J-1]  the joints, node j = body joint j, named by joint name; TRS = the bind pose
                      (rest local transform of the joint in its parent; the Root's is its rest
-                     world transform). Node 0 (Root) is a scene root.
-    nodes[J]         "body": the skinned body mesh (no transform, a scene root, as glTF asks);
-                     absent with include_mesh=False (then there is no skin either).
-    next node        the object ("object:<name>"), not skinned, a scene root.
-    skins[0]         joints 0 .. J-1, skeleton = Root, inverse bind matrices = inverse rest
-                     world transforms P^-1 (the root at the origin).
-    animations[i]    "sample_i": a rotation channel per joint (node-local rotation
-                     q_bind * q_rel, as in the JSON output), a translation channel on the Root
-                     (its world position, since Root has no parent), the object's translation
-                     and rotation; LINEAR, keyframe times frame / fps. extras: fps, num_frames,
-                     holding (per frame), flags.
+                     world transform). Node 0 (the skeleton's root) is a scene root.
+    nodes[J]         "prop" (service/export/rig.py PROP_BONE), the held object's bone: a child of
+                     node 0, bind pose at the world origin (its TRS = the inverse of node 0's).
+    nodes[J+1]       "body": the skinned body mesh (no transform, a scene root, as glTF asks);
+                     absent with include_mesh=False (the skin is kept: the object uses it, so
+                     every tool still imports an armature).
+    next node        the object ("object_<name>"), its mesh skinned rigidly to the prop bone
+                     (JOINTS_0 = prop, weight 1), a scene root.
+    skins[0]         joints 0 .. J (J = the prop), skeleton = node 0, inverse bind matrices =
+                     inverse rest world transforms P^-1 (the root at the origin; the prop's is
+                     the identity, its mesh being in the object frame).
+    animations[i]    clip_names[i] (default "sample_i"): a rotation channel per joint (node-local
+                     rotation q_bind * q_rel, as in the JSON output), a translation channel on
+                     node 0 (its world position, since it has no parent), the prop's translation
+                     and rotation (the object's pose in node 0's frame); LINEAR, keyframe times
+                     frame / fps. extras: fps, num_frames, holding (per frame), flags.
+Names hold only [A-Za-z0-9_] (service/export/names.py) except the body's own joint names.
 
 Skin weights: Anny has up to 6 influences per vertex, so the body carries two sets,
 JOINTS_0/WEIGHTS_0 and JOINTS_1/WEIGHTS_1 (as many sets of 4 as the body needs), influences
@@ -48,6 +55,8 @@ from service.export.motion_json import (
     quat_continuity,
     resample_motion,
 )
+from service.export.names import safe_name
+from service.export.rig import PROP_BONE, inverse_pose, relative_pose
 from service.motion import HOLD_NAMES, Motion
 
 GENERATOR = f"imos-service {__version__} (pygltflib {G.__version__})"
@@ -164,6 +173,7 @@ def motion_to_gltf(
     object_mesh=None,
     binary: bool = True,
     fps: float | None = None,
+    clip_names: Sequence[str] | None = None,
 ) -> bytes:
     """Motions (the samples of one request: one body shape, one object) -> glTF 2.0 bytes.
 
@@ -173,6 +183,8 @@ def motion_to_gltf(
         None looks it up with `service.objects.get_object(motions[0].object_name).mesh`.
     binary: .glb bytes; else .gltf JSON (UTF-8) with the buffer embedded as a data URI.
     fps: output frame rate (None: the motions' own; otherwise each motion is resampled).
+    clip_names: one animation name per sample (service/export/names.py clip_name); default
+        "sample_i".
     """
     check_motions(motions, body.num_joints)
     if fps is not None:
@@ -188,6 +200,10 @@ def motion_to_gltf(
 
     joints = list(body.joint_names)
     nj = len(joints)
+    if clip_names is None:
+        clip_names = [f"sample_{i}" for i in range(len(motions))]
+    if len(clip_names) != len(motions) or len(set(clip_names)) != len(clip_names):
+        raise ValueError(f"need {len(motions)} distinct clip names; got {list(clip_names)}")
     bind_t, bind_q = bind_local(rest)
     buf = _Buffer()
 
@@ -200,6 +216,12 @@ def motion_to_gltf(
                             rotation=[float(v) for v in bind_q[j]]))
     roots = [j for j, p in enumerate(body.parents) if p < 0]
     scene_nodes = list(roots)
+    # The prop bone (node nj): bind pose at the world origin, so its mesh stays in the object frame.
+    prop = nj
+    prop_rest_q, prop_rest_t = inverse_pose(bind_q[roots[0]], bind_t[roots[0]])
+    nodes[roots[0]].children = (nodes[roots[0]].children or []) + [prop]
+    nodes.append(G.Node(name=PROP_BONE, translation=[float(v) for v in prop_rest_t],
+                        rotation=[float(v) for v in prop_rest_q]))
     materials = [_material("object", OBJECT_COLOUR)] + ([_material("body", BODY_COLOUR)] if include_mesh else [])
     meshes, skins = [], []
 
@@ -219,33 +241,38 @@ def motion_to_gltf(
         indices = buf.add(faces.astype(index_type).reshape(-1), target=_ELEMENT_ARRAY_BUFFER)
         meshes.append(G.Mesh(name="body", primitives=[
             G.Primitive(attributes=G.Attributes(**attrs), indices=indices, material=1)]))
-        poses = rest.bone_poses[0].detach().double().numpy()
-        inv = np.zeros_like(poses)
-        rt = poses[:, :3, :3].transpose(0, 2, 1)
-        inv[:, :3, :3] = rt
-        inv[:, :3, 3] = -(rt @ poses[:, :3, 3:4])[..., 0]
-        inv[:, 3, 3] = 1.0
-        ibm = buf.add(inv.transpose(0, 2, 1).reshape(nj, 16).astype(np.float32))  # column-major
-        skins.append(G.Skin(name="body", joints=list(range(nj)), skeleton=roots[0], inverseBindMatrices=ibm))
         nodes.append(G.Node(name="body", mesh=0, skin=0))
         scene_nodes.append(len(nodes) - 1)
+    # The skin (body joints and the prop), also without the body mesh: the object is bound to it.
+    poses = rest.bone_poses[0].detach().double().numpy()
+    inv = np.zeros((nj + 1, 4, 4))
+    rt = poses[:, :3, :3].transpose(0, 2, 1)
+    inv[:nj, :3, :3] = rt
+    inv[:nj, :3, 3] = -(rt @ poses[:, :3, 3:4])[..., 0]
+    inv[:nj, 3, 3] = 1.0
+    inv[prop] = np.eye(4)
+    ibm = buf.add(inv.transpose(0, 2, 1).reshape(nj + 1, 16).astype(np.float32))  # column-major
+    skins.append(G.Skin(name="body", joints=list(range(nj + 1)), skeleton=roots[0], inverseBindMatrices=ibm))
 
     # ---- the object --------------------------------------------------------------------------
     omesh = _object_mesh(object_name, object_mesh)
     over = np.asarray(omesh.vertices, dtype=np.float32)
     oface = np.asarray(omesh.faces)
+    joint_type = np.uint8 if nj + 1 <= 256 else np.uint16
+    rigid_joints = np.zeros((len(over), 4), joint_type)
+    rigid_joints[:, 0] = prop
+    rigid_weights = np.zeros((len(over), 4), np.float32)
+    rigid_weights[:, 0] = 1.0
     o_attrs = {"POSITION": buf.add(over, target=_ARRAY_BUFFER, minmax=True),
-               "NORMAL": buf.add(vertex_normals(over, oface), target=_ARRAY_BUFFER)}
+               "NORMAL": buf.add(vertex_normals(over, oface), target=_ARRAY_BUFFER),
+               "JOINTS_0": buf.add(rigid_joints, target=_ARRAY_BUFFER),
+               "WEIGHTS_0": buf.add(rigid_weights, target=_ARRAY_BUFFER)}
     o_index = buf.add(oface.astype(np.uint16 if len(over) < 65535 else np.uint32).reshape(-1),
                       target=_ELEMENT_ARRAY_BUFFER)
     meshes.append(G.Mesh(name=object_name, primitives=[
         G.Primitive(attributes=G.Attributes(**o_attrs), indices=o_index, material=0)]))
-    m0 = motions[0]
-    object_node = len(nodes)
-    nodes.append(G.Node(name=f"object:{object_name}", mesh=len(meshes) - 1,
-                        translation=[float(v) for v in np.asarray(m0.object_translation[0], np.float32)],
-                        rotation=[float(v) for v in quat_continuity(m0.object_rotation[:1])[0].astype(np.float32)]))
-    scene_nodes.append(object_node)
+    nodes.append(G.Node(name=f"object_{safe_name(object_name)}", mesh=len(meshes) - 1, skin=0))
+    scene_nodes.append(len(nodes) - 1)
 
     # ---- one animation per sample ----------------------------------------------------------
     animations = []
@@ -258,8 +285,12 @@ def motion_to_gltf(
         rot = node_local_rotations(m, bind_q).astype(np.float32)  # (F, J, 4)
         rot_out = buf.add_many([rot[:, j] for j in range(nj)])
         root_out = buf.add(np.asarray(m.root_translation, dtype=np.float32))
-        obj_t = buf.add(np.asarray(m.object_translation, dtype=np.float32))
-        obj_r = buf.add(quat_continuity(m.object_rotation).astype(np.float32))
+        # The object's pose in the root joint's frame (the root's world transform is its
+        # node-local rotation and its translation), the prop bone's local transform.
+        prop_q, prop_t = relative_pose(rot[:, roots[0]], m.root_translation, m.object_rotation,
+                                       m.object_translation)
+        obj_t = buf.add(prop_t.astype(np.float32))
+        obj_r = buf.add(quat_continuity(prop_q).astype(np.float32))
         samplers, channels = [], []
 
         def channel(node: int, path: str, output: int) -> None:
@@ -270,9 +301,9 @@ def motion_to_gltf(
         for j in range(nj):
             channel(j, "rotation", rot_out[j])
         channel(roots[0], "translation", root_out)
-        channel(object_node, "translation", obj_t)
-        channel(object_node, "rotation", obj_r)
-        animations.append(G.Animation(name=f"sample_{i}", samplers=samplers, channels=channels, extras={
+        channel(prop, "translation", obj_t)
+        channel(prop, "rotation", obj_r)
+        animations.append(G.Animation(name=clip_names[i], samplers=samplers, channels=channels, extras={
             "fps": float(m.fps), "num_frames": m.num_frames,
             "holding": [HOLD_NAMES[int(h)] for h in np.asarray(m.holding)], "flags": list(m.flags)}))
 
