@@ -284,7 +284,9 @@ def build_manifest(model: IMoS, meta: dict, specs: dict, *, name: str, keyframe_
         "format": FORMAT, "format_version": FORMAT_VERSION,
         "name": name,
         "description": description,
-        "body_model": {"name": "anny", "rig": "game_engine", "frame": "public: +Y up, facing +Z, metres"},
+        # The body the networks were trained on (older checkpoints: Anny); a bundle refuses the other.
+        "body_model": {**meta.get("body_model", {"name": "anny", "rig": "game_engine"}),
+                       "frame": "public: +Y up, facing +Z, metres"},
         "joint_names": list(JOINT_NAMES),
         "joint_groups": {"arms": list(ARM_JOINTS), "body": list(BODY_JOINTS), "fingers": list(FINGER_JOINTS),
                          "root": ROOT_JOINT},

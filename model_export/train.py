@@ -87,11 +87,17 @@ def own_fraction(epoch: int, cfg: TrainConfig) -> float:
 # ---- data --------------------------------------------------------------------------------------
 
 
+# Bodies whose data is in the rig's joint layout (service/body/skeleton.py; SMPL-X:
+# service/body/smplx_backend.py).
+BODY_MODELS = ("anny", "smplx")
+
+
 def load_data(folder: Path) -> tuple[dict, dict]:
     """Splits (train, val) as model-ready tensors, plus the shared list of distinct shapes."""
     meta = load_meta(folder)
-    if meta.get("body_model", "anny") != "anny":
-        raise ValueError(f"training needs a dataset on the Anny game_engine rig; got {meta.get('body_model')!r}")
+    if meta.get("body_model", "anny") not in BODY_MODELS:
+        raise ValueError(f"training needs a dataset on one of the body models {BODY_MODELS} (in the rig's "
+                         f"joint layout); got {meta.get('body_model')!r}")
     if "joint_names" in meta and tuple(meta["joint_names"]) != JOINT_NAMES:
         raise ValueError("dataset joint names differ from service.body.skeleton.JOINT_NAMES")
     raw = {"train": load_split(folder, "train")}
@@ -319,7 +325,10 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
     if body is None:
         from service.body import load_body_model
 
-        body = load_body_model("anny", progress=progress)
+        body = load_body_model(info["meta"].get("body_model", "anny"), progress=progress)
+    if body.name != info["meta"].get("body_model", "anny"):
+        raise ValueError(f"{data_dir} is data of the {info['meta'].get('body_model', 'anny')!r} body; "
+                         f"training was given the {body.name!r} body")
     joints = JointPositions(body, torch.as_tensor(info["shapes"], dtype=torch.float32))
     add_joints(train_d, joints)
     add_joints(val_d, joints)
@@ -353,6 +362,7 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
     else:
         extra = {"T": int(train_d["pose"].shape[1]), "data_id": data_id(data_dir)}
         meta = bundle_meta(cfg, model, encoder_id, table, extra)
+        meta["body_model"] = {"name": body.name, "rig": body.rig}  # the exporter writes it into the manifest
     run = {"config": asdict(cfg), "data": str(data_dir), "train_data": meta["train_data"],
            "text_encoder": encoder_id, "parameters": meta["parameters"], "flops_per_frame": meta["flops_per_frame"],
            "n_train": len(train_d["pose"]), "n_val": len(val_d["pose"]), "torch": torch.__version__,

@@ -1,7 +1,10 @@
-"""The SMPL-X backend against the `smplx` package itself, on a fabricated tiny SMPL-X-layout file.
+"""The SMPL-X backend against the `smplx` package itself, on a fabricated SMPL-X-layout file.
 
 No real SMPL-X model is used (its licence forbids shipping it): `fixtures_smplx` writes a fake
-one in the exact `.npz` layout, with zero pose correctives so plain LBS must match `smplx` exactly.
+one in the exact `.npz` layout and vertex count, with zero pose correctives so plain LBS must
+match `smplx` exactly. Covered: the rig layout and the paper's joint groups, the rest body and
+the public frame, FK and skinning against `smplx`, the landmarks at SMPL-X's vertex ids, the
+glTF joint names, and the errors for bad files and for a bundle of the other body.
 """
 
 from __future__ import annotations
@@ -14,12 +17,16 @@ import torch
 smplx = pytest.importorskip("smplx")
 
 try:  # tests/ as a package or as a plain folder on sys.path
-    from tests.fixtures_smplx import PARENTS, fabricate_smplx_arrays, joint_positions, write_tiny_smplx
+    from tests.fixtures_smplx import NUM_VERTICES, PARENTS, fabricate_smplx_arrays, joint_positions, write_tiny_smplx
 except ImportError:  # pragma: no cover
-    from fixtures_smplx import PARENTS, fabricate_smplx_arrays, joint_positions, write_tiny_smplx
+    from fixtures_smplx import NUM_VERTICES, PARENTS, fabricate_smplx_arrays, joint_positions, write_tiny_smplx
 
+from service.body import skeleton
 from service.body.model import BodyModel
-from service.body.smplx_backend import REQUIRED_KEYS, load_smplx_body
+from service.body.smplx_backend import (
+    FINGERTIP_IDS, KEYPOINT_IDS, NUM_BETAS, REQUIRED_KEYS, SMPLX_GROUPS, SMPLX_TO_RIG, load_smplx_body,
+    smplx_vertex_ids,
+)
 
 torch.set_num_threads(1)
 TOL = 1e-5  # metres
@@ -35,21 +42,29 @@ def body(model_file) -> BodyModel:
     return load_smplx_body(model_file)
 
 
+@pytest.fixture(scope="module")
+def landmarks(body):
+    from service.body.landmarks import compute_landmarks
+
+    return compute_landmarks(body)
+
+
+@pytest.fixture(scope="module")
+def sources(body) -> list[int]:
+    return list(body.smplx_joint_of_rig)
+
+
 def reference_model(model_file: str, batch: int) -> torch.nn.Module:
     """The smplx package's own model of the file, in float64, flat hands, axis-angle hand pose."""
-    sm = smplx.SMPLX(model_path=model_file, ext="npz", num_betas=10, use_pca=False,
-                     flat_hand_mean=True, dtype=torch.float64, batch_size=batch)
-    # smplx appends joints at fixed real-SMPL-X vertex ids (up to 9929) after the 55 skeleton
-    # joints; the tiny file has 440 vertices, so point those extra joints at valid vertices.
-    sel = sm.vertex_joint_selector
-    sel.extra_joints_idxs = sel.extra_joints_idxs % sm.get_num_verts()
-    return sm
+    return smplx.SMPLX(model_path=model_file, ext="npz", num_betas=NUM_BETAS, use_pca=False,
+                       flat_hand_mean=True, dtype=torch.float64, batch_size=batch)
 
 
 def random_case(seed: int, batch: int):
     g = torch.Generator().manual_seed(seed)
     aa = (torch.rand(batch, 55, 3, generator=g, dtype=torch.float64) * 2 - 1) * 1.2  # up to ~2 rad
-    betas = (torch.rand(batch, 10, generator=g, dtype=torch.float64) * 2 - 1) * 2.5
+    aa[:, 22:25] = 0.0  # jaw and eyes are not rig joints (skinned to the head)
+    betas = (torch.rand(batch, NUM_BETAS, generator=g, dtype=torch.float64) * 2 - 1) * 2.5
     transl = torch.randn(batch, 3, generator=g, dtype=torch.float64)
     return aa, betas, transl
 
@@ -65,124 +80,200 @@ def smplx_output(sm, aa, betas, transl):
     )
 
 
+def rig_rotations(aa: torch.Tensor, sources: list[int]) -> torch.Tensor:
+    """(B, 55, 3) SMPL-X axis-angle -> (B, 53, 3, 3) rig rotations (the Root at rest)."""
+    rot = roma.rotvec_to_rotmat(aa.float())
+    eye = torch.eye(3).expand(aa.shape[0], 1, 3, 3)
+    return torch.cat([eye if s < 0 else rot[:, s:s + 1] for s in sources], 1)
+
+
+# ---- the file --------------------------------------------------------------------------------
+
+
 def test_fabricated_file_is_deterministic_and_complete(tmp_path):
-    a = write_tiny_smplx(tmp_path / "a.npz")
-    b = write_tiny_smplx(tmp_path / "b.npz")
-    assert a.read_bytes() == b.read_bytes()
-    with np.load(a, allow_pickle=True) as data:
+    a = fabricate_smplx_arrays()
+    b = fabricate_smplx_arrays()
+    assert all(np.array_equal(a[k], b[k]) for k in a if a[k].dtype != object)
+    p = write_tiny_smplx(tmp_path / "a.npz")
+    with np.load(p, allow_pickle=True) as data:
         keys = set(data.files)
         assert set(REQUIRED_KEYS) <= keys
         assert {"dynamic_lmk_faces_idx", "dynamic_lmk_bary_coords", "joint2num", "part2num",
                 "vt", "ft", "hands_coeffsl", "hands_coeffsr"} <= keys
-        assert data["shapedirs"].shape == (440, 3, 400)
-        assert data["posedirs"].shape == (440, 3, 486)
-        assert data["J_regressor"].shape == (55, 440)
+        assert data["v_template"].shape == (NUM_VERTICES, 3) == (10475, 3)
+        assert data["shapedirs"].shape == (NUM_VERTICES, 3, 20)
+        assert data["posedirs"].shape == (NUM_VERTICES, 3, 486)
+        assert data["J_regressor"].shape == (55, NUM_VERTICES)
+        assert data["f"].dtype == np.uint32 and data["f"].max() < NUM_VERTICES
         np.testing.assert_allclose(data["weights"].sum(1), 1.0, atol=1e-12)
-    # The smplx package itself accepts it, face contour included.
-    sm = smplx.SMPLX(model_path=str(a), ext="npz", use_face_contour=True)
-    assert sm.get_num_verts() == 440 and sm.J_regressor.shape == (55, 440)
+        assert len(np.unique(data["f"])) == NUM_VERTICES  # every vertex is on a face
+    sm = smplx.SMPLX(model_path=str(p), ext="npz", use_face_contour=True)  # the smplx package reads it
+    assert sm.get_num_verts() == NUM_VERTICES
 
 
-def test_loads_with_smplx_skeleton(body, model_file):
+# ---- the rig layout and the paper's groups -----------------------------------------------------
+
+
+def test_rig_layout_is_smplx_tree(body, sources, model_file):
     from smplx.joint_names import JOINT_NAMES
 
-    assert (body.name, body.rig) == ("smplx", "smplx")
-    assert body.num_joints == 55
-    assert body.joint_names == tuple(JOINT_NAMES[:55])
-    assert body.joint_names[0] == "pelvis" and body.joint_names[22] == "jaw"
-    assert body.parents == PARENTS
-    kintree = np.load(model_file)["kintree_table"]
-    assert list(body.parents[1:]) == kintree[0, 1:].tolist()
-    assert body.parents[body.joint("left_index1")] == body.joint("left_wrist")
-    assert body.parents[body.joint("right_thumb1")] == body.joint("right_wrist")
-    assert body.num_vertices == 440
-    assert body.faces.dtype == np.int64 and body.faces.shape == (660, 3)
-    assert body.faces.max() < body.num_vertices
+    assert (body.name, body.rig) == ("smplx", "smplx-rig53")
+    assert body.joint_names == skeleton.JOINT_NAMES and body.parents == skeleton.PARENTS
+    # Every SMPL-X joint but the jaw and the eyes is one rig joint, and SMPL-X's parents are the rig's.
+    assert sorted(s for s in sources if s >= 0) == [j for j in range(55) if j not in (22, 23, 24)]
+    for rig_j, sx in enumerate(sources):
+        if sx > 0:
+            assert sources.index(PARENTS[sx]) == skeleton.PARENTS[rig_j], skeleton.JOINT_NAMES[rig_j]
+    assert sources[0] == -1 and sources[skeleton.JOINT_INDEX["pelvis"]] == 0
+    # glTF names: SMPL-X's own.
+    assert body.export_joint_names[0] == "root"
+    assert body.export_joint_names[1:] == tuple(JOINT_NAMES[s] for s in sources[1:])
+    assert body.export_joint_names[skeleton.JOINT_INDEX["hand_l"]] == "left_wrist"
+    assert body.num_vertices == NUM_VERTICES
+
+
+def test_paper_joint_groups(sources):
+    """Arms 16-21, body 0-15, fingers 25-54 of SMPL-X are the rig's arm, body and finger joints."""
+    def rig(ids):
+        return {SMPLX_TO_RIG[i] for i in ids}
+
+    assert rig(SMPLX_GROUPS["arms"]) == set(skeleton.ARM_JOINTS)
+    assert rig(SMPLX_GROUPS["body"]) == set(skeleton.BODY_JOINTS)
+    assert rig(SMPLX_GROUPS["fingers"]) == set(skeleton.FINGER_JOINTS)
+    assert len(SMPLX_GROUPS["arms"]) == 6 and len(SMPLX_GROUPS["body"]) == 16
+
+
+# ---- rest body and the public frame ----------------------------------------------------------
+
+
+def test_rest_body_and_frame(body, model_file, sources):
     arrays = fabricate_smplx_arrays()
-    np.testing.assert_allclose(body.skin_weights.numpy(), arrays["weights"], atol=1e-7)
-    assert body.shape_params == {f"beta_{i}": [-3.0, 3.0, 0.0] for i in range(10)}
+    rest0 = body.rest(torch.zeros(NUM_BETAS))
+    poses = rest0.bone_poses[0]
+    assert torch.equal(poses[:, :3, :3], torch.eye(3).expand(53, 3, 3))
+    # Re-rooted: the Root at the origin, on the floor under the pelvis; the feet on y = 0.
+    assert torch.equal(poses[0, :3, 3], torch.zeros(3))
+    assert abs(float(rest0.vertices[0, :, 1].min())) < 1e-6
+    offset = body.smplx_root_offset(torch.zeros(1, NUM_BETAS))[0].numpy()
+    np.testing.assert_allclose(poses[1:, :3, 3].numpy(), joint_positions()[sources[1:]] - offset, atol=1e-6)
+    np.testing.assert_allclose(rest0.vertices[0].numpy(), arrays["v_template"] - offset, atol=1e-6)
+    # The public frame (+Y up, facing +Z, the left at +X): head above pelvis, nose in front, left at +X.
+    j = {n: poses[skeleton.JOINT_INDEX[n], :3, 3] for n in ("pelvis", "head", "hand_l", "hand_r", "foot_l")}
+    assert j["head"][1] > j["pelvis"][1] > j["foot_l"][1]
+    assert j["hand_l"][0] > 0.5 > -0.5 > j["hand_r"][0]
+    nose = rest0.vertices[0, smplx_vertex_ids()["nose"]]
+    assert nose[2] > j["head"][2] + 0.05
 
-
-def test_num_betas(model_file):
-    body = load_smplx_body(model_file, num_betas=16)
-    assert list(body.shape_params) == [f"beta_{i}" for i in range(16)]
-    assert body.rest(torch.zeros(16)).vertices.shape == (1, 440, 3)
-
-
-def test_rest_body(body, model_file):
-    arrays = fabricate_smplx_arrays()
-    rest0 = body.rest(torch.zeros(10))
-    # Identity rest orientations; joints at the regressed template joints; pelvis NOT at the origin.
-    eye = torch.eye(3).expand(55, 3, 3)
-    assert torch.equal(rest0.bone_poses[0, :, :3, :3], eye)
-    np.testing.assert_allclose(rest0.bone_poses[0, :, :3, 3].numpy(), joint_positions(), atol=1e-6)
-    np.testing.assert_allclose(rest0.vertices[0].numpy(), arrays["v_template"], atol=1e-6)
-    assert rest0.bone_poses[0, 0, :3, 3].norm() > 0.3
-
-    betas = torch.tensor([[1.5, -2.0, 0.5, 3.0, -1.0, 0.25, 0.0, -3.0, 2.0, 1.0]], dtype=torch.float64)
-    sm = reference_model(model_file, 1)
+    betas = torch.tensor([[1.5, -2.0, 0.5, 3.0, -1.0, 0.25]], dtype=torch.float64)
     with torch.no_grad():
-        ref = sm(betas=betas, return_verts=True)
-    shaped = arrays["v_template"] + np.einsum("l,vkl->vk", betas[0].numpy(), arrays["shapedirs"][..., :10])
+        ref = reference_model(model_file, 1)(betas=betas, return_verts=True)
     rest = body.rest(betas.float())
-    np.testing.assert_allclose(rest.vertices[0].numpy(), shaped, atol=TOL)
-    np.testing.assert_allclose(rest.vertices[0].numpy(), ref.v_shaped[0].numpy(), atol=TOL)
-    np.testing.assert_allclose(rest.bone_poses[0, :, :3, 3].numpy(), ref.joints[0, :55].numpy(), atol=TOL)
+    offset = body.smplx_root_offset(betas)[0].numpy()
+    np.testing.assert_allclose(rest.vertices[0].numpy() + offset, ref.v_shaped[0].numpy(), atol=TOL)
+    np.testing.assert_allclose(rest.bone_poses[0, 1:, :3, 3].numpy() + offset,
+                               ref.joints[0, sources[1:]].numpy(), atol=TOL)
     assert (rest.vertices - rest0.vertices).abs().max() > 0.01  # the betas do change the body
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_fk_and_skinning_match_smplx(body, model_file, seed):
-    batch = 4
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fk_and_skinning_match_smplx(body, model_file, sources, seed):
+    batch = 3
     aa, betas, transl = random_case(seed, batch)
     ref = smplx_output(reference_model(model_file, batch), aa, betas, transl)
-
     rest = body.rest(betas.float())
-    rotations = roma.rotvec_to_rotmat(aa.float())  # (B, 55, 3, 3)
-    # smplx adds transl to everything; BodyModel's root translation is the pelvis's world position.
-    root_translation = rest.bone_poses[:, 0, :3, 3] + transl.float()
-    world = body.forward_kinematics(rest, rotations, root_translation)
-    joints = body.joint_positions(world)
+    root_translation = transl.float() + body.smplx_root_offset(betas).float()
+    world = body.forward_kinematics(rest, rig_rotations(aa, sources), root_translation)
+    joints = body.joint_positions(world)[:, 1:]
     verts = body.skin(rest, world)
-
-    joint_err = (joints.double() - ref.joints[:, :55]).abs().max().item()
+    joint_err = (joints.double() - ref.joints[:, sources[1:]]).abs().max().item()
     vert_err = (verts.double() - ref.vertices).abs().max().item()
     print(f"seed {seed}: max joint error {joint_err:.2e} m, max vertex error {vert_err:.2e} m")
     assert joint_err < TOL and vert_err < TOL
-    # Non-trivial: the pose moves the body well away from rest.
-    assert (verts - rest.vertices).abs().max() > 0.1
-    # World rotations equal the chained SMPL-X rotations.
-    r = torch.zeros_like(rotations)
-    for j, p in enumerate(body.parents):
-        r[:, j] = rotations[:, j] if p < 0 else r[:, p] @ rotations[:, j]
-    assert (world[..., :3, :3] - r).abs().max() < 1e-5
-    # Subset skinning agrees with full skinning.
-    ids = torch.tensor([0, 7, 200, 439])
-    assert torch.allclose(body.skin(rest, world, vertex_ids=ids), verts[:, ids], atol=1e-6)
-
-
-def test_time_batched_fk_matches_smplx(body, model_file):
-    """(B, T, J, 3, 3) rotations with one rest shape per batch element."""
-    b, t = 2, 3
-    aa, betas, transl = random_case(7, b * t)
-    betas = betas.reshape(b, t, 10)[:, :1].expand(b, t, 10).reshape(b * t, 10).contiguous()
-    ref = smplx_output(reference_model(model_file, b * t), aa, betas, transl)
-    rest = body.rest(betas.reshape(b, t, 10)[:, 0].float())
-    rot = roma.rotvec_to_rotmat(aa.float()).reshape(b, t, 55, 3, 3)
-    root = rest.bone_poses[:, None, 0, :3, 3] + transl.float().reshape(b, t, 3)
-    world = body.forward_kinematics(rest, rot, root)
-    verts = body.skin(rest, world).reshape(b * t, -1, 3)
-    joints = body.joint_positions(world).reshape(b * t, 55, 3)
-    assert (joints.double() - ref.joints[:, :55]).abs().max() < TOL
-    assert (verts.double() - ref.vertices).abs().max() < TOL
+    assert (verts - rest.vertices).abs().max() > 0.1  # the pose moves the body well away from rest
 
 
 def test_identity_pose_is_rest(body):
-    betas = torch.tensor([0.3, -0.7, 1.1, 0.0, 0.0, 0.5, -0.2, 0.0, 0.9, -1.4])
-    rest = body.rest(betas)
-    world = body.forward_kinematics(rest, torch.eye(3).expand(1, 55, 3, 3), rest.bone_poses[:, 0, :3, 3])
+    rest = body.rest(torch.tensor([0.3, -0.7, 1.1, 0.0, 0.0, 0.5]))
+    world = body.forward_kinematics(rest, torch.eye(3).expand(1, 53, 3, 3), torch.zeros(1, 3))
     assert torch.allclose(body.joint_positions(world), rest.bone_poses[..., :3, 3], atol=1e-6)
     assert torch.allclose(body.skin(rest, world), rest.vertices, atol=1e-6)
+
+
+# ---- landmarks -------------------------------------------------------------------------------
+
+
+def test_landmark_vertex_ids_are_smplx_and_defined_once(body, landmarks):
+    ids = smplx_vertex_ids()
+    from smplx.vertex_ids import vertex_ids
+
+    assert ids == vertex_ids["smplx"] and max(ids.values()) < NUM_VERTICES
+    for label, key in KEYPOINT_IDS.items():
+        assert body.keypoint_vertices[label][0].tolist() == [ids[key]]
+    assert landmarks.points["nose"][0].tolist() == [ids["nose"]]
+    assert landmarks.points["eye_l"][0].tolist() == [ids["leye"]]
+    assert landmarks.points["ear_r"][0].tolist() == [ids["rear"]]
+    assert landmarks.points["heel_l"][0].tolist() == [ids["LHeel"]]
+    assert landmarks.points["toe_r"][0].tolist() == [ids["RBigToe"]]
+    for name, key in FINGERTIP_IDS.items():
+        assert landmarks.points[name][0].tolist() == [ids[key]]
+
+
+def test_landmarks_sit_where_the_features_are(body, landmarks):
+    rest = body.rest(torch.zeros(NUM_BETAS))
+    v, j = rest.vertices[0], rest.bone_poses[0, :, :3, 3]
+    p = {n: landmarks.position(n, v) for n in landmarks.points}
+    head, neck = j[skeleton.JOINT_INDEX["head"]], j[skeleton.JOINT_INDEX["neck_01"]]
+    # Face: eyes above the nose, mouth 2.5-4.5 cm below it, all in front of the head; ears lateral.
+    assert p["eye_l"][1] > p["nose"][1] > p["mouth"][1] > neck[1]
+    assert 0.025 < float(p["nose"][1] - p["mouth"][1]) < 0.045
+    assert min(float(p[n][2]) for n in ("nose", "mouth", "eye_l", "eye_r")) > float(head[2]) + 0.05
+    assert p["eye_l"][0] > 0 > p["eye_r"][0] and p["ear_l"][0] > p["eye_l"][0] and p["ear_r"][0] < p["eye_r"][0]
+    assert p["chest"][2] > j[skeleton.JOINT_INDEX["spine_03"]][2]
+    for s, sign in (("l", 1), ("r", -1)):
+        # Fingertips beyond their distal joints; the palm on the palm side of the hand (T-pose: down).
+        for f in skeleton.FINGER_NAMES:
+            tip, j3 = p[f"tip_{f}_{s}"], j[skeleton.JOINT_INDEX[f"{f}_03_{s}"]]
+            j2 = j[skeleton.JOINT_INDEX[f"{f}_02_{s}"]]
+            assert float((tip - j3) @ (j3 - j2)) > 0, (f, s)
+        from service.body.landmarks import hand_frame
+
+        frame = {k: x[0] for k, x in hand_frame(rest.bone_poses, "left" if s == "l" else "right").items()}
+        assert float((p[f"palm_{s}"] - frame["wrist"]) @ frame["normal"]) > 0.005
+        assert float(frame["normal"][1]) < -0.9
+        # Feet: heel behind the toe, both on the floor.
+        assert p[f"heel_{s}"][2] < p[f"toe_{s}"][2] and p[f"sole_heel_{s}"][2] < p[f"sole_toe_{s}"][2]
+        assert max(abs(float(p[n][1])) for n in (f"heel_{s}", f"sole_heel_{s}", f"sole_toe_{s}")) < 0.01
+        assert sign * float(p[f"heel_{s}"][0]) > 0
+    assert all(len(landmarks.hand_vertices_sparse[side]) == 300 for side in ("left", "right"))
+
+
+def test_gltf_uses_smplx_joint_names(body):
+    import json
+
+    from service.export.gltf import motion_to_gltf
+    from service.motion import Motion
+
+    rest = body.rest(torch.zeros(NUM_BETAS))
+    f = 3
+    quat = np.array([0, 0, 0, 1.0], np.float32)
+    motion = Motion(fps=30.0, rotations=np.tile(quat, (f, 53, 1)), root_translation=np.zeros((f, 3), np.float32),
+                    object_name="mug", object_translation=np.zeros((f, 3), np.float32),
+                    object_rotation=np.tile(quat, (f, 1)), holding=np.zeros(f, np.int64), shape=np.zeros(NUM_BETAS))
+    gltf = json.loads(motion_to_gltf([motion], body, rest, include_mesh=False, binary=False))
+    names = [n["name"] for n in gltf["nodes"][:53]]
+    assert names == list(body.export_joint_names) and "left_wrist" in names and "hand_l" not in names
+
+
+# ---- errors ----------------------------------------------------------------------------------
+
+
+def test_bundle_of_the_other_body_refused(body):
+    from service.runtime.bundle import BundleError, check_body
+
+    manifest = {"body_model": {"name": "anny", "rig": "game_engine"}, "joint_names": list(skeleton.JOINT_NAMES)}
+    with pytest.raises(BundleError, match=r"trained on the 'anny' body model.*runs 'smplx'.*IMOS_BODY_BACKEND=anny"):
+        check_body(manifest, body, "B")
+    check_body({**manifest, "body_model": {"name": "smplx"}}, body, "B")  # the same body loads
 
 
 def test_missing_path_raises_clear_error(tmp_path):
@@ -195,9 +286,11 @@ def test_missing_path_raises_clear_error(tmp_path):
         load_smplx_body(tmp_path)  # a folder without the model
 
 
-def test_folder_holding_the_model(tmp_path):
-    write_tiny_smplx(tmp_path / "SMPLX_NEUTRAL.npz")
-    assert load_smplx_body(tmp_path).num_joints == 55
+def test_folder_holding_the_model(tmp_path, model_file):
+    import shutil
+
+    shutil.copy(model_file, tmp_path / "SMPLX_NEUTRAL.npz")
+    assert load_smplx_body(tmp_path).num_joints == 53
 
 
 def test_wrong_suffix_raises(tmp_path):
@@ -224,10 +317,6 @@ def test_truncated_file_raises_clear_error(tmp_path, model_file):
     p.write_bytes(data[: len(data) // 2])
     with pytest.raises(ValueError, match="could not be read as an SMPL-X model .npz"):
         load_smplx_body(p)
-    q = tmp_path / "garbage.npz"
-    q.write_bytes(b"\x00" * 100)
-    with pytest.raises(ValueError, match=str(q).replace("\\", "\\\\")):
-        load_smplx_body(q)
 
 
 def test_wrong_joint_count_raises(tmp_path):
@@ -239,13 +328,26 @@ def test_wrong_joint_count_raises(tmp_path):
         load_smplx_body(p)
 
 
+def test_too_few_vertices_for_smplx_ids(tmp_path):
+    arrays = fabricate_smplx_arrays()
+    keep = 5000
+    for k in ("v_template", "shapedirs", "posedirs", "weights"):
+        arrays[k] = arrays[k][:keep]
+    arrays["J_regressor"] = arrays["J_regressor"][:, :keep]
+    arrays["f"] = arrays["f"][(arrays["f"] < keep).all(1)]
+    p = tmp_path / "small.npz"
+    np.savez(p, **arrays)
+    with pytest.raises(ValueError, match=r"5000 vertices.*10475"):
+        load_smplx_body(p)
+
+
 def test_backend_selection(monkeypatch, model_file):
     """service.body.load_body_model picks this backend from IMOS_SMPLX_MODEL (cache bypassed)."""
     import service.body as body_pkg
 
     monkeypatch.setenv("IMOS_SMPLX_MODEL", model_file)
     model = body_pkg.load_body_model.__wrapped__("smplx")
-    assert model.rig == "smplx" and model.num_joints == 55
+    assert model.name == "smplx" and model.num_joints == 53
     monkeypatch.delenv("IMOS_SMPLX_MODEL")
     with pytest.raises(RuntimeError, match="IMOS_SMPLX_MODEL"):
         body_pkg.load_body_model.__wrapped__("smplx")

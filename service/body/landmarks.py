@@ -70,7 +70,8 @@ def compute_landmarks(body: BodyModel) -> Landmarks:
     dominant = body.skin_weights.argmax(1)  # (V,)
     points: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
 
-    coco = _coco_keypoints(body)
+    # A backend may name its keypoints by vertex id (SMPL-X: service/body/smplx_backend.py).
+    coco = getattr(body, "keypoint_vertices", None) or _coco_keypoints(body)
     for name, label in [("nose", "nose"), ("eye_l", "left_eye"), ("eye_r", "right_eye"),
                         ("ear_l", "left_ear"), ("ear_r", "right_ear"), ("heel_l", "left_heel"),
                         ("heel_r", "right_heel"), ("toe_l", "left_big_toe"), ("toe_r", "right_big_toe")]:
@@ -119,6 +120,7 @@ def compute_landmarks(body: BodyModel) -> Landmarks:
             tip = ids[torch.argmax((verts[ids] - joints[j3]) @ seg)]
             points[f"tip_{f}_{s}"] = (tip[None], torch.ones(1))
         sparse[side] = _farthest_point_sampling(verts[hand_ids], SPARSE_HAND_VERTICES, hand_ids)
+    points.update(getattr(body, "landmark_vertices", {}))  # a backend's own vertex ids win
     return Landmarks(points=points, hand_vertices=hands, hand_vertices_sparse=sparse)
 
 

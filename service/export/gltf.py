@@ -198,7 +198,8 @@ def motion_to_gltf(
         if np.asarray(m.shape).shape != shape.shape or not np.allclose(m.shape, shape, atol=1e-5):
             raise ValueError("all samples must have the body shape `rest` was built for")
 
-    joints = list(body.joint_names)
+    # A backend may export its own joint names (SMPL-X's: service/body/smplx_backend.py).
+    joints = list(getattr(body, "export_joint_names", body.joint_names))
     nj = len(joints)
     if clip_names is None:
         clip_names = [f"sample_{i}" for i in range(len(motions))]

@@ -155,6 +155,27 @@ class Bundle:
         return "arm_step" in self.manifest["graphs"]
 
 
+def bundle_body_name(manifest: dict) -> str:
+    """The body model a bundle was trained on (`body_model.name`; bundles before the field: anny)."""
+    body = manifest.get("body_model")
+    return str(body.get("name", "anny")) if isinstance(body, dict) else str(body or "anny")
+
+
+def check_body(manifest: dict, body, folder: Path | str = "") -> None:
+    """Raise BundleError unless the bundle was trained on this body model and its skeleton.
+
+    Anny and SMPL-X share the rig's joint names (service/body/smplx_backend.py), so the names alone
+    cannot tell them apart: the manifest's `body_model.name` must be the body's."""
+    want = bundle_body_name(manifest)
+    if want != body.name:
+        raise BundleError(
+            f"model bundle {folder} was trained on the {want!r} body model, but the service runs {body.name!r}; "
+            f"set IMOS_BODY_BACKEND={want} (SMPL-X also needs IMOS_SMPLX_MODEL) or serve a bundle trained "
+            f"on {body.name!r}")
+    if tuple(manifest["joint_names"]) != tuple(body.joint_names):
+        raise BundleError(f"model bundle {folder} was made for another skeleton than the body model's ({want})")
+
+
 def load_bundle(folder: Path, ort_threads: int = 1) -> Bundle:
     """Verify the bundle, then create its sessions (raises BundleError)."""
     import onnxruntime as ort

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from service.motion import HOLD_LEFT, HOLD_RIGHT, Motion
-from service.runtime.bundle import Bundle, BundleError, load_bundle
+from service.runtime.bundle import Bundle, BundleError, check_body, load_bundle
 from service.runtime.carry import carried_pose
 from service.runtime.interpolate import interpolate_motion
 from service.vocabulary import TWO_HANDED_PAIRS, is_known_pair, nearest
@@ -353,9 +353,7 @@ class Synthesizer:
         self.optimizer_options = dict(optimizer_options or {})
         self.intents = tuple(self.manifest["intents"])
         self.objects = tuple(self.manifest["objects"])
-        if tuple(self.manifest["joint_names"]) != tuple(body.joint_names):
-            raise BundleError(f"model bundle {bundle_dir} was made for another skeleton than the body model's "
-                              f"({self.manifest['body_model']})")
+        check_body(self.manifest, body, bundle_dir)  # BundleError: another body model or skeleton
         from service.body.skeleton import ARM_IDX, BODY_IDX, FINGER_IDX, JOINT_INDEX
 
         self._pose_idx = np.array(ARM_IDX + BODY_IDX)
