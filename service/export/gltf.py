@@ -56,7 +56,7 @@ from service.export.motion_json import (
     resample_motion,
 )
 from service.export.names import safe_name
-from service.export.rig import PROP_BONE, inverse_pose, relative_pose
+from service.export.rig import ARMATURE, PROP_BONE, inverse_pose, relative_pose
 from service.motion import HOLD_NAMES, Motion
 
 GENERATOR = f"imos-service {__version__} (pygltflib {G.__version__})"
@@ -253,7 +253,7 @@ def motion_to_gltf(
     inv[:nj, 3, 3] = 1.0
     inv[prop] = np.eye(4)
     ibm = buf.add(inv.transpose(0, 2, 1).reshape(nj + 1, 16).astype(np.float32))  # column-major
-    skins.append(G.Skin(name="body", joints=list(range(nj + 1)), skeleton=roots[0], inverseBindMatrices=ibm))
+    skins.append(G.Skin(name=ARMATURE, joints=list(range(nj + 1)), skeleton=roots[0], inverseBindMatrices=ibm))
 
     # ---- the object --------------------------------------------------------------------------
     omesh = _object_mesh(object_name, object_mesh)

@@ -15,6 +15,7 @@ import roma
 import torch
 
 PROP_BONE = "prop"
+ARMATURE = "Armature"  # the skin's name; Blender names the armature (the FBX rig's top node) after it
 
 
 def _t(a) -> torch.Tensor:
