@@ -40,6 +40,15 @@ class Settings:
     # Total bytes of stored motions; `disk` (default) or `memory` (per process, lost on restart).
     store_max_bytes: int = field(default_factory=lambda: int(_env("IMOS_STORE_MAX_BYTES", str(256 * 2**20))))
     store_backend: str = field(default_factory=lambda: _env("IMOS_STORE_BACKEND", "disk"))
+    # Uploaded objects (POST /v1/objects): their folder (shared by the server and its workers),
+    # bounds, and the largest upload accepted (413 above).
+    object_dir: Path = field(
+        default_factory=lambda: Path(_env("IMOS_OBJECT_DIR", str(Path.home() / ".cache" / "imos" / "objects")))
+    )
+    object_max_items: int = field(default_factory=lambda: int(_env("IMOS_OBJECT_MAX_ITEMS", "256")))
+    object_max_bytes: int = field(default_factory=lambda: int(_env("IMOS_OBJECT_MAX_BYTES", str(2 * 2**30))))
+    object_max_upload_bytes: int = field(default_factory=lambda: int(_env("IMOS_OBJECT_MAX_UPLOAD_BYTES",
+                                                                          str(64 * 2**20))))
     # HTTP API limits and behaviour.
     max_body_bytes: int = field(default_factory=lambda: int(_env("IMOS_MAX_BODY_BYTES", "16384")))
     cache_max_age_s: int = field(default_factory=lambda: int(_env("IMOS_CACHE_MAX_AGE_S", "3600")))

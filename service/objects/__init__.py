@@ -10,4 +10,14 @@ from service.objects.library import (
     object_summary,
 )
 
-__all__ = ["OBJECT_LIBRARY", "GraspSite", "ObjectSpec", "all_objects", "get_object", "object_summary"]
+
+def output_mesh(name: str):
+    """The mesh the outputs show for an object: an upload's full mesh, else the library mesh
+    (the one definition the exporters use; the grasp and the optimizer use `get_object(name).mesh`)."""
+    from service.objects.store import uploaded_object
+
+    uploaded = uploaded_object(name)
+    return uploaded.full_mesh if uploaded is not None else get_object(name).mesh
+
+
+__all__ = ["OBJECT_LIBRARY", "GraspSite", "ObjectSpec", "all_objects", "get_object", "object_summary", "output_mesh"]

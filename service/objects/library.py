@@ -441,7 +441,15 @@ OBJECT_LIBRARY: Mapping[str, ObjectSpec] = _Library()
 
 
 def get_object(name: str) -> ObjectSpec:
-    """The object called `name`; a KeyError names the nearest valid objects."""
+    """The object called `name`, or an uploaded object by its id (service.objects.upload); a
+    KeyError names the nearest valid objects."""
+    if name not in _RECIPES and isinstance(name, str) and name.startswith("obj_"):
+        from service.objects.store import uploaded_object
+
+        uploaded = uploaded_object(name)
+        if uploaded is None:
+            raise KeyError(f"unknown object {name!r}: no uploaded object has this id (POST /v1/objects)")
+        return uploaded.spec
     if name not in _RECIPES:
         raise KeyError(f"unknown object {name!r}; nearest valid names: {', '.join(nearest(str(name), OBJECTS))}")
     return OBJECT_LIBRARY[name]

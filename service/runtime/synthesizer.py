@@ -402,9 +402,38 @@ class Synthesizer:
     def _object(self, name: str):
         from service.objects import OBJECT_LIBRARY, get_object
 
+        uploaded = self._uploaded(name)
+        if uploaded is not None:
+            return uploaded.spec
         if name not in self.objects or name not in OBJECT_LIBRARY:
             raise UnknownObjectError(name, tuple(o for o in self.objects if o in OBJECT_LIBRARY))
         return get_object(name)
+
+    def _uploaded(self, name: str):
+        """An uploaded object (POST /v1/objects) when `name` is an upload id, else None."""
+        from service.objects.upload import is_upload_id
+
+        if not is_upload_id(name):
+            return None
+        from service.objects.store import uploaded_object
+
+        uploaded = uploaded_object(name)
+        if uploaded is None:
+            raise UnknownObjectError(name, tuple(self.objects), extra="; no uploaded object has this id "
+                                     "(upload it with POST /v1/objects; uploads are evicted when the store is full)")
+        return uploaded
+
+    def _condition(self, obj, intent: str) -> tuple[np.ndarray, bool]:
+        """The object's one-hot (51,) and whether the (intent, object) pair was seen. An uploaded
+        object's is a blend of the library objects it resembles (service.objects.resemblance)."""
+        uploaded = self._uploaded(obj.name)
+        if uploaded is None:
+            onehot = np.zeros(len(self.objects), np.float32)
+            onehot[self.objects.index(obj.name)] = 1.0
+            return onehot, is_known_pair(intent, obj.name)
+        from service.objects.resemblance import onehot as blended
+
+        return blended(uploaded.library_distances, intent, self.objects), intent in uploaded.intents
 
     def _tracker(self, obj):
         with self._lock:
@@ -550,7 +579,8 @@ class Synthesizer:
         self.validate(req)
         emb, run_flags = self.intent_embedding(req.intent)
         obj = self._object(req.object)
-        if not is_known_pair(req.intent, obj.name):
+        condition, known = self._condition(obj, req.intent)
+        if not known:
             run_flags.append("unseen_intent_object_pair")
         shape = shape_vector(req.shape)  # ShapeError (a ValueError) names the accepted range
         hands = self.grasp_hands(req, obj)
@@ -586,8 +616,7 @@ class Synthesizer:
         pose0 = matrix_to_rot6d_np(rot0[self._pose_idx])
         obj0 = np.concatenate([obj_w0[:3, 3] - offset, matrix_to_rot6d_np(obj_w0[:3, :3])])
         t0 = time.perf_counter()
-        onehot = np.zeros((b, len(self.objects)), np.float32)
-        onehot[:, self.objects.index(obj.name)] = 1.0
+        onehot = np.repeat(condition[None], b, 0)
         phi = self.networks.encode(onehot, np.repeat(emb[None], b, 0), np.repeat(shape.numpy()[None], b, 0),
                                    np.repeat(holding0[None].astype(np.float32), b, 0))
         noise = sample_noise(req.seed, b, n - 1, self.networks.latent)
