@@ -115,6 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--per-intent", type=int, default=1, help="sheets per intent")
     render.add_argument("--limit", type=int, default=None, help="at most this many sheets")
     render.set_defaults(func=_data_render)
+    _add_lazy(data, "grab", "GRAB (your own copy) -> the keyframe dataset on your SMPL-X body",
+              "model_export.grab", "add_arguments", "run")
 
     # Commands that produce a model bundle live in model_export (the `train` extra).
     _add_lazy(sub, "train", "train the IMoS networks", "model_export.train", "add_train_arguments", "run_train")

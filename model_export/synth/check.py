@@ -144,7 +144,9 @@ def _check_init(folder: str, frame_step: int) -> None:
     from service.body.landmarks import compute_landmarks
 
     torch.set_num_threads(1)
-    body = load_body_model(progress=False)
+    from model_export.dataset import load_meta
+
+    body = load_body_model(load_meta(folder).get("body_model"), progress=False)  # the data's body
     data = {}
     for split in SPLITS:
         try:
