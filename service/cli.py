@@ -32,9 +32,30 @@ def _body_info(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
+    if args.ray or args.replicas is not None or args.autoscale is not None:
+        return _serve_ray(args)
     from service.api.server import serve
 
     serve(args.host, args.port, workers=args.workers, log_level=args.log_level, access_log=not args.no_access_log)
+    return 0
+
+
+def _serve_ray(args: argparse.Namespace) -> int:
+    """`imos serve --ray`: the app on Ray Serve (service/deploy/ray_serve.py)."""
+    if not args.ray:
+        sys.exit("--replicas and --autoscale go with --ray")
+    if args.workers != 1:
+        sys.exit("--workers is for one uvicorn server; with --ray give --replicas N or --autoscale MIN:MAX")
+    try:
+        from service.deploy.ray_serve import deployment_options, serve_ray
+    except ImportError as e:
+        sys.exit(f"imos serve --ray needs Ray Serve ({e}); install it with: "
+                 "pip install -c requirements.lock -e '.[ray]'")
+    try:
+        deployment_options(args.replicas, args.autoscale)
+    except ValueError as e:
+        sys.exit(str(e))
+    serve_ray(args.host, args.port, replicas=args.replicas, autoscale=args.autoscale)
     return 0
 
 
@@ -126,11 +147,14 @@ def build_parser() -> argparse.ArgumentParser:
               "model_export.text_encoder_export", "add_text_encoder_arguments", "run_export_text_encoder")
     _add_lazy(sub, "bench", "benchmarks (networks, rollout, optimizer, HTTP) as one JSON object",
               "service.bench", "add_bench_arguments", "run_bench")
+    _add_lazy(sub, "objects", "uploaded objects: bench (upload + first motion, 1M-face decimation) and check "
+              "(contact, penetration, semantic check on non-library meshes), JSON",
+              "service.objects.commands", "add_objects_arguments", "run_objects")
     _add_lazy(sub, "train-classifier", "train the recognition classifier of the evaluation (FID, accuracy)",
               "model_export.classifier", "add_classifier_arguments", "run_train_classifier")
     _add_lazy(sub, "evaluate", "the paper's metrics, physical measures, ablations and baselines as a report",
               "model_export.evaluate", "add_evaluate_arguments", "run_evaluate")
-    _add_lazy(sub, "generate", "synthesise a motion into a .glb, .gltf or .json file (the API's code path)",
+    _add_lazy(sub, "generate", "synthesise a motion into a .glb, .gltf, .fbx, .bvh or .json file (the API's code path)",
               "service.api.commands", "add_generate_arguments", "run_generate")
     _add_lazy(sub, "openapi", "write openapi.yaml from the app (--check: compare)",
               "service.api.commands", "add_openapi_arguments", "run_openapi")
@@ -144,6 +168,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "generation workers and motion store index: keep 1, and give generation IMOS_WORKERS)")
     serve.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
     serve.add_argument("--no-access-log", action="store_true")
+    serve.add_argument("--ray", action="store_true", help="serve on Ray Serve: replicas that share the motion "
+                       "store (needs the ray extra; RAY_ADDRESS: a running cluster, else a local one)")
+    serve.add_argument("--replicas", type=int, default=None, help="with --ray: this many replicas (default 1)")
+    serve.add_argument("--autoscale", default=None, metavar="MIN:MAX",
+                       help="with --ray: between MIN and MAX replicas, following the ongoing requests")
     serve.set_defaults(func=_serve)
     return parser
 

@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-FORMAT_BY_SUFFIX = {".glb": "glb", ".gltf": "gltf", ".json": "json", ".ndjson": "ndjson"}
+FORMAT_BY_SUFFIX = {".glb": "glb", ".gltf": "gltf", ".fbx": "fbx", ".bvh": "bvh", ".json": "json", ".ndjson": "ndjson"}
 
 
 def parse_shape(text: str) -> dict[str, float]:
@@ -52,11 +52,15 @@ def add_generate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hands", default="auto", choices=["auto", "left", "right", "both"])
     p.add_argument("--object-position", type=parse_position, default=None, help="x,y,z metres, character frame")
     p.add_argument("--in-place", action="store_true", help="remove the root's horizontal translation")
-    p.add_argument("--no-mesh", action="store_true", help="glTF: skeleton only")
+    p.add_argument("--no-mesh", action="store_true", help="glb, gltf, fbx: the rig and the object, no body mesh")
+    p.add_argument("--skeleton", default="game_engine", choices=["game_engine", "mixamo"],
+                   help="glb, gltf, fbx, bvh: the rig the file is written on")
+    p.add_argument("--sample", type=int, default=0, help="bvh: which sample the file holds (a BVH has one take)")
     p.add_argument("--positions", action="store_true", help="JSON: world joint positions")
     p.add_argument("--stream", action="store_true", help="write the stream's NDJSON lines (as POST "
                    "/v1/motions/stream sends them) as they are made; -o - for standard output")
-    p.add_argument("-o", "--out", required=True, help="output file: .glb, .gltf, .json or (with --stream) .ndjson")
+    p.add_argument("-o", "--out", required=True, help="output file: .glb, .gltf, .fbx, .bvh, .json or (with --stream) "
+                   ".ndjson")
 
 
 def generate_to_file(args: argparse.Namespace) -> dict:
@@ -74,13 +78,14 @@ def generate_to_file(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     fmt = "ndjson" if getattr(args, "stream", False) else FORMAT_BY_SUFFIX.get(out.suffix.lower())
     if fmt is None or fmt == "ndjson" and not getattr(args, "stream", False):
-        raise ApiError(422, "invalid_request", f"-o {out}: the suffix picks the format; accepted: .glb, .gltf, .json "
-                       "(.ndjson with --stream)")
+        raise ApiError(422, "invalid_request", f"-o {out}: the suffix picks the format; accepted: .glb, .gltf, .fbx, "
+                       ".bvh, .json (.ndjson with --stream)")
     data = {"intent": args.intent, "object": args.object, "seed": args.seed, "num_samples": args.samples,
             "fps": args.fps, "keyframes": args.keyframes, "shape": args.shape, "hands": args.hands,
             "object_position": args.object_position, "in_place": args.in_place,
             "format": "json" if fmt == "ndjson" else fmt,
-            "include_mesh": not args.no_mesh, "include_positions": args.positions}
+            "include_mesh": not args.no_mesh, "include_positions": args.positions,
+            "skeleton": getattr(args, "skeleton", "game_engine"), "sample": getattr(args, "sample", 0)}
     try:
         req = MotionCreate.model_validate({k: v for k, v in data.items() if v is not None})
     except ValidationError as e:
@@ -97,7 +102,7 @@ def generate_to_file(args: argparse.Namespace) -> dict:
     else:
         item, _, _ = engine.obtain(spec)
         rendered = engine.render(item, fmt, include_mesh=req.include_mesh, include_positions=req.include_positions,
-                                 started=started)
+                                 started=started, skeleton=req.skeleton, sample=req.sample)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_bytes(rendered.content)
         size, timings = len(rendered.content), rendered.timings_ms

@@ -41,7 +41,9 @@ except ImportError:  # pragma: no cover
 
 RENDER_CACHE_BYTES = 64 * 2**20  # rendered glTF files kept in memory (per process)
 REST_CACHE_SIZE = 64  # body shapes whose rest body a stream's header keeps
-MEDIA_TYPES = {"json": "application/json", "glb": "model/gltf-binary", "gltf": "model/gltf+json"}
+# FBX and BVH have no registered media types; these name them apart for Accept (files go by suffix).
+MEDIA_TYPES = {"json": "application/json", "glb": "model/gltf-binary", "gltf": "model/gltf+json",
+               "fbx": "application/vnd.autodesk.fbx", "bvh": "application/x-bvh"}
 
 
 def now_ms(start: float) -> float:
@@ -165,6 +167,9 @@ class Engine(BackgroundLoaded):
             try:
                 self.state = "loading"
                 apply_thread_settings(self.settings)
+                from service.objects.store import use_object_dir
+
+                use_object_dir(self.settings.object_dir)  # uploaded objects, read by id (POST /v1/objects)
                 from service.body import load_body_model
                 from service.body.landmarks import compute_landmarks
 
@@ -371,7 +376,8 @@ class Engine(BackgroundLoaded):
     # ---- rendering -------------------------------------------------------------------------
     def render(self, item: StoredMotion, fmt: str, *, include_mesh: bool = True, include_positions: bool = False,
                cached: bool = False, prefix: str = "", extra_timings: dict[str, float] | None = None,
-               started: float | None = None, before_ms: float = 0.0) -> Rendered:
+               started: float | None = None, before_ms: float = 0.0, skeleton: str = "game_engine",
+               sample: int = 0) -> Rendered:
         """The motion as JSON (bytes of the API document) or glTF. `started`: perf_counter (of
         this process) when the work began, for timings_ms.total (the time before serialisation),
         `before_ms` the request's time before that (another process's)."""
@@ -390,20 +396,40 @@ class Engine(BackgroundLoaded):
                 timings["total"] = round(before_ms + now_ms(started), 3)
             body = json_document(item, doc, cached=cached, prefix=prefix, timings=timings)
             return Rendered(dumps(body), MEDIA_TYPES["json"], timings)
-        if fmt not in ("glb", "gltf"):
+        if fmt not in ("glb", "gltf", "fbx", "bvh"):
             raise ValueError(f"format {fmt!r}")
-        key = (item.id, fmt, bool(include_mesh))
+        key = (item.id, fmt, bool(include_mesh), skeleton, sample)
         with self._rendered_lock:
             content = self._rendered.get(key)
             if content is not None:
                 self._rendered.move_to_end(key)
         if content is None:
-            content = motion_to_gltf(item.motions, self.body, rest, include_mesh=include_mesh, binary=fmt == "glb",
-                                     fps=fps)
+            content = self._export_file(item, fmt, rest, fps, include_mesh, skeleton, sample)
             self._remember(key, content)
         export_ms = now_ms(t)
         self.metrics.stage(f"export_{fmt}", export_ms)
         return Rendered(content, MEDIA_TYPES[fmt], {**item.timings_ms, **(extra_timings or {}), "export": export_ms})
+
+    def _export_file(self, item: StoredMotion, fmt: str, rest, fps: float, include_mesh: bool, skeleton: str,
+                     sample: int) -> bytes:
+        """glb, gltf, fbx or bvh bytes of a stored motion on `skeleton`; FBX without Blender is a 501."""
+        from service.export import FbxUnavailable, export_file
+        from service.export.names import clip_name
+        from service.objects import output_mesh
+
+        spec = item.spec
+        if not 0 <= sample < len(item.motions):
+            raise ApiError(422, "invalid_request", f"sample {sample} is not below num_samples {len(item.motions)}",
+                           details=[{"loc": ["query", "sample"], "msg": "out of range", "type": "sample_range"}],
+                           accepted={"sample": f"0 .. {len(item.motions) - 1}"})
+        names = [clip_name(spec["intent"], spec["object"], item.seed, i) for i in range(len(item.motions))]
+        try:
+            return export_file(fmt, item.motions, self.body, rest, fps=fps, include_mesh=include_mesh,
+                               skeleton=skeleton, sample=sample, clip_names=names,
+                               object_mesh=output_mesh(item.motions[0].object_name),  # an upload's full mesh
+                               cache_dir=self.settings.anny_cache_dir)
+        except FbxUnavailable as e:
+            raise ApiError(501, "fbx_unavailable", str(e), accepted={"format": ["json", "glb", "gltf", "bvh"]}) from None
 
     def _remember(self, key: tuple, content: bytes) -> None:
         """Keep a rendered glTF (deterministic for its id and options) in a small LRU cache,
@@ -521,7 +547,7 @@ def _request_error(e: ValueError) -> ApiError:
 
 def links(prefix: str, motion_id: str) -> dict[str, str]:
     base = f"{prefix}/v1/motions/{motion_id}"
-    return {"json": base, "glb": f"{base}.glb", "gltf": f"{base}.gltf"}
+    return {"json": base, "glb": f"{base}.glb", "gltf": f"{base}.gltf", "fbx": f"{base}.fbx", "bvh": f"{base}.bvh"}
 
 
 def intent_fields(spec: dict) -> dict:

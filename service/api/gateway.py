@@ -45,6 +45,13 @@ class RenderOptions:
     include_mesh: bool = True
     include_positions: bool = False
     prefix: str = ""
+    skeleton: str = "game_engine"  # files: the rig they are written on (schemas.SKELETONS)
+    sample: int = 0  # bvh: the sample the file holds
+
+    @property
+    def file_key(self) -> tuple:
+        """What a rendered file depends on besides the motion."""
+        return (self.fmt, self.include_mesh, self.skeleton, self.sample)
 
 
 @dataclass
@@ -285,7 +292,7 @@ class Gateway(BackgroundLoaded):
     async def _serve(self, motion_id: str, spec: dict, item: StoredMotion | None, options: RenderOptions,
                      store_ms: float, started: float, gone: asyncio.Event | None) -> Served:
         job = Job(motion_id, spec, options.fmt, options.include_mesh, options.include_positions, options.prefix,
-                  item=item, timings_ms={"store": store_ms})
+                  item=item, timings_ms={"store": store_ms}, skeleton=options.skeleton, sample=options.sample)
         result = await self._admit(job, started, gone)
         self._observe(job, result)
         if result.error is not None:
@@ -300,7 +307,7 @@ class Gateway(BackgroundLoaded):
         """A glTF rendered before (deterministic for its id and options): no store read, no worker."""
         if options.fmt == "json":  # the JSON document carries this response's timings
             return None
-        key = (motion_id, options.fmt, options.include_mesh)
+        key = (motion_id, *options.file_key)
         hit = self._rendered.get(key)
         if hit is None:
             return None
@@ -312,7 +319,7 @@ class Gateway(BackgroundLoaded):
     def _remember(self, motion_id: str, options: RenderOptions, result: JobResult) -> None:
         if options.fmt == "json":
             return
-        key = (motion_id, options.fmt, options.include_mesh)
+        key = (motion_id, *options.file_key)
         meta = replace(result.item, motions=[])  # the id, seed and spec the headers need
         old = self._rendered.pop(key, None)
         if old is not None:

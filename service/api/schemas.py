@@ -16,6 +16,7 @@ from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, StrictBool,
 from pydantic_core import PydanticCustomError
 
 from service.body.shape import DEFAULT_SHAPE, PHENOTYPES, SHAPE_DOC, SHAPE_RANGE
+from service.objects.ids import ID_PATTERN, ID_SCHEMA_PATTERN
 from service.vocabulary import INTENTS, OBJECTS, nearest
 
 # ---- limits (also in GET /v1/vocabulary and in the OpenAPI document) ------------------------
@@ -29,7 +30,10 @@ WORK_MAX = 240
 # then checks the point is within the hands' reach for the body shape.
 POSITION_BOUND = 2.5
 HANDS = ("auto", "left", "right", "both")
-FORMATS = ("json", "glb", "gltf")
+FORMATS = ("json", "glb", "gltf", "fbx", "bvh")
+# The skeleton a file is written on: the networks' own (Anny game_engine, Unreal-mannequin names), or
+# the same motion mapped onto Anny's Mixamo rig of the same body (service/body/mixamo.py).
+SKELETONS = ("game_engine", "mixamo")
 SHAPE_DECIMALS, POSITION_DECIMALS, FPS_DECIMALS = 6, 4, 6
 # object_position in a query string: three numbers in [-2.5, 2.5], comma-separated (the schema's pattern).
 _COORD = r"-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?)"
@@ -95,14 +99,22 @@ Shape = create_model(
 )
 
 
+# object: a library name, or an uploaded object's id (service.objects.upload.ID_PATTERN)
+UPLOAD_ID_RE, UPLOAD_ID_PATTERN = ID_PATTERN, ID_SCHEMA_PATTERN
+OBJECT_SCHEMA = {"anyOf": [{"type": "string", "enum": list(OBJECTS)}, {"type": "string", "pattern": UPLOAD_ID_PATTERN}]}
+
+
 # intent: a vocabulary word, or free text (resolved by meaning; 422 intent_unresolved when near none)
 INTENT_SCHEMA = {"anyOf": [{"type": "string", "enum": list(INTENTS)}, {"type": "string", "minLength": 1,
                                                                         "maxLength": 64}]}
 
 
 def _vocab_check(kind: str, value: str, choices: tuple[str, ...]) -> str:
-    """Names as the vocabulary spells them (lower case, exactly: the schema's enum)."""
+    """Names as the vocabulary spells them (lower case, exactly: the schema's enum); an object may
+    also be an uploaded object's id (POST /v1/objects), whose existence the runtime checks."""
     v = value
+    if kind == "object" and UPLOAD_ID_RE.fullmatch(v):
+        return v
     if v not in choices:
         near = nearest(v.strip().lower(), choices)
         raise PydanticCustomError(
@@ -131,8 +143,8 @@ class MotionCreate(BaseModel):
                         "intent_unresolved) with the nearest intents and their scores; the response says what it "
                         "understood (resolved_intent, intent_similarity)",
                         examples=["drink", "take a sip"], json_schema_extra=INTENT_SCHEMA)
-    object: str = Field(..., max_length=64, description="an object name (GET /v1/vocabulary)",
-                        json_schema_extra={"enum": list(OBJECTS)})
+    object: str = Field(..., max_length=64, description="an object name (GET /v1/vocabulary), or the id of an "
+                        "uploaded object (POST /v1/objects)", json_schema_extra=OBJECT_SCHEMA)
     shape: Shape = Field(default_factory=Shape, description="body shape (Anny phenotypes)")  # type: ignore[valid-type]
     object_position: Annotated[list[Coordinate], Field(min_length=3, max_length=3)] | None = Field(
         None, description="where the object stands at the start, metres, in the character's frame (origin on "
@@ -145,17 +157,33 @@ class MotionCreate(BaseModel):
     seed: Annotated[int, Field(ge=0, le=SEED_MAX), BeforeValidator(_json_integer)] | None = Field(None, description="random seed; the server picks one when "
                              "left out and returns it. The same request, seed and model give the same motion and id.")
     num_samples: StrictInt = Field(1, ge=SAMPLES_MIN, le=SAMPLES_MAX, description="independent samples (animations)")
-    format: Literal["json", "glb", "gltf"] | None = Field(
+    format: Literal["json", "glb", "gltf", "fbx", "bvh"] | None = Field(
         None, description="response format; when left out, chosen by the Accept header (application/json, "
-        "model/gltf-binary, model/gltf+json), else json")
-    include_mesh: StrictBool = Field(True, description="glTF: the skinned body mesh (false: skeleton only)")
+        "model/gltf-binary, model/gltf+json, application/vnd.autodesk.fbx, application/x-bvh), else json. "
+        "fbx: binary FBX, one take per sample, the scene at fps (501 fbx_unavailable where the server has no "
+        "Blender); bvh: one sample (`sample`) with a prop joint, metres")
+    skeleton: Literal["game_engine", "mixamo"] = Field(
+        "game_engine", description="glb, gltf, fbx, bvh: the rig the motion is written on: game_engine (Anny's, "
+        "Unreal-mannequin bone names) or mixamo (Anny's Mixamo rig of the same body, mixamorig:* bone names)")
+    sample: StrictInt = Field(0, ge=0, lt=SAMPLES_MAX, description="bvh: which sample the file holds (a BVH has "
+                              "one take); below num_samples")
+    include_mesh: StrictBool = Field(True, description="glb, gltf, fbx: the skinned body mesh (false: the rig and "
+                                     "the object only)")
     include_positions: StrictBool = Field(False, description="JSON: world joint positions per frame")
-    in_place: StrictBool = Field(False, description="remove the root's horizontal translation")
+    in_place: StrictBool = Field(False, description="remove the root's horizontal translation (both x and z: "
+                                 "the root stays over the origin)")
 
     @field_validator("object")
     @classmethod
     def _object(cls, v: str) -> str:
         return _vocab_check("object", v, OBJECTS)
+
+    @model_validator(mode="after")
+    def _sample(self) -> MotionCreate:
+        if self.sample >= self.num_samples:
+            raise PydanticCustomError("sample_range", "sample {sample} is not below num_samples {n}",
+                                      {"sample": self.sample, "n": self.num_samples})
+        return self
 
     @model_validator(mode="after")
     def _work(self) -> MotionCreate:
@@ -409,3 +437,59 @@ class Vocabulary(BaseModel):
     hands: list[str]
     formats: dict[str, str]
     limits: dict[str, Any]
+
+
+# ---- uploaded objects (POST /v1/objects, GET /v1/objects/{id}; service/api/routers/objects.py) -----
+class UploadedSite(BaseModel):
+    name: str
+    hand: Literal["left", "right", "any"]
+    position: Vec3 = Field(description="palm centre target, object frame, metres")
+    palm_normal: Vec3 = Field(description="unit, from the palm into the object")
+    thumb_dir: Vec3 = Field(description="unit, across the palm from the little finger to the thumb")
+
+
+class ConditionWeight(BaseModel):
+    object: str = Field(description="a library object")
+    weight: float
+
+
+class ConditionNearest(BaseModel):
+    object: str
+    distance: float = Field(description="shape-descriptor distance (0: the same shape and size)")
+
+
+class ObjectCondition(BaseModel):
+    descriptor: str
+    nearest: list[ConditionNearest] = Field(description="the library objects it resembles most, nearest first")
+    by_intent: dict[str, list[ConditionWeight]] = Field(description="per supported intent: the blend of library "
+                                                        "one-hots the networks are conditioned on")
+
+
+class MeshCounts(BaseModel):
+    vertices: int
+    faces: int
+
+
+class ObjectUpload(BaseModel):
+    """An uploaded object: its id (use it as `object` in POST /v1/motions) and what was inferred."""
+
+    id: str = Field(pattern=UPLOAD_ID_PATTERN, description="content-addressed: the same file and options give "
+                    "the same id")
+    name: str
+    created: bool = Field(description="false when this file was already stored (the stored object is returned)")
+    kind: Literal["mug", "vessel", "bottle", "tool", "stick", "ball", "box"]
+    intents: list[str] = Field(description="the intents it supports (given, or inferred from its kind)")
+    grasp: Literal["one_hand", "two_hands"]
+    extents: Vec3 = Field(description="x, y, z size in the object frame, metres")
+    mesh: MeshCounts = Field(description="the full mesh the outputs show")
+    decimated: MeshCounts = Field(description="the mesh the grasp and the optimizer use (~300 vertices)")
+    sites: list[UploadedSite]
+    points: dict[str, Vec3] = Field(description="functional points, object frame: use (what the intent brings to "
+                                    "the body), top, ...")
+    condition: ObjectCondition
+    inferred: dict[str, Any] = Field(description="units, up axis, orientation, size check, kind and how each was "
+                                     "found; rotation and translation take the file's coordinates (times "
+                                     "metres_per_unit) to the object frame")
+    source: dict[str, Any] = Field(description="the file as uploaded: format, bytes, vertices, faces, repair")
+    links: dict[str, str] = Field(description="self (this document) and mesh (glb)")
+    timings_ms: dict[str, float] | None = Field(None, description="POST: server time per stage")

@@ -60,6 +60,8 @@ class Job:
     before_ms: float = 0.0  # the request's time before the job
     seq: int = 0  # the pool's number for the job (what a cancel names)
     cancelled: bool = False  # set by pool.cancel (read here; a worker process reads its cancel slot)
+    skeleton: str = "game_engine"  # files: the rig they are written on
+    sample: int = 0  # bvh: the sample the file holds
 
 
 @dataclass
@@ -115,7 +117,7 @@ def run_job(engine, job: Job, emit=None, cancelled=None) -> JobResult:
             item, generated = engine.generate(MotionSpec.model_validate(job.spec), job.motion_id), True
         rendered = engine.render(item, job.fmt, include_mesh=job.include_mesh, include_positions=job.include_positions,
                                  cached=not generated, prefix=job.prefix, extra_timings=job.timings_ms,
-                                 started=started, before_ms=job.before_ms)
+                                 started=started, before_ms=job.before_ms, skeleton=job.skeleton, sample=job.sample)
         return JobResult(rendered.content, rendered.media_type, rendered.timings_ms, item, generated, worker=os.getpid())
     except StreamCancelled:
         return JobResult(error=dict(CANCELLED), worker=os.getpid())

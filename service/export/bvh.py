@@ -29,7 +29,6 @@ from service.export.motion_json import check_motions, resample_motion
 from service.export.rig import PROP_BONE
 from service.motion import Motion
 
-BVH_MEDIA_TYPE = "application/octet-stream"  # no registered media type; readers go by .bvh
 ROTATION_CHANNELS = ["Zrotation", "Xrotation", "Yrotation"]
 POSITION_CHANNELS = ["Xposition", "Yposition", "Zposition"]
 

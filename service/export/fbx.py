@@ -27,7 +27,6 @@ from pathlib import Path
 
 from service.export.blender_worker import MARK
 
-FBX_MEDIA_TYPE = "application/octet-stream"  # FBX has no registered media type; engines go by .fbx
 WORKER = Path(__file__).with_name("blender_worker.py")
 REPO_BLENDER_PYTHON = Path(__file__).resolve().parents[2] / ".venv-blender" / "bin" / "python"
 INSTALL_HINT = ("FBX needs Blender's Python module (bpy 5.0.1) in its own environment: run `make blender` "

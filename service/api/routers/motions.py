@@ -28,12 +28,12 @@ from service.api.schemas import (
     SAMPLES_MAX,
     SEED_MAX,
     INTENT_SCHEMA,
+    OBJECT_SCHEMA,
     ErrorResponse,
     MotionCreate,
     MotionResponse,
 )
 from service.body.shape import PHENOTYPES, SHAPE_DOC
-from service.vocabulary import OBJECTS
 
 router = APIRouter(prefix="/v1", tags=["motions"])
 
@@ -49,6 +49,8 @@ _ERRORS = {
           "for the body shape); and for free text near no intent: intent_unresolved (details[].nearest and "
           "details[].scores: the nearest intents and their cosine similarity)"},
     500: {"model": ErrorResponse, "description": "a generation worker failed (a fault, never bad input)"},
+    501: {"model": ErrorResponse, "description": "format fbx on a server without Blender's Python module (error "
+          "fbx_unavailable; the message says how to install it: `make blender`)"},
     503: {"model": ErrorResponse, "headers": _RETRY_AFTER, "description": "not ready (the model is loading or "
           "failed to load), or shed: the queue is full (error overloaded) or the request could not start "
           "before its deadline (error deadline); always with Retry-After"},
@@ -61,10 +63,19 @@ _CONTENT = {
     "model/gltf-binary": {"schema": {"type": "string", "format": "binary"},
                           "description": "glb: skinned body (or skeleton), one animation per sample, the object"},
     "model/gltf+json": {"schema": {"type": "object"}, "description": "glTF JSON with the buffer embedded"},
+    "application/vnd.autodesk.fbx": {"schema": {"type": "string", "format": "binary"}, "description":
+                                     "binary FBX: the rig with a prop bone, the skinned body (unless include_mesh is "
+                                     "false) and the object bound to the prop, one take per sample, at fps"},
+    "application/x-bvh": {"schema": {"type": "string"}, "description": "BVH text: the skeleton and a prop joint "
+                          "(the object's pose), one sample, metres, +Y up"},
 }
 _MOTION_RESPONSES = {200: {"content": _CONTENT, "description": "the motion; headers X-Motion-Id and "
                            "X-Motion-Seed name it (also for glTF), Server-Timing gives the stages"}, **_POST_ERRORS}
 _ID_RE = re.compile(MOTION_ID_PATTERN)
+_MESH_DOC = "glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)"
+_SKELETON_DOC = ("glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin names) or "
+                 "mixamo (Anny's Mixamo rig of the same body, mixamorig:* bone names)")
+_SAMPLE_DOC = "bvh: which sample the file holds (a BVH has one take); below num_samples"
 _ACCEPTED_MEDIA = {"media_types": list(MEDIA_TYPES.values()), "format": list(MEDIA_TYPES)}
 
 
@@ -105,8 +116,13 @@ def negotiate(accept: str | None, explicit: str | None = None, default: str = "j
     return best
 
 
-def etag_for(motion_id: str, fmt: str, include_mesh: bool, include_positions: bool) -> str:
+def etag_for(motion_id: str, fmt: str, include_mesh: bool, include_positions: bool, skeleton: str = "game_engine",
+             sample: int = 0) -> str:
     opt = ("m" if include_mesh else "s") if fmt != "json" else ("p" if include_positions else "r")
+    if fmt != "json" and skeleton != "game_engine":
+        opt += f"-{skeleton}"
+    if fmt == "bvh":
+        opt += f"-{sample}"
     return f'W/"{motion_id}-{fmt}-{opt}-{__version__}"'
 
 
@@ -187,12 +203,14 @@ async def create_motion(request: Request, body: MotionCreate = Body(...),
     fmt = negotiate(request.headers.get("accept"), body.format)
     spec = await engine.resolve(body)
     engine.check_output(spec)
-    options = RenderOptions(fmt, body.include_mesh, body.include_positions, url_prefix(request))
+    options = RenderOptions(fmt, body.include_mesh, body.include_positions, url_prefix(request), body.skeleton,
+                            body.sample)
     served = await _serve(request, lambda gone: engine.obtain(spec, options, started=started, gone=gone))
     if isinstance(served, Response):
         return served
     return _respond(engine, request, served, started=started, cache_control="no-store",
-                    etag=etag_for(served.item.id, fmt, body.include_mesh, body.include_positions),
+                    etag=etag_for(served.item.id, fmt, body.include_mesh, body.include_positions, body.skeleton,
+                                  body.sample),
                     vary=body.format is None)
 
 
@@ -206,16 +224,18 @@ async def _query_request(
     intent: str = Query(..., min_length=1, max_length=64, description="an intent word, or free text resolved "
                         "to the nearest intent (as in POST /v1/motions)", examples=["drink"],
                         json_schema_extra=INTENT_SCHEMA),
-    object: str = Query(..., max_length=64, description="an object name", examples=["mug"],
-                        json_schema_extra={"enum": list(OBJECTS)}),
+    object: str = Query(..., max_length=64, description="an object name, or an uploaded object's id",
+                        examples=["mug"], json_schema_extra=OBJECT_SCHEMA),
     seed: int = Query(0, ge=0, le=SEED_MAX, description="random seed (0 when left out, so the URL is cacheable)"),
     num_samples: int = Query(1, ge=1, le=SAMPLES_MAX, description="independent samples (animations)"),
     keyframes: int = Query(KEYFRAMES_DEFAULT, ge=KEYFRAMES_MIN, le=KEYFRAMES_MAX),
     fps: float = Query(FPS_DEFAULT, ge=FPS_MIN, le=FPS_MAX),
     hands: Literal["auto", "left", "right", "both"] = Query("auto"),
     in_place: bool = Query(False, description="remove the root's horizontal translation"),
-    include_mesh: bool = Query(True, description="glTF: the skinned body mesh (false: skeleton only)"),
+    include_mesh: bool = Query(True, description=_MESH_DOC),
     include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
+    skeleton: Literal["game_engine", "mixamo"] = Query("game_engine", description=_SKELETON_DOC),
+    sample: int = Query(0, ge=0, lt=SAMPLES_MAX, description=_SAMPLE_DOC),
     object_position: str | None = Query(None, max_length=100, pattern=POSITION_QUERY_PATTERN,
                                         description="x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), "
                                         "each in [-2.5, 2.5]; must be within reach"),
@@ -251,10 +271,11 @@ def _get_by_query(fmt: str):
         motion_id = engine.motion_id(spec)
         engine.check_output(spec, loc="query")
         cache = f"public, max-age={engine.settings.cache_max_age_s}"
-        etag = etag_for(motion_id, fmt, req.include_mesh, req.include_positions)
+        etag = etag_for(motion_id, fmt, req.include_mesh, req.include_positions, req.skeleton, req.sample)
         if _matches(request.headers.get("if-none-match"), etag):  # the URL's motion always exists
             return _not_modified(etag, cache)
-        options = RenderOptions(fmt, req.include_mesh, req.include_positions, url_prefix(request))
+        options = RenderOptions(fmt, req.include_mesh, req.include_positions, url_prefix(request), req.skeleton,
+                                req.sample)
         served = await _serve(request, lambda gone: engine.obtain(spec, options, started=started, gone=gone))
         if isinstance(served, Response):
             return served
@@ -264,7 +285,7 @@ def _get_by_query(fmt: str):
     return handler
 
 
-for _fmt in ("glb", "gltf", "json"):
+for _fmt in ("glb", "gltf", "fbx", "bvh", "json"):
     router.add_api_route(
         f"/motions.{_fmt}", _get_by_query(_fmt), methods=["GET"],
         response_model=MotionResponse if _fmt == "json" else None,
@@ -283,16 +304,16 @@ _ID_PATH = Path(..., description="a motion id (32 hex digits) from POST /v1/moti
 
 
 async def _by_id(request: Request, engine: Gateway, motion_id: str, fmt: str, include_mesh: bool,
-                 include_positions: bool, vary: bool) -> Response:
+                 include_positions: bool, vary: bool, skeleton: str = "game_engine", sample: int = 0) -> Response:
     started = _started(request)
     if not _ID_RE.fullmatch(motion_id):
         raise ApiError(404, "unknown_motion", f"{short(motion_id)!r} is not a motion id (32 hex digits)",
                        accepted={"id": MOTION_ID_PATTERN})
     cache = f"public, max-age={engine.settings.cache_max_age_s}, immutable"
-    etag = etag_for(motion_id, fmt, include_mesh, include_positions)
+    etag = etag_for(motion_id, fmt, include_mesh, include_positions, skeleton, sample)
     if _matches(request.headers.get("if-none-match"), etag) and await engine.known(motion_id):
         return _not_modified(etag, cache)
-    options = RenderOptions(fmt, include_mesh, include_positions, url_prefix(request))
+    options = RenderOptions(fmt, include_mesh, include_positions, url_prefix(request), skeleton, sample)
     served = await _serve(request, lambda gone: engine.fetch(motion_id, options, started=started, gone=gone))
     if isinstance(served, Response):
         return served
@@ -307,16 +328,19 @@ _ID_RESPONSES = {404: {"model": ErrorResponse, "description": "unknown motion id
 
 def _fetch_with_suffix(fmt: str):
     async def handler(request: Request, motion_id: str = _ID_PATH,
-                      include_mesh: bool = Query(True, description="glTF: the skinned body mesh"),
+                      include_mesh: bool = Query(True, description=_MESH_DOC),
                       include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
+                      skeleton: Literal["game_engine", "mixamo"] = Query("game_engine", description=_SKELETON_DOC),
+                      sample: int = Query(0, ge=0, lt=SAMPLES_MAX, description=_SAMPLE_DOC),
                       engine: Gateway = Depends(get_engine)) -> Response:
-        return await _by_id(request, engine, motion_id, fmt, include_mesh, include_positions, vary=False)
+        return await _by_id(request, engine, motion_id, fmt, include_mesh, include_positions, vary=False,
+                            skeleton=skeleton, sample=sample)
 
     handler.__name__ = f"get_motion_{fmt}"
     return handler
 
 
-for _fmt in ("glb", "gltf", "json"):
+for _fmt in ("glb", "gltf", "fbx", "bvh", "json"):
     router.add_api_route(
         f"/motions/{{motion_id}}.{_fmt}", _fetch_with_suffix(_fmt), methods=["GET"],
         response_model=MotionResponse if _fmt == "json" else None, response_class=Response,
