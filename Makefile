@@ -32,6 +32,6 @@ test: $(VENV)/.dev
 # Re-resolve every dependency from pyproject.toml's ranges in a throw-away venv and pin the result.
 lock:
 	rm -rf .lockenv && python3 -m venv .lockenv && .lockenv/bin/pip install -q --upgrade pip
-	.lockenv/bin/pip install -q torch==2.13.0 && .lockenv/bin/pip install -q -e ".[train,test]"
+	.lockenv/bin/pip install -q torch==2.13.0 && .lockenv/bin/pip install -q -e ".[train,test,ray]"
 	{ sed -n '1,3p' $(LOCK); .lockenv/bin/pip freeze --exclude-editable | grep -v '^-e'; } > $(LOCK).new
 	mv $(LOCK).new $(LOCK) && rm -rf .lockenv
