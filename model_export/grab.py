@@ -130,9 +130,10 @@ def read_sequence(path: Path) -> Sequence:
         a = np.asarray(get(*keys))
         want = tuple({"T": n, "C": c}.get(d, d) if isinstance(d, str) else d for d in dims)
         if a.ndim != len(want) or any(w is not None and g != w for g, w in zip(a.shape, want)):
-            shown = tuple("n_frames" if d == "T" else "n_comps" if d == "C" else d if d else "N" for d in dims)
-            raise GrabFormatError(f"{path}: key {'.'.join(keys)!r} has shape {a.shape}, expected {shown} = "
-                                  f"{tuple(w if w is not None else 'N' for w in want)}")
+            shown = ", ".join("n_frames" if d == "T" else "n_comps" if d == "C" else str(d or "N") for d in dims)
+            wanted = ", ".join(str(w if w is not None else "N") for w in want)
+            raise GrabFormatError(f"{path}: key {'.'.join(keys)!r} has shape {a.shape}, expected ({shown}) = "
+                                  f"({wanted})")
         arrays[keys] = a
     paths = {keys: str(get(*keys)) for keys in _PATHS}
     subject = re.fullmatch(r"s(\d+)", str(scalars["sbj_id"]))
