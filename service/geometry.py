@@ -40,13 +40,6 @@ def signed_distance(p: torch.Tensor, verts: torch.Tensor, faces: torch.Tensor) -
     return torch.where(inside, -dist, dist)
 
 
-def closest_point(p: torch.Tensor, verts: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
-    """The closest surface point of the mesh to each point: (..., N, 3)."""
-    closest = closest_points_on_triangles(p, verts[faces])
-    idx = (closest - p[..., :, None, :]).norm(dim=-1).argmin(-1)
-    return torch.gather(closest, -2, idx[..., None, None].expand(*idx.shape, 1, 3))[..., 0, :]
-
-
 class MeshQuery:
     """Exact signed distance to one closed mesh for many points, much faster than brute force.
 

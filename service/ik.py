@@ -83,9 +83,6 @@ class PoseBuilder:
     def world_rotation(self, joint: int) -> torch.Tensor:  # (F, 3, 3)
         return self.G[:, joint] @ self.P[joint]
 
-    def set_world_rotation(self, joint: int, rot: torch.Tensor) -> None:
-        self.G[:, joint] = rot @ self.P[joint].T
-
     def rotate_subtree(self, joint: int, rot: torch.Tensor) -> None:
         """Rotate a joint and everything below it by a world rotation (F, 3, 3) about the joint."""
         for c in self.descendants(joint):

@@ -11,10 +11,6 @@ HOLD_NONE, HOLD_LEFT, HOLD_RIGHT, HOLD_BOTH = 0, 1, 2, 3
 HOLD_NAMES = ("none", "left", "right", "both")
 
 
-def holding_code(left: bool, right: bool) -> int:
-    return int(left) * HOLD_LEFT + int(right) * HOLD_RIGHT
-
-
 @dataclass
 class Motion:
     """One sample, in the public frame (+Y up, facing +Z, metres), at `fps` frames per second.

@@ -557,8 +557,13 @@ def test_generate_command_writes_the_api_output(client, tmp_path, monkeypatch):
 
 
 def test_no_500_in_the_metrics(client):
-    """Everything above went through this app: not one response was a 500."""
-    text = client.get("/metrics").text
-    assert 'status="500"' not in text
-    assert not any(math.isnan(float(line.split()[-1])) for line in text.splitlines()
-                   if line.startswith("imos_http_requests_total"))
+    """Every response this app gave (in this module, and at least the three below when the test
+    runs alone) is counted, and not one was a 500."""
+    assert post(client).status_code == 200
+    assert post(client, intent="nope").status_code == 422
+    assert client.get("/v1/motions/" + "0" * 32).status_code == 404
+    lines = [line for line in client.get("/metrics").text.splitlines() if line.startswith("imos_http_requests_total")]
+    counted = {line.split('status="')[1][:3] for line in lines}
+    assert {"200", "422", "404"} <= counted
+    assert "500" not in counted
+    assert not any(math.isnan(float(line.split()[-1])) for line in lines)

@@ -401,11 +401,14 @@ def test_quality_measures(cube):
     assert float(quality.object_jitter(poses)["translation"]) > 0.01
 
 
-def test_benchmark_report_keys():
-    keys = {"optimizer_ms_p50", "least_squares_ms_p50", "optimizer_speedup", "optimizer_Ed", "least_squares_Ed",
-            "contact_mm_p50", "penetration_mm_p95"}
-    assert keys <= set(bench.REPORT_KEYS)
-    assert np.isfinite(bench.TARGETS["optimizer_ms_p50"])
+def test_benchmark_reports_every_key_it_promises():
+    """`imos bench`'s optimizer section, run on a short scene: each promised key comes out finite,
+    and the optimizer lands within reach of its least-squares reference."""
+    res = bench.evaluate_scene(bench.make_scene("single", frames=3), repeats=1)
+    missing = set(bench.REPORT_KEYS) - set(res)
+    assert not missing, missing
+    assert all(np.isfinite(res[k]) for k in bench.REPORT_KEYS)
+    assert res["pose_vs_least_squares_mm"] < 10.0
 
 
 def test_offhand_in_a_mixed_batch(body, landmarks, rest, cube, two_hand_pose):

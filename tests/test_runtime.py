@@ -228,19 +228,31 @@ def test_unknown_names_carry_the_nearest(synth):
     assert info.value.nearest[0] == "wineglass" and "mug" in info.value.accepted
 
 
-def test_rigid_carry_fallback_keeps_the_object_in_the_hand(body):
+@pytest.mark.parametrize("holder", ["left", "right"])
+def test_rigid_carry_fallback_keeps_the_object_in_the_hand(body, holder):
+    """Only the right arm swings: the object moves with it when the right hand holds, and stays
+    where it was when the left one does (a carrier that used the wrong hand fails either case)."""
     from service.body.shape import shape_vector
+    from service.body.skeleton import JOINT_INDEX
 
     rest = body.rest(shape_vector())
     rot = torch.eye(3).expand(2, 53, 3, 3).clone()
     world0 = body.forward_kinematics(rest, rot[None], torch.zeros(1, 2, 3))[0]
+    side = 1 if holder == "right" else 0
     pose0 = torch.eye(4).expand(2, 4, 4).clone()
-    pose0[:, :3, 3] = torch.tensor([0.1, 0.8, 0.3])
+    pose0[:, :3, 3] = world0[:, JOINT_INDEX[f"hand_{holder[0]}"], :3, 3] + torch.tensor([0.0, 0.0, 0.05])
+    holding = torch.tensor([[side == 0, side == 1]] * 2)
     carry = RigidCarry(body)
-    state = carry.start(rest, world0, torch.eye(3).expand(2, 30, 3, 3), pose0, torch.tensor([[False, True]] * 2))
-    moved = body.forward_kinematics(rest, rot[None], torch.tensor([[[0.0, 0.1, 0.2]] * 2]))[0]
+    state = carry.start(rest, world0, torch.eye(3).expand(2, 30, 3, 3), pose0, holding)
+    swung = rot.clone()
+    swung[:, JOINT_INDEX["upperarm_r"]] = torch.tensor([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # 90 deg about x
+    moved = body.forward_kinematics(rest, swung[None], torch.zeros(1, 2, 3))[0]
     res = carry.step(state, moved)
-    np.testing.assert_allclose(res.object_pose[:, :3, 3].numpy(), [[0.1, 0.9, 0.5]] * 2, atol=1e-5)
+    hand = moved[:, JOINT_INDEX[f"hand_{holder[0]}"]]
+    expected = hand @ torch.linalg.inv(world0[:, JOINT_INDEX[f"hand_{holder[0]}"]]) @ pose0
+    np.testing.assert_allclose(res.object_pose.numpy(), expected.numpy(), atol=1e-5)
+    shift = float((res.object_pose[0, :3, 3] - pose0[0, :3, 3]).norm())
+    assert (shift > 0.1) if holder == "right" else (shift < 1e-5)
     assert res.flags == [["object_rigid_carry"]] * 2
 
 

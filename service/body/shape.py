@@ -39,10 +39,6 @@ def shape_vector(shape: Mapping[str, float] | None = None) -> torch.Tensor:
     return torch.tensor(values, dtype=torch.float32)
 
 
-def shape_dict(vector: torch.Tensor) -> dict[str, float]:
-    return {name: float(v) for name, v in zip(PHENOTYPES, vector.tolist())}
-
-
 def shape_params_info() -> dict[str, list[float]]:
     """{name: [lo, hi, default]}"""
     return {n: [SHAPE_RANGE[0], SHAPE_RANGE[1], DEFAULT_SHAPE[n]] for n in PHENOTYPES}

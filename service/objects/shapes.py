@@ -685,8 +685,3 @@ def finish(build: Callable[[], Solid], target_vertices: int = TARGET_VERTICES) -
     offset = -base_centre(mesh.vertices)
     mesh.apply_translation(offset)
     return mesh, offset
-
-
-def _longest_side(solid: Solid) -> float:
-    lo, hi = np.split(np.asarray(solid.bounding_box()), 2)
-    return float((hi - lo).max())

@@ -374,8 +374,3 @@ def pair_distances(hand: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
 def distance_energy(hand: torch.Tensor, obj: torch.Tensor, d0: torch.Tensor) -> torch.Tensor:
     """Exact E_d = sum_ij (|h_i - o_j| - D0_ij)^2, (...)."""
     return ((pair_distances(hand, obj) - d0.double()) ** 2).sum((-1, -2))
-
-
-def contact_energy(hand: torch.Tensor, obj: torch.Tensor, d0: torch.Tensor, tau: float) -> torch.Tensor:
-    """Exact E_c = sum_{D0_ij < tau} |h_i - o_j|^2, (...)."""
-    return ((pair_distances(hand, obj) ** 2) * (d0 < tau)).sum((-1, -2))
