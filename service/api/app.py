@@ -28,7 +28,7 @@ from service import __version__
 from service.api.errors import error_body, install_error_handlers
 from service.api.gateway import Gateway
 from service.api.metrics import Metrics, MetricsMiddleware
-from service.api.routers import docs, health, motions, streams, viewer, vocabulary
+from service.api.routers import docs, health, motions, objects, streams, viewer, vocabulary
 from service.config import Settings, get_settings
 
 log = logging.getLogger("service.api")
@@ -83,25 +83,32 @@ class BodyLimitMiddleware:
     """413 for a request body over `limit` bytes (by Content-Length up front, or while reading);
     408 when the client sends no body data for `timeout` s while the body is incomplete."""
 
-    def __init__(self, app, limit: int, timeout: float = 10.0) -> None:
-        self.app, self.limit, self.timeout = app, int(limit), float(timeout)
+    def __init__(self, app, limit: int, timeout: float = 10.0, paths: dict[str, int] | None = None) -> None:
+        self.app, self.default_limit, self.timeout = app, int(limit), float(timeout)
+        self.limit = self.default_limit
+        self.paths = {p: int(n) for p, n in (paths or {}).items()}  # POST paths with their own limit (uploads)
 
-    async def _reject(self, send, message: str) -> None:
-        await _send_error(send, 413, error_body("payload_too_large", message, accepted={"max_body_bytes": self.limit}))
+    async def _reject(self, send, message: str, limit: int) -> None:
+        await _send_error(send, 413, error_body("payload_too_large", message, accepted={"max_body_bytes": limit}))
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        limit = self.paths.get(scope.get("path", ""), self.default_limit) if scope.get("method") == "POST" \
+            else self.default_limit
+        await self._bounded(scope, receive, send, limit)
+
+    async def _bounded(self, scope, receive, send, limit: int):
         length = dict(scope.get("headers") or []).get(b"content-length")
         if length is not None:
             try:
                 n = int(length)
             except ValueError:
-                n = self.limit + 1
-            if n > self.limit:
+                n = limit + 1
+            if n > limit:
                 await self._reject(send, f"request body of {length.decode(errors='replace')[:20]} bytes exceeds "
-                                         f"the limit of {self.limit} bytes")
+                                         f"the limit of {limit} bytes", limit)
                 return
         seen = {"bytes": 0, "started": False, "complete": False}
 
@@ -115,8 +122,8 @@ class BodyLimitMiddleware:
             if message["type"] == "http.request":
                 seen["bytes"] += len(message.get("body", b""))
                 seen["complete"] = not message.get("more_body", False)
-                if seen["bytes"] > self.limit:
-                    raise BodyTooLarge(self.limit)
+                if seen["bytes"] > limit:
+                    raise BodyTooLarge(limit)
             return message
 
         async def _send(message):
@@ -128,7 +135,7 @@ class BodyLimitMiddleware:
             await self.app(scope, _receive, _send)
         except BodyTooLarge:
             if not seen["started"]:
-                await self._reject(send, f"request body exceeds the limit of {self.limit} bytes")
+                await self._reject(send, f"request body exceeds the limit of {limit} bytes", limit)
         except BodyTooSlow as e:
             if not seen["started"]:
                 await _send_error(send, 408, error_body("request_timeout", str(e.detail),
@@ -206,6 +213,7 @@ def create_app(settings: Settings | None = None, *, engine: Gateway | None = Non
                   openapi_tags=[
                       {"name": "motions", "description": "generate and fetch motions"},
                       {"name": "vocabulary", "description": "what can be asked for"},
+                      {"name": "objects", "description": "your own objects: upload a mesh, use its id as object"},
                       {"name": "operations", "description": "probes and metrics"},
                       {"name": "viewer", "description": "a web page that plays motions"}])
     app.state.settings = settings
@@ -215,6 +223,7 @@ def create_app(settings: Settings | None = None, *, engine: Gateway | None = Non
     app.include_router(streams.router)  # first: /v1/motions/stream is not a {motion_id} (OPTIONS's Allow: POST)
     app.include_router(motions.router)
     app.include_router(vocabulary.router)
+    app.include_router(objects.router)  # after vocabulary's: /v1/objects/{name}.glb is matched first
     app.include_router(health.router)
     app.include_router(viewer.router)
     app.include_router(docs.router)
@@ -225,7 +234,8 @@ def create_app(settings: Settings | None = None, *, engine: Gateway | None = Non
         app.add_middleware(CORSMiddleware, allow_origins=origins, allow_methods=["GET", "POST", "OPTIONS"],
                            allow_headers=["*"], expose_headers=["ETag", "X-Motion-Id", "X-Motion-Seed", "X-Resolved-Intent", "X-Intent-Similarity",
                                                                 "Server-Timing", "Content-Location"])
-    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes, timeout=settings.body_timeout_s)
+    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes, timeout=settings.body_timeout_s,
+                       paths={"/v1/objects": settings.object_max_upload_bytes})
     app.add_middleware(HeadAsGetMiddleware)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     if load == "sync":

@@ -37,6 +37,7 @@ import numpy as np
 import trimesh
 
 from service.objects import shapes
+from service.objects.ids import is_upload_id
 from service.vocabulary import OBJECTS, nearest
 
 log = logging.getLogger(__name__)
@@ -443,7 +444,7 @@ OBJECT_LIBRARY: Mapping[str, ObjectSpec] = _Library()
 def get_object(name: str) -> ObjectSpec:
     """The object called `name`, or an uploaded object by its id (service.objects.upload); a
     KeyError names the nearest valid objects."""
-    if name not in _RECIPES and isinstance(name, str) and name.startswith("obj_"):
+    if name not in _RECIPES and is_upload_id(name):
         from service.objects.store import uploaded_object
 
         uploaded = uploaded_object(name)

@@ -147,10 +147,18 @@ _READ: OrderedDict[tuple[str, str], UploadedObject] = OrderedDict()
 _READ_LOCK = threading.Lock()
 
 
+_DIR: list[Path] = []  # set by the process that serves (use_object_dir), else the environment's
+
+
+def use_object_dir(root: Path) -> None:
+    """Where this process reads uploads by id (an engine's settings.object_dir; the server's store)."""
+    _DIR[:] = [Path(root)]
+
+
 def object_dir() -> Path:
     from service.config import get_settings
 
-    return get_settings().object_dir
+    return _DIR[0] if _DIR else get_settings().object_dir
 
 
 def uploaded_object(object_id: str, root: Path | None = None) -> UploadedObject | None:

@@ -37,11 +37,10 @@ import numpy as np
 import trimesh
 
 from service.objects import library as L
+from service.objects.ids import ID_PATTERN, ID_PREFIX, is_upload_id  # noqa: F401 (re-exported)
 from service.objects import shapes
 from service.vocabulary import INTENTS, nearest
 
-ID_PREFIX = "obj_"
-ID_PATTERN = re.compile(r"obj_[0-9a-f]{24}")  # fullmatch; never a library name (those have no "_")
 FORMATS = ("glb", "gltf", "obj", "stl", "ply")
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 UP_AXES = ("+y", "-y", "+z", "-z", "+x", "-x", "auto")
@@ -53,6 +52,7 @@ MAX_FACES = 2_000_000  # more: 413
 HAND_HELD_M = (0.02, 0.70)  # largest side of a hand-held object, metres
 MIN_THICKNESS_M = 0.002  # a thinner smallest side is a sheet, not a solid (422 degenerate)
 MAX_OPEN_EDGE_FRACTION = 0.02  # open or over-shared edges left after repair (more: 422)
+MAX_REPAIRABLE_FRACTION = 0.10  # ... and before it: beyond this the surface is not one to repair
 TARGET_VERTICES = shapes.TARGET_VERTICES  # the optimizer's budget, as the library's meshes
 CLUSTER_ABOVE_FACES = 200_000  # denser meshes are vertex-clustered before the quadric decimation
 CLUSTER_CELLS = 160  # cells along the longest side for that clustering
@@ -105,10 +105,6 @@ def object_id(data: bytes, options: UploadOptions) -> str:
     h = hashlib.sha256(data)
     h.update(json.dumps(options.canonical(), sort_keys=True).encode())
     return ID_PREFIX + h.hexdigest()[:24]
-
-
-def is_upload_id(name: str) -> bool:
-    return isinstance(name, str) and ID_PATTERN.fullmatch(name) is not None
 
 
 @dataclass(eq=False)
@@ -208,6 +204,11 @@ def clean(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     if ext.min() <= 1e-9 * ext.max():
         raise UploadError(422, "degenerate", f"the mesh is flat (extents {np.round(ext, 6).tolist()}): a sheet has no "
                           "inside to grasp; upload a closed solid")
+    before = open_edge_fraction(m)
+    if before > MAX_REPAIRABLE_FRACTION:
+        raise UploadError(422, "non_manifold", f"{100 * before:.1f} % of the mesh's edges are open or shared by more "
+                          f"than two faces; at most {100 * MAX_REPAIRABLE_FRACTION:g} % can be repaired (upload a "
+                          "closed surface)")
     if not m.is_watertight:
         trimesh.repair.fill_holes(m)
     trimesh.repair.fix_normals(m)
@@ -218,6 +219,10 @@ def clean(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
                           "(upload a closed surface)")
     if m.is_watertight and m.volume < 0:
         m.invert()
+    hull = m.convex_hull.volume if len(m.vertices) >= 4 else 0.0
+    if m.is_watertight and abs(m.volume) < 1e-3 * max(hull, 1e-30):
+        raise UploadError(422, "degenerate", "the surface encloses no volume (sheets or faces folded onto each "
+                          "other); upload a closed solid")
     return m
 
 

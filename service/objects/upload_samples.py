@@ -155,5 +155,7 @@ def as_file(mesh: trimesh.Trimesh, fmt: str, millimetres: bool = False) -> bytes
         m.apply_transform(Y_UP_TO_Z_UP)
     if millimetres:
         m.apply_scale(1000.0)
-    out = m.export(file_type=fmt)
+    out = m.export(file_type=fmt, **({"embed_buffers": True} if fmt == "gltf" else {}))
+    if isinstance(out, dict):  # glTF: one file with its buffers as data: URIs
+        out = out["model.gltf"]
     return out if isinstance(out, bytes) else out.encode()

@@ -10,9 +10,10 @@ from fastapi.responses import Response
 
 from service.api.deps import get_settings, url_prefix
 from service.api.errors import ApiError, short
-from service.api.schemas import FORMATS, HANDS, ErrorResponse, Vocabulary, limits
+from service.api.schemas import FORMATS, HANDS, OBJECT_SCHEMA, ErrorResponse, Vocabulary, limits
 from service.body.shape import SHAPE_DOC, shape_params_info
 from service.config import Settings
+from service.objects.ids import is_upload_id
 from service.vocabulary import INTENTS, OBJECTS, PAIRS, TWO_HANDED_PAIRS, nearest
 
 router = APIRouter(prefix="/v1", tags=["vocabulary"])
@@ -22,7 +23,7 @@ _RIGS = {"anny": "game_engine", "smplx": "smplx"}
 
 @lru_cache(maxsize=4)
 def vocabulary(prefix: str, body_model: str) -> bytes:
-    from service.api.engine import dumps
+    from service.api.engine import MEDIA_TYPES, dumps
     from service.objects import object_summary
 
     by_intent: dict[str, list[str]] = {i: [] for i in INTENTS}
@@ -40,7 +41,7 @@ def vocabulary(prefix: str, body_model: str) -> bytes:
                  "shape": {n: {"min": lo, "max": hi, "default": d, "description": SHAPE_DOC.get(n, "")}
                            for n, (lo, hi, d) in shape_params_info().items()}},
         "hands": list(HANDS),
-        "formats": {"json": "application/json", "glb": "model/gltf-binary", "gltf": "model/gltf+json"},
+        "formats": {f: MEDIA_TYPES[f] for f in FORMATS},
         "limits": limits(),
     }
     assert set(doc["formats"]) == set(FORMATS)
@@ -61,15 +62,16 @@ async def get_vocabulary(request: Request, settings: Settings = Depends(get_sett
 
 @lru_cache(maxsize=64)
 def object_glb(name: str) -> bytes:
-    """The object's mesh alone as a glb (object frame: origin at the base centre, +Y up, metres)."""
+    """The object's mesh alone as a glb (object frame: origin at the base centre, +Y up, metres);
+    an uploaded object's full mesh for its id (the content-addressed id names one mesh forever)."""
     import numpy as np
     import pygltflib as G
 
     from service.export import OBJECT_COLOUR
     from service.export.gltf import GENERATOR, _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER, _Buffer, _material, vertex_normals
-    from service.objects import get_object
+    from service.objects import output_mesh
 
-    mesh = get_object(name).mesh
+    mesh = output_mesh(name)
     buf = _Buffer()
     v = np.asarray(mesh.vertices, dtype=np.float32)
     f = np.asarray(mesh.faces)
@@ -90,9 +92,15 @@ def object_glb(name: str) -> bytes:
 @router.get("/objects/{name}.glb", response_class=Response, summary="An object's mesh (glb)",
             responses={200: {"content": {"model/gltf-binary": {"schema": {"type": "string", "format": "binary"}}}},
                        404: {"model": ErrorResponse, "description": "unknown object (nearest names given)"}})
-async def get_object_mesh(name: str = Path(..., max_length=64, examples=["mug"],
-                                           json_schema_extra={"enum": list(OBJECTS)})) -> Response:
-    if name not in OBJECTS:
+async def get_object_mesh(request: Request, name: str = Path(..., max_length=64, examples=["mug"],
+                                                             json_schema_extra=OBJECT_SCHEMA)) -> Response:
+    if is_upload_id(name):  # an uploaded object (service/api/routers/objects.py)
+        from service.api.routers.objects import object_store
+
+        if not await asyncio.to_thread(object_store(request).has, name):
+            raise ApiError(404, "unknown_object", f"no uploaded object has the id {name!r} (never uploaded, or "
+                           "evicted: upload it again)")
+    elif name not in OBJECTS:
         near = nearest(name, OBJECTS)
         raise ApiError(404, "unknown_object", f"unknown object {short(name)!r}; nearest valid names: {', '.join(near)}",
                        details=[{"loc": ["path", "name"], "msg": "unknown object", "type": "unknown_object",
