@@ -29,25 +29,25 @@ def is_cache_built(cache_dir: Path) -> bool:
     return any(cache_dir.glob(f"v*/{_KEEP_PREFIX}*.safetensors"))
 
 
-def build_anny(cache_dir: Path, progress: bool = True):
-    """The anny.Anny module for the game_engine rig, building the cache on first use."""
+def build_anny(cache_dir: Path, progress: bool = True, rig: str = RIG):
+    """The anny.Anny module for `rig` (game_engine; mixamo for service/body/mixamo.py), building
+    the cache on first use (each rig has its own compact file)."""
     import anny
     import anny.paths
 
     cache_dir.mkdir(parents=True, exist_ok=True)
     anny.paths.set_anny_cache_path(cache_dir)
-    first = not is_cache_built(cache_dir)
+    first = not is_cache_built(cache_dir)  # only the first build shows progress
     stop = threading.Event()
     if first and progress:
         threading.Thread(target=_show_progress, args=(stop,), daemon=True).start()
     try:
         # Dense pure-torch skinning: no warp kernels needed at run time.
-        model = anny.Anny(rig=RIG, skinning_method="lbs")
+        model = anny.Anny(rig=rig, skinning_method="lbs")
     finally:
         stop.set()
-    if first:
-        _remove_intermediates(cache_dir)
-    if tuple(model.bone_labels) != JOINT_NAMES or tuple(model.bone_parents) != PARENTS:
+    _remove_intermediates(cache_dir)  # a later rig's build leaves them too
+    if rig == RIG and (tuple(model.bone_labels) != JOINT_NAMES or tuple(model.bone_parents) != PARENTS):
         raise RuntimeError("anny's game_engine rig differs from service.body.skeleton")
     if tuple(model.phenotype_labels) != PHENOTYPES:
         raise RuntimeError(f"anny's phenotypes {model.phenotype_labels} differ from {PHENOTYPES}")
@@ -72,9 +72,9 @@ def _remove_intermediates(cache_dir: Path) -> None:
             f.unlink()
 
 
-def load_anny_body(cache_dir: Path, progress: bool = True) -> BodyModel:
+def load_anny_body(cache_dir: Path, progress: bool = True, rig: str = RIG) -> BodyModel:
     t0 = time.perf_counter()
-    anny_model = build_anny(cache_dir, progress=progress)
+    anny_model = build_anny(cache_dir, progress=progress, rig=rig)
 
     def rest_fn(shape: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         coeffs = anny_model._get_phenotype_blendshape_coefficients(
@@ -94,7 +94,7 @@ def load_anny_body(cache_dir: Path, progress: bool = True) -> BodyModel:
     weights = anny_model.dense_vertex_bone_weights.float()
     body = BodyModel(
         name="anny",
-        rig=RIG,
+        rig=rig,
         joint_names=tuple(anny_model.bone_labels),
         parents=tuple(anny_model.bone_parents),
         faces=anny_model.faces.numpy().astype("int64"),
@@ -103,5 +103,5 @@ def load_anny_body(cache_dir: Path, progress: bool = True) -> BodyModel:
         shape_params=shape_params_info(),
     )
     body.backend_module = anny_model
-    log.info("Anny body ready in %.2f s", time.perf_counter() - t0)
+    log.info("Anny body (%s rig) ready in %.2f s", rig, time.perf_counter() - t0)
     return body

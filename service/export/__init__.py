@@ -30,7 +30,7 @@ def export_file(fmt: str, motions, body, rest, *, fps: float, skeleton: str = "g
     if skeleton == "mixamo":
         from service.body.mixamo import to_mixamo
 
-        motions, body, rest = to_mixamo(motions, body, rest, cache_dir=cache_dir, fps=fps)
+        motions, body, rest = to_mixamo(motions, body, rest, cache_dir=cache_dir)
     elif skeleton != "game_engine":
         raise ValueError(f"skeleton {skeleton!r}; accepted: game_engine, mixamo")
     if fmt == "bvh":
