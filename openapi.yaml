@@ -120,6 +120,13 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
         '503':
           description: 'not ready (the model is loading or failed to load), or shed: the queue is full
             (error overloaded) or the request could not start before its deadline (error deadline); always
@@ -172,6 +179,17 @@ paths:
               schema:
                 type: object
               description: glTF JSON with the buffer embedded
+            application/vnd.autodesk.fbx:
+              schema:
+                type: string
+                format: binary
+              description: 'binary FBX: the rig with a prop bone, the skinned body (unless include_mesh
+                is false) and the object bound to the prop, one take per sample, at fps'
+            application/x-bvh:
+              schema:
+                type: string
+              description: 'BVH text: the skeleton and a prop joint (the object''s pose), one sample,
+                metres, +Y up'
         '400':
           description: the body is not well-formed JSON (error malformed_json)
           content:
@@ -209,6 +227,13 @@ paths:
                 $ref: '#/components/schemas/ErrorResponse'
         '500':
           description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
           content:
             application/json:
               schema:
@@ -289,63 +314,67 @@ paths:
         schema:
           type: string
           maxLength: 64
-          description: an object name
+          description: an object name, or an uploaded object's id
           examples:
           - mug
-          enum:
-          - airplane
-          - alarmclock
-          - apple
-          - banana
-          - binoculars
-          - bowl
-          - camera
-          - cubelarge
-          - cubemedium
-          - cubesmall
-          - cup
-          - cylinderlarge
-          - cylindermedium
-          - cylindersmall
-          - doorknob
-          - duck
-          - elephant
-          - eyeglasses
-          - flashlight
-          - flute
-          - fryingpan
-          - gamecontroller
-          - hammer
-          - hand
-          - headphones
-          - knife
-          - lightbulb
-          - mouse
-          - mug
-          - phone
-          - piggybank
-          - pyramidlarge
-          - pyramidmedium
-          - pyramidsmall
-          - scissors
-          - spherelarge
-          - spheremedium
-          - spheresmall
-          - stamp
-          - stanfordbunny
-          - stapler
-          - teapot
-          - toothbrush
-          - toothpaste
-          - toruslarge
-          - torusmedium
-          - torussmall
-          - train
-          - watch
-          - waterbottle
-          - wineglass
+          anyOf:
+          - type: string
+            enum:
+            - airplane
+            - alarmclock
+            - apple
+            - banana
+            - binoculars
+            - bowl
+            - camera
+            - cubelarge
+            - cubemedium
+            - cubesmall
+            - cup
+            - cylinderlarge
+            - cylindermedium
+            - cylindersmall
+            - doorknob
+            - duck
+            - elephant
+            - eyeglasses
+            - flashlight
+            - flute
+            - fryingpan
+            - gamecontroller
+            - hammer
+            - hand
+            - headphones
+            - knife
+            - lightbulb
+            - mouse
+            - mug
+            - phone
+            - piggybank
+            - pyramidlarge
+            - pyramidmedium
+            - pyramidsmall
+            - scissors
+            - spherelarge
+            - spheremedium
+            - spheresmall
+            - stamp
+            - stanfordbunny
+            - stapler
+            - teapot
+            - toothbrush
+            - toothpaste
+            - toruslarge
+            - torusmedium
+            - torussmall
+            - train
+            - watch
+            - waterbottle
+            - wineglass
+          - type: string
+            pattern: ^obj_[0-9a-f]{24}$
           title: Object
-        description: an object name
+        description: an object name, or an uploaded object's id
       - name: seed
         in: query
         required: false
@@ -412,10 +441,10 @@ paths:
         required: false
         schema:
           type: boolean
-          description: 'glTF: the skinned body mesh (false: skeleton only)'
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
           default: true
           title: Include Mesh
-        description: 'glTF: the skinned body mesh (false: skeleton only)'
+        description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
       - name: include_positions
         in: query
         required: false
@@ -425,6 +454,31 @@ paths:
           default: false
           title: Include Positions
         description: 'JSON: world joint positions per frame'
+      - name: skeleton
+        in: query
+        required: false
+        schema:
+          enum:
+          - game_engine
+          - mixamo
+          type: string
+          description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+            names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+          title: Skeleton
+        description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+          names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+      - name: sample
+        in: query
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+          exclusiveMaximum: 16
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
+          title: Sample
+        description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
       - name: object_position
         in: query
         required: false
@@ -541,6 +595,13 @@ paths:
                 $ref: '#/components/schemas/ErrorResponse'
         '500':
           description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
           content:
             application/json:
               schema:
@@ -621,63 +682,67 @@ paths:
         schema:
           type: string
           maxLength: 64
-          description: an object name
+          description: an object name, or an uploaded object's id
           examples:
           - mug
-          enum:
-          - airplane
-          - alarmclock
-          - apple
-          - banana
-          - binoculars
-          - bowl
-          - camera
-          - cubelarge
-          - cubemedium
-          - cubesmall
-          - cup
-          - cylinderlarge
-          - cylindermedium
-          - cylindersmall
-          - doorknob
-          - duck
-          - elephant
-          - eyeglasses
-          - flashlight
-          - flute
-          - fryingpan
-          - gamecontroller
-          - hammer
-          - hand
-          - headphones
-          - knife
-          - lightbulb
-          - mouse
-          - mug
-          - phone
-          - piggybank
-          - pyramidlarge
-          - pyramidmedium
-          - pyramidsmall
-          - scissors
-          - spherelarge
-          - spheremedium
-          - spheresmall
-          - stamp
-          - stanfordbunny
-          - stapler
-          - teapot
-          - toothbrush
-          - toothpaste
-          - toruslarge
-          - torusmedium
-          - torussmall
-          - train
-          - watch
-          - waterbottle
-          - wineglass
+          anyOf:
+          - type: string
+            enum:
+            - airplane
+            - alarmclock
+            - apple
+            - banana
+            - binoculars
+            - bowl
+            - camera
+            - cubelarge
+            - cubemedium
+            - cubesmall
+            - cup
+            - cylinderlarge
+            - cylindermedium
+            - cylindersmall
+            - doorknob
+            - duck
+            - elephant
+            - eyeglasses
+            - flashlight
+            - flute
+            - fryingpan
+            - gamecontroller
+            - hammer
+            - hand
+            - headphones
+            - knife
+            - lightbulb
+            - mouse
+            - mug
+            - phone
+            - piggybank
+            - pyramidlarge
+            - pyramidmedium
+            - pyramidsmall
+            - scissors
+            - spherelarge
+            - spheremedium
+            - spheresmall
+            - stamp
+            - stanfordbunny
+            - stapler
+            - teapot
+            - toothbrush
+            - toothpaste
+            - toruslarge
+            - torusmedium
+            - torussmall
+            - train
+            - watch
+            - waterbottle
+            - wineglass
+          - type: string
+            pattern: ^obj_[0-9a-f]{24}$
           title: Object
-        description: an object name
+        description: an object name, or an uploaded object's id
       - name: seed
         in: query
         required: false
@@ -744,10 +809,10 @@ paths:
         required: false
         schema:
           type: boolean
-          description: 'glTF: the skinned body mesh (false: skeleton only)'
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
           default: true
           title: Include Mesh
-        description: 'glTF: the skinned body mesh (false: skeleton only)'
+        description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
       - name: include_positions
         in: query
         required: false
@@ -757,6 +822,31 @@ paths:
           default: false
           title: Include Positions
         description: 'JSON: world joint positions per frame'
+      - name: skeleton
+        in: query
+        required: false
+        schema:
+          enum:
+          - game_engine
+          - mixamo
+          type: string
+          description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+            names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+          title: Skeleton
+        description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+          names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+      - name: sample
+        in: query
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+          exclusiveMaximum: 16
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
+          title: Sample
+        description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
       - name: object_position
         in: query
         required: false
@@ -872,6 +962,750 @@ paths:
                 $ref: '#/components/schemas/ErrorResponse'
         '500':
           description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions.fbx:
+    get:
+      tags:
+      - motions
+      summary: The motion for a query, as fbx (a plain cacheable URL with ETag)
+      description: Same parameters as POST /v1/motions, in the query string (shape by phenotype name,
+        object_position as x,y,z); seed defaults to 0 so the URL names one motion. Sends ETag and Cache-Control;
+        If-None-Match gives 304.
+      operationId: get_motion_by_query_fbx_v1_motions_fbx_get
+      parameters:
+      - name: intent
+        in: query
+        required: true
+        schema:
+          type: string
+          minLength: 1
+          maxLength: 64
+          description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
+          examples:
+          - drink
+          anyOf:
+          - type: string
+            enum:
+            - pass
+            - offhand
+            - lift
+            - inspect
+            - drink
+            - pour
+            - toast
+            - eat
+            - peel
+            - brush
+            - squeeze
+            - see
+            - takepicture
+            - browse
+            - wear
+            - clean
+            - call
+            - play
+            - fly
+            - 'on'
+            - cook
+            - chop
+            - use
+            - staple
+            - stamp
+            - screw
+            - shake
+            - open
+            - set
+          - type: string
+            minLength: 1
+            maxLength: 64
+          title: Intent
+        description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
+      - name: object
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 64
+          description: an object name, or an uploaded object's id
+          examples:
+          - mug
+          anyOf:
+          - type: string
+            enum:
+            - airplane
+            - alarmclock
+            - apple
+            - banana
+            - binoculars
+            - bowl
+            - camera
+            - cubelarge
+            - cubemedium
+            - cubesmall
+            - cup
+            - cylinderlarge
+            - cylindermedium
+            - cylindersmall
+            - doorknob
+            - duck
+            - elephant
+            - eyeglasses
+            - flashlight
+            - flute
+            - fryingpan
+            - gamecontroller
+            - hammer
+            - hand
+            - headphones
+            - knife
+            - lightbulb
+            - mouse
+            - mug
+            - phone
+            - piggybank
+            - pyramidlarge
+            - pyramidmedium
+            - pyramidsmall
+            - scissors
+            - spherelarge
+            - spheremedium
+            - spheresmall
+            - stamp
+            - stanfordbunny
+            - stapler
+            - teapot
+            - toothbrush
+            - toothpaste
+            - toruslarge
+            - torusmedium
+            - torussmall
+            - train
+            - watch
+            - waterbottle
+            - wineglass
+          - type: string
+            pattern: ^obj_[0-9a-f]{24}$
+          title: Object
+        description: an object name, or an uploaded object's id
+      - name: seed
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 0
+          description: random seed (0 when left out, so the URL is cacheable)
+          default: 0
+          title: Seed
+        description: random seed (0 when left out, so the URL is cacheable)
+      - name: num_samples
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 16
+          minimum: 1
+          description: independent samples (animations)
+          default: 1
+          title: Num Samples
+        description: independent samples (animations)
+      - name: keyframes
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 60
+          minimum: 2
+          default: 15
+          title: Keyframes
+      - name: fps
+        in: query
+        required: false
+        schema:
+          type: number
+          maximum: 120.0
+          minimum: 1.0
+          default: 30.0
+          title: Fps
+      - name: hands
+        in: query
+        required: false
+        schema:
+          enum:
+          - auto
+          - left
+          - right
+          - both
+          type: string
+          default: auto
+          title: Hands
+      - name: in_place
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: remove the root's horizontal translation
+          default: false
+          title: In Place
+        description: remove the root's horizontal translation
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
+          default: true
+          title: Include Mesh
+        description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      - name: skeleton
+        in: query
+        required: false
+        schema:
+          enum:
+          - game_engine
+          - mixamo
+          type: string
+          description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+            names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+          title: Skeleton
+        description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+          names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+      - name: sample
+        in: query
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+          exclusiveMaximum: 16
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
+          title: Sample
+        description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+      - name: object_position
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 100
+            pattern: ^-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?),-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?),-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?)$
+          - type: 'null'
+          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), each in [-2.5, 2.5];
+            must be within reach
+          title: Object Position
+        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), each in [-2.5, 2.5];
+          must be within reach
+      - name: gender
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 female .. 1 male
+          title: Gender
+        description: 0 female .. 1 male
+      - name: age
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 child .. 0.5 adult (25) .. 1 old (90)
+          title: Age
+        description: 0 child .. 0.5 adult (25) .. 1 old (90)
+      - name: muscle
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 .. 1
+          title: Muscle
+        description: 0 .. 1
+      - name: weight
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 thin .. 1 heavy
+          title: Weight
+        description: 0 thin .. 1 heavy
+      - name: height
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 short .. 1 tall
+          title: Height
+        description: 0 short .. 1 tall
+      - name: proportions
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 .. 1 (idealised proportions)
+          title: Proportions
+        description: 0 .. 1 (idealised proportions)
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/vnd.autodesk.fbx:
+              schema:
+                type: string
+                format: binary
+              description: 'binary FBX: the rig with a prop bone, the skinned body (unless include_mesh
+                is false) and the object bound to the prop, one take per sample, at fps'
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions.bvh:
+    get:
+      tags:
+      - motions
+      summary: The motion for a query, as bvh (a plain cacheable URL with ETag)
+      description: Same parameters as POST /v1/motions, in the query string (shape by phenotype name,
+        object_position as x,y,z); seed defaults to 0 so the URL names one motion. Sends ETag and Cache-Control;
+        If-None-Match gives 304.
+      operationId: get_motion_by_query_bvh_v1_motions_bvh_get
+      parameters:
+      - name: intent
+        in: query
+        required: true
+        schema:
+          type: string
+          minLength: 1
+          maxLength: 64
+          description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
+          examples:
+          - drink
+          anyOf:
+          - type: string
+            enum:
+            - pass
+            - offhand
+            - lift
+            - inspect
+            - drink
+            - pour
+            - toast
+            - eat
+            - peel
+            - brush
+            - squeeze
+            - see
+            - takepicture
+            - browse
+            - wear
+            - clean
+            - call
+            - play
+            - fly
+            - 'on'
+            - cook
+            - chop
+            - use
+            - staple
+            - stamp
+            - screw
+            - shake
+            - open
+            - set
+          - type: string
+            minLength: 1
+            maxLength: 64
+          title: Intent
+        description: an intent word, or free text resolved to the nearest intent (as in POST /v1/motions)
+      - name: object
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 64
+          description: an object name, or an uploaded object's id
+          examples:
+          - mug
+          anyOf:
+          - type: string
+            enum:
+            - airplane
+            - alarmclock
+            - apple
+            - banana
+            - binoculars
+            - bowl
+            - camera
+            - cubelarge
+            - cubemedium
+            - cubesmall
+            - cup
+            - cylinderlarge
+            - cylindermedium
+            - cylindersmall
+            - doorknob
+            - duck
+            - elephant
+            - eyeglasses
+            - flashlight
+            - flute
+            - fryingpan
+            - gamecontroller
+            - hammer
+            - hand
+            - headphones
+            - knife
+            - lightbulb
+            - mouse
+            - mug
+            - phone
+            - piggybank
+            - pyramidlarge
+            - pyramidmedium
+            - pyramidsmall
+            - scissors
+            - spherelarge
+            - spheremedium
+            - spheresmall
+            - stamp
+            - stanfordbunny
+            - stapler
+            - teapot
+            - toothbrush
+            - toothpaste
+            - toruslarge
+            - torusmedium
+            - torussmall
+            - train
+            - watch
+            - waterbottle
+            - wineglass
+          - type: string
+            pattern: ^obj_[0-9a-f]{24}$
+          title: Object
+        description: an object name, or an uploaded object's id
+      - name: seed
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 0
+          description: random seed (0 when left out, so the URL is cacheable)
+          default: 0
+          title: Seed
+        description: random seed (0 when left out, so the URL is cacheable)
+      - name: num_samples
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 16
+          minimum: 1
+          description: independent samples (animations)
+          default: 1
+          title: Num Samples
+        description: independent samples (animations)
+      - name: keyframes
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 60
+          minimum: 2
+          default: 15
+          title: Keyframes
+      - name: fps
+        in: query
+        required: false
+        schema:
+          type: number
+          maximum: 120.0
+          minimum: 1.0
+          default: 30.0
+          title: Fps
+      - name: hands
+        in: query
+        required: false
+        schema:
+          enum:
+          - auto
+          - left
+          - right
+          - both
+          type: string
+          default: auto
+          title: Hands
+      - name: in_place
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: remove the root's horizontal translation
+          default: false
+          title: In Place
+        description: remove the root's horizontal translation
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
+          default: true
+          title: Include Mesh
+        description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      - name: skeleton
+        in: query
+        required: false
+        schema:
+          enum:
+          - game_engine
+          - mixamo
+          type: string
+          description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+            names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+          title: Skeleton
+        description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+          names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+      - name: sample
+        in: query
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+          exclusiveMaximum: 16
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
+          title: Sample
+        description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+      - name: object_position
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 100
+            pattern: ^-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?),-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?),-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?)$
+          - type: 'null'
+          description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), each in [-2.5, 2.5];
+            must be within reach
+          title: Object Position
+        description: x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), each in [-2.5, 2.5];
+          must be within reach
+      - name: gender
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 female .. 1 male
+          title: Gender
+        description: 0 female .. 1 male
+      - name: age
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 child .. 0.5 adult (25) .. 1 old (90)
+          title: Age
+        description: 0 child .. 0.5 adult (25) .. 1 old (90)
+      - name: muscle
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 .. 1
+          title: Muscle
+        description: 0 .. 1
+      - name: weight
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 thin .. 1 heavy
+          title: Weight
+        description: 0 thin .. 1 heavy
+      - name: height
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 short .. 1 tall
+          title: Height
+        description: 0 short .. 1 tall
+      - name: proportions
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+            maximum: 1
+            minimum: 0
+          - type: 'null'
+          description: 0 .. 1 (idealised proportions)
+          title: Proportions
+        description: 0 .. 1 (idealised proportions)
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/x-bvh:
+              schema:
+                type: string
+              description: 'BVH text: the skeleton and a prop joint (the object''s pose), one sample,
+                metres, +Y up'
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
           content:
             application/json:
               schema:
@@ -952,63 +1786,67 @@ paths:
         schema:
           type: string
           maxLength: 64
-          description: an object name
+          description: an object name, or an uploaded object's id
           examples:
           - mug
-          enum:
-          - airplane
-          - alarmclock
-          - apple
-          - banana
-          - binoculars
-          - bowl
-          - camera
-          - cubelarge
-          - cubemedium
-          - cubesmall
-          - cup
-          - cylinderlarge
-          - cylindermedium
-          - cylindersmall
-          - doorknob
-          - duck
-          - elephant
-          - eyeglasses
-          - flashlight
-          - flute
-          - fryingpan
-          - gamecontroller
-          - hammer
-          - hand
-          - headphones
-          - knife
-          - lightbulb
-          - mouse
-          - mug
-          - phone
-          - piggybank
-          - pyramidlarge
-          - pyramidmedium
-          - pyramidsmall
-          - scissors
-          - spherelarge
-          - spheremedium
-          - spheresmall
-          - stamp
-          - stanfordbunny
-          - stapler
-          - teapot
-          - toothbrush
-          - toothpaste
-          - toruslarge
-          - torusmedium
-          - torussmall
-          - train
-          - watch
-          - waterbottle
-          - wineglass
+          anyOf:
+          - type: string
+            enum:
+            - airplane
+            - alarmclock
+            - apple
+            - banana
+            - binoculars
+            - bowl
+            - camera
+            - cubelarge
+            - cubemedium
+            - cubesmall
+            - cup
+            - cylinderlarge
+            - cylindermedium
+            - cylindersmall
+            - doorknob
+            - duck
+            - elephant
+            - eyeglasses
+            - flashlight
+            - flute
+            - fryingpan
+            - gamecontroller
+            - hammer
+            - hand
+            - headphones
+            - knife
+            - lightbulb
+            - mouse
+            - mug
+            - phone
+            - piggybank
+            - pyramidlarge
+            - pyramidmedium
+            - pyramidsmall
+            - scissors
+            - spherelarge
+            - spheremedium
+            - spheresmall
+            - stamp
+            - stanfordbunny
+            - stapler
+            - teapot
+            - toothbrush
+            - toothpaste
+            - toruslarge
+            - torusmedium
+            - torussmall
+            - train
+            - watch
+            - waterbottle
+            - wineglass
+          - type: string
+            pattern: ^obj_[0-9a-f]{24}$
           title: Object
-        description: an object name
+        description: an object name, or an uploaded object's id
       - name: seed
         in: query
         required: false
@@ -1075,10 +1913,10 @@ paths:
         required: false
         schema:
           type: boolean
-          description: 'glTF: the skinned body mesh (false: skeleton only)'
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
           default: true
           title: Include Mesh
-        description: 'glTF: the skinned body mesh (false: skeleton only)'
+        description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
       - name: include_positions
         in: query
         required: false
@@ -1088,6 +1926,31 @@ paths:
           default: false
           title: Include Positions
         description: 'JSON: world joint positions per frame'
+      - name: skeleton
+        in: query
+        required: false
+        schema:
+          enum:
+          - game_engine
+          - mixamo
+          type: string
+          description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+            names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+          title: Skeleton
+        description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+          names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+      - name: sample
+        in: query
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+          exclusiveMaximum: 16
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
+          title: Sample
+        description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
       - name: object_position
         in: query
         required: false
@@ -1202,6 +2065,13 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
         '503':
           headers:
             Retry-After:
@@ -1238,10 +2108,10 @@ paths:
         required: false
         schema:
           type: boolean
-          description: 'glTF: the skinned body mesh'
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
           default: true
           title: Include Mesh
-        description: 'glTF: the skinned body mesh'
+        description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
       - name: include_positions
         in: query
         required: false
@@ -1251,6 +2121,31 @@ paths:
           default: false
           title: Include Positions
         description: 'JSON: world joint positions per frame'
+      - name: skeleton
+        in: query
+        required: false
+        schema:
+          enum:
+          - game_engine
+          - mixamo
+          type: string
+          description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+            names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+          title: Skeleton
+        description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+          names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+      - name: sample
+        in: query
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+          exclusiveMaximum: 16
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
+          title: Sample
+        description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
       responses:
         '200':
           description: Successful Response
@@ -1297,6 +2192,13 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
         '503':
           headers:
             Retry-After:
@@ -1333,10 +2235,10 @@ paths:
         required: false
         schema:
           type: boolean
-          description: 'glTF: the skinned body mesh'
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
           default: true
           title: Include Mesh
-        description: 'glTF: the skinned body mesh'
+        description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
       - name: include_positions
         in: query
         required: false
@@ -1346,6 +2248,31 @@ paths:
           default: false
           title: Include Positions
         description: 'JSON: world joint positions per frame'
+      - name: skeleton
+        in: query
+        required: false
+        schema:
+          enum:
+          - game_engine
+          - mixamo
+          type: string
+          description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+            names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+          title: Skeleton
+        description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+          names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+      - name: sample
+        in: query
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+          exclusiveMaximum: 16
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
+          title: Sample
+        description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
       responses:
         '200':
           description: Successful Response
@@ -1391,6 +2318,268 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions/{motion_id}.fbx:
+    get:
+      tags:
+      - motions
+      summary: A generated motion by id, as fbx (regenerated if it left the store)
+      operationId: get_motion_fbx_v1_motions__motion_id__fbx_get
+      parameters:
+      - name: motion_id
+        in: path
+        required: true
+        schema:
+          type: string
+          description: a motion id (32 hex digits) from POST /v1/motions
+          examples:
+          - '00000000000000000000000000000000'
+          pattern: ^[0-9a-f]{32}$
+          title: Motion Id
+        description: a motion id (32 hex digits) from POST /v1/motions
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
+          default: true
+          title: Include Mesh
+        description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      - name: skeleton
+        in: query
+        required: false
+        schema:
+          enum:
+          - game_engine
+          - mixamo
+          type: string
+          description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+            names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+          title: Skeleton
+        description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+          names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+      - name: sample
+        in: query
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+          exclusiveMaximum: 16
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
+          title: Sample
+        description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/vnd.autodesk.fbx:
+              schema:
+                type: string
+                format: binary
+              description: 'binary FBX: the rig with a prop bone, the skinned body (unless include_mesh
+                is false) and the object bound to the prop, one take per sample, at fps'
+        '404':
+          description: 'unknown motion id (If-None-Match too: a 304 only for an id this server knows)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '410':
+          description: made by another model and no longer stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          headers:
+            Retry-After:
+              description: seconds to wait before retrying
+              schema:
+                type: integer
+          description: 'not ready (the model is loading or failed to load), or shed: the queue is full
+            (error overloaded) or the request could not start before its deadline (error deadline); always
+            with Retry-After'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+  /v1/motions/{motion_id}.bvh:
+    get:
+      tags:
+      - motions
+      summary: A generated motion by id, as bvh (regenerated if it left the store)
+      operationId: get_motion_bvh_v1_motions__motion_id__bvh_get
+      parameters:
+      - name: motion_id
+        in: path
+        required: true
+        schema:
+          type: string
+          description: a motion id (32 hex digits) from POST /v1/motions
+          examples:
+          - '00000000000000000000000000000000'
+          pattern: ^[0-9a-f]{32}$
+          title: Motion Id
+        description: a motion id (32 hex digits) from POST /v1/motions
+      - name: include_mesh
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
+          default: true
+          title: Include Mesh
+        description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
+      - name: include_positions
+        in: query
+        required: false
+        schema:
+          type: boolean
+          description: 'JSON: world joint positions per frame'
+          default: false
+          title: Include Positions
+        description: 'JSON: world joint positions per frame'
+      - name: skeleton
+        in: query
+        required: false
+        schema:
+          enum:
+          - game_engine
+          - mixamo
+          type: string
+          description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+            names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+          title: Skeleton
+        description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+          names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+      - name: sample
+        in: query
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+          exclusiveMaximum: 16
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
+          title: Sample
+        description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/x-bvh:
+              schema:
+                type: string
+              description: 'BVH text: the skeleton and a prop joint (the object''s pose), one sample,
+                metres, +Y up'
+        '404':
+          description: 'unknown motion id (If-None-Match too: a 304 only for an id this server knows)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '410':
+          description: made by another model and no longer stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '304':
+          description: not modified
+        '406':
+          description: the Accept header names no format this endpoint serves
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: 'invalid request: what was wrong and what is accepted (nearest valid names for
+            an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
+            position_reach (object_position out of reach for the body shape); and for free text near no
+            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
+            their cosine similarity)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '500':
+          description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
         '503':
           headers:
             Retry-After:
@@ -1427,10 +2616,10 @@ paths:
         required: false
         schema:
           type: boolean
-          description: 'glTF: the skinned body mesh'
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
           default: true
           title: Include Mesh
-        description: 'glTF: the skinned body mesh'
+        description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
       - name: include_positions
         in: query
         required: false
@@ -1440,6 +2629,31 @@ paths:
           default: false
           title: Include Positions
         description: 'JSON: world joint positions per frame'
+      - name: skeleton
+        in: query
+        required: false
+        schema:
+          enum:
+          - game_engine
+          - mixamo
+          type: string
+          description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+            names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+          title: Skeleton
+        description: 'glb, gltf, fbx, bvh: the rig the file is written on: game_engine (Unreal-mannequin
+          names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+      - name: sample
+        in: query
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+          exclusiveMaximum: 16
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
+          title: Sample
+        description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
       responses:
         '200':
           description: Successful Response
@@ -1476,6 +2690,13 @@ paths:
                 $ref: '#/components/schemas/ErrorResponse'
         '500':
           description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
           content:
             application/json:
               schema:
@@ -1545,6 +2766,17 @@ paths:
               schema:
                 type: object
               description: glTF JSON with the buffer embedded
+            application/vnd.autodesk.fbx:
+              schema:
+                type: string
+                format: binary
+              description: 'binary FBX: the rig with a prop bone, the skinned body (unless include_mesh
+                is false) and the object bound to the prop, one take per sample, at fps'
+            application/x-bvh:
+              schema:
+                type: string
+              description: 'BVH text: the skeleton and a prop joint (the object''s pose), one sample,
+                metres, +Y up'
         '404':
           description: 'unknown motion id (If-None-Match too: a 304 only for an id this server knows)'
           content:
@@ -1578,6 +2810,13 @@ paths:
                 $ref: '#/components/schemas/ErrorResponse'
         '500':
           description: a generation worker failed (a fault, never bad input)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '501':
+          description: 'format fbx on a server without Blender''s Python module (error fbx_unavailable;
+            the message says how to install it: `make blender`)'
           content:
             application/json:
               schema:
@@ -1619,58 +2858,62 @@ paths:
           maxLength: 64
           examples:
           - mug
-          enum:
-          - airplane
-          - alarmclock
-          - apple
-          - banana
-          - binoculars
-          - bowl
-          - camera
-          - cubelarge
-          - cubemedium
-          - cubesmall
-          - cup
-          - cylinderlarge
-          - cylindermedium
-          - cylindersmall
-          - doorknob
-          - duck
-          - elephant
-          - eyeglasses
-          - flashlight
-          - flute
-          - fryingpan
-          - gamecontroller
-          - hammer
-          - hand
-          - headphones
-          - knife
-          - lightbulb
-          - mouse
-          - mug
-          - phone
-          - piggybank
-          - pyramidlarge
-          - pyramidmedium
-          - pyramidsmall
-          - scissors
-          - spherelarge
-          - spheremedium
-          - spheresmall
-          - stamp
-          - stanfordbunny
-          - stapler
-          - teapot
-          - toothbrush
-          - toothpaste
-          - toruslarge
-          - torusmedium
-          - torussmall
-          - train
-          - watch
-          - waterbottle
-          - wineglass
+          anyOf:
+          - type: string
+            enum:
+            - airplane
+            - alarmclock
+            - apple
+            - banana
+            - binoculars
+            - bowl
+            - camera
+            - cubelarge
+            - cubemedium
+            - cubesmall
+            - cup
+            - cylinderlarge
+            - cylindermedium
+            - cylindersmall
+            - doorknob
+            - duck
+            - elephant
+            - eyeglasses
+            - flashlight
+            - flute
+            - fryingpan
+            - gamecontroller
+            - hammer
+            - hand
+            - headphones
+            - knife
+            - lightbulb
+            - mouse
+            - mug
+            - phone
+            - piggybank
+            - pyramidlarge
+            - pyramidmedium
+            - pyramidsmall
+            - scissors
+            - spherelarge
+            - spheremedium
+            - spheresmall
+            - stamp
+            - stanfordbunny
+            - stapler
+            - teapot
+            - toothbrush
+            - toothpaste
+            - toruslarge
+            - torusmedium
+            - torussmall
+            - train
+            - watch
+            - waterbottle
+            - wineglass
+          - type: string
+            pattern: ^obj_[0-9a-f]{24}$
           title: Name
       responses:
         '200':
@@ -1682,6 +2925,229 @@ paths:
                 format: binary
         '404':
           description: unknown object (nearest names given)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /v1/objects:
+    post:
+      tags:
+      - objects
+      summary: 'Upload a mesh (GLB/glTF, OBJ, STL, PLY): get an object id to use in POST /v1/motions'
+      operationId: post_object_v1_objects_post
+      parameters:
+      - name: format
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'glb, gltf, obj, stl or ply (default: from filename, Content-Type or the bytes)'
+          enum:
+          - glb
+          - gltf
+          - obj
+          - stl
+          - ply
+          title: Format
+        description: 'glb, gltf, obj, stl or ply (default: from filename, Content-Type or the bytes)'
+      - name: filename
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 100
+          - type: 'null'
+          description: 'the file''s name, for its extension only (no path: ''/'', ''\\'' and ''..'' are
+            refused)'
+          title: Filename
+        description: 'the file''s name, for its extension only (no path: ''/'', ''\\'' and ''..'' are
+          refused)'
+      - name: name
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 64
+          - type: 'null'
+          description: a label (letters, digits, '.', '_', '-', ' ')
+          title: Name
+        description: a label (letters, digits, '.', '_', '-', ' ')
+      - name: units
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'the file''s length unit (default: inferred from the size)'
+          enum:
+          - m
+          - cm
+          - mm
+          - in
+          title: Units
+        description: 'the file''s length unit (default: inferred from the size)'
+      - name: scale
+        in: query
+        required: false
+        schema:
+          type: number
+          maximum: 1000
+          exclusiveMinimum: 0
+          description: multiplies the units
+          default: 1.0
+          title: Scale
+        description: multiplies the units
+      - name: up
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'the file''s up axis (default: +y for glb/gltf/obj, +z for stl/ply; auto: the most
+            stable flat side down)'
+          enum:
+          - +y
+          - -y
+          - +z
+          - -z
+          - +x
+          - -x
+          - auto
+          title: Up
+        description: 'the file''s up axis (default: +y for glb/gltf/obj, +z for stl/ply; auto: the most
+          stable flat side down)'
+      - name: grasp
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'one_hand or two_hands (default: from the size)'
+          enum:
+          - one_hand
+          - two_hands
+          title: Grasp
+        description: 'one_hand or two_hands (default: from the size)'
+      - name: intents
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 400
+          - type: 'null'
+          description: 'comma-separated intents it supports (default: inferred from its kind)'
+          title: Intents
+        description: 'comma-separated intents it supports (default: inferred from its kind)'
+      - name: use_point
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 100
+          - type: 'null'
+          description: 'x,y,z: the functional point in the file''s coordinates (default: inferred: a rim,
+            a cap, a working end)'
+          title: Use Point
+        description: 'x,y,z: the functional point in the file''s coordinates (default: inferred: a rim,
+          a cap, a working end)'
+      responses:
+        '201':
+          description: Successful Response
+        '200':
+          description: already stored (the same file and options)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ObjectUpload'
+        '413':
+          description: over IMOS_OBJECT_MAX_UPLOAD_BYTES or the face limit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '415':
+          description: not one of the accepted formats
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '422':
+          description: not a mesh, empty, degenerate, non-manifold beyond repair, an implausible size,
+            external file references, bad options
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+        '503':
+          description: uploads busy (Retry-After)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorResponse'
+      requestBody:
+        required: true
+        content:
+          model/gltf-binary:
+            schema:
+              type: string
+              format: binary
+          model/gltf+json:
+            schema:
+              type: string
+              format: binary
+          model/obj:
+            schema:
+              type: string
+              format: binary
+          model/stl:
+            schema:
+              type: string
+              format: binary
+          model/ply:
+            schema:
+              type: string
+              format: binary
+          application/octet-stream:
+            schema:
+              type: string
+              format: binary
+  /v1/objects/{object_id}:
+    get:
+      tags:
+      - objects
+      summary: 'An uploaded object: what was inferred, the condition mapping, links'
+      operationId: get_uploaded_v1_objects__object_id__get
+      parameters:
+      - name: object_id
+        in: path
+        required: true
+        schema:
+          type: string
+          maxLength: 28
+          pattern: ^obj_[0-9a-f]{24}$
+          examples:
+          - obj_0123456789abcdef01234567
+          title: Object Id
+      responses:
+        '200':
+          description: Successful Response
+        '404':
+          description: no uploaded object has this id
           content:
             application/json:
               schema:
@@ -1771,6 +3237,34 @@ components:
       - rig
       - shape
       title: BodyInfo
+    ConditionNearest:
+      properties:
+        object:
+          type: string
+          title: Object
+        distance:
+          type: number
+          title: Distance
+          description: 'shape-descriptor distance (0: the same shape and size)'
+      type: object
+      required:
+      - object
+      - distance
+      title: ConditionNearest
+    ConditionWeight:
+      properties:
+        object:
+          type: string
+          title: Object
+          description: a library object
+        weight:
+          type: number
+          title: Weight
+      type: object
+      required:
+      - object
+      - weight
+      title: ConditionWeight
     Convention:
       properties:
         handedness:
@@ -1918,6 +3412,19 @@ components:
       - objects
       - two_handed_objects
       title: IntentInfo
+    MeshCounts:
+      properties:
+        vertices:
+          type: integer
+          title: Vertices
+        faces:
+          type: integer
+          title: Faces
+      type: object
+      required:
+      - vertices
+      - faces
+      title: MeshCounts
     ModelInfo:
       properties:
         name:
@@ -1999,62 +3506,66 @@ components:
           - drink
           - take a sip
         object:
+          anyOf:
+          - type: string
+            enum:
+            - airplane
+            - alarmclock
+            - apple
+            - banana
+            - binoculars
+            - bowl
+            - camera
+            - cubelarge
+            - cubemedium
+            - cubesmall
+            - cup
+            - cylinderlarge
+            - cylindermedium
+            - cylindersmall
+            - doorknob
+            - duck
+            - elephant
+            - eyeglasses
+            - flashlight
+            - flute
+            - fryingpan
+            - gamecontroller
+            - hammer
+            - hand
+            - headphones
+            - knife
+            - lightbulb
+            - mouse
+            - mug
+            - phone
+            - piggybank
+            - pyramidlarge
+            - pyramidmedium
+            - pyramidsmall
+            - scissors
+            - spherelarge
+            - spheremedium
+            - spheresmall
+            - stamp
+            - stanfordbunny
+            - stapler
+            - teapot
+            - toothbrush
+            - toothpaste
+            - toruslarge
+            - torusmedium
+            - torussmall
+            - train
+            - watch
+            - waterbottle
+            - wineglass
+          - type: string
+            pattern: ^obj_[0-9a-f]{24}$
           type: string
-          enum:
-          - airplane
-          - alarmclock
-          - apple
-          - banana
-          - binoculars
-          - bowl
-          - camera
-          - cubelarge
-          - cubemedium
-          - cubesmall
-          - cup
-          - cylinderlarge
-          - cylindermedium
-          - cylindersmall
-          - doorknob
-          - duck
-          - elephant
-          - eyeglasses
-          - flashlight
-          - flute
-          - fryingpan
-          - gamecontroller
-          - hammer
-          - hand
-          - headphones
-          - knife
-          - lightbulb
-          - mouse
-          - mug
-          - phone
-          - piggybank
-          - pyramidlarge
-          - pyramidmedium
-          - pyramidsmall
-          - scissors
-          - spherelarge
-          - spheremedium
-          - spheresmall
-          - stamp
-          - stanfordbunny
-          - stapler
-          - teapot
-          - toothbrush
-          - toothpaste
-          - toruslarge
-          - torusmedium
-          - torussmall
-          - train
-          - watch
-          - waterbottle
-          - wineglass
           maxLength: 64
           title: Object
-          description: an object name (GET /v1/vocabulary)
+          description: an object name (GET /v1/vocabulary), or the id of an uploaded object (POST /v1/objects)
         shape:
           $ref: '#/components/schemas/Shape'
           description: body shape (Anny phenotypes)
@@ -2119,14 +3630,34 @@ components:
             - json
             - glb
             - gltf
+            - fbx
+            - bvh
           - type: 'null'
           title: Format
-          description: response format; when left out, chosen by the Accept header (application/json,
-            model/gltf-binary, model/gltf+json), else json
+          description: 'response format; when left out, chosen by the Accept header (application/json,
+            model/gltf-binary, model/gltf+json, application/vnd.autodesk.fbx, application/x-bvh), else
+            json. fbx: binary FBX, one take per sample, the scene at fps (501 fbx_unavailable where the
+            server has no Blender); bvh: one sample (`sample`) with a prop joint, metres'
+        skeleton:
+          type: string
+          enum:
+          - game_engine
+          - mixamo
+          title: Skeleton
+          description: 'glb, gltf, fbx, bvh: the rig the motion is written on: game_engine (Anny''s, Unreal-mannequin
+            bone names) or mixamo (Anny''s Mixamo rig of the same body, mixamorig:* bone names)'
+          default: game_engine
+        sample:
+          type: integer
+          exclusiveMaximum: 16.0
+          minimum: 0.0
+          title: Sample
+          description: 'bvh: which sample the file holds (a BVH has one take); below num_samples'
+          default: 0
         include_mesh:
           type: boolean
           title: Include Mesh
-          description: 'glTF: the skinned body mesh (false: skeleton only)'
+          description: 'glb, gltf, fbx: the skinned body mesh (false: the rig and the object only)'
           default: true
         include_positions:
           type: boolean
@@ -2136,7 +3667,8 @@ components:
         in_place:
           type: boolean
           title: In Place
-          description: remove the root's horizontal translation
+          description: 'remove the root''s horizontal translation (both x and z: the root stays over the
+            origin)'
           default: false
       additionalProperties: false
       type: object
@@ -2321,6 +3853,32 @@ components:
       description: 'A request normalised: every default filled in, numbers rounded. It (with the model''s
 
         name, version and fingerprint) determines the motion and its id.'
+    ObjectCondition:
+      properties:
+        descriptor:
+          type: string
+          title: Descriptor
+        nearest:
+          items:
+            $ref: '#/components/schemas/ConditionNearest'
+          type: array
+          title: Nearest
+          description: the library objects it resembles most, nearest first
+        by_intent:
+          additionalProperties:
+            items:
+              $ref: '#/components/schemas/ConditionWeight'
+            type: array
+          type: object
+          title: By Intent
+          description: 'per supported intent: the blend of library one-hots the networks are conditioned
+            on'
+      type: object
+      required:
+      - descriptor
+      - nearest
+      - by_intent
+      title: ObjectCondition
     ObjectInfo:
       properties:
         name:
@@ -2421,6 +3979,119 @@ components:
       - translation
       - rotation
       title: ObjectTrack
+    ObjectUpload:
+      properties:
+        id:
+          type: string
+          pattern: ^obj_[0-9a-f]{24}$
+          title: Id
+          description: 'content-addressed: the same file and options give the same id'
+        name:
+          type: string
+          title: Name
+        created:
+          type: boolean
+          title: Created
+          description: false when this file was already stored (the stored object is returned)
+        kind:
+          type: string
+          enum:
+          - mug
+          - vessel
+          - bottle
+          - tool
+          - stick
+          - ball
+          - box
+          title: Kind
+        intents:
+          items:
+            type: string
+          type: array
+          title: Intents
+          description: the intents it supports (given, or inferred from its kind)
+        grasp:
+          type: string
+          enum:
+          - one_hand
+          - two_hands
+          title: Grasp
+        extents:
+          items:
+            type: number
+          type: array
+          maxItems: 3
+          minItems: 3
+          title: Extents
+          description: x, y, z size in the object frame, metres
+        mesh:
+          $ref: '#/components/schemas/MeshCounts'
+          description: the full mesh the outputs show
+        decimated:
+          $ref: '#/components/schemas/MeshCounts'
+          description: the mesh the grasp and the optimizer use (~300 vertices)
+        sites:
+          items:
+            $ref: '#/components/schemas/UploadedSite'
+          type: array
+          title: Sites
+        points:
+          additionalProperties:
+            items:
+              type: number
+            type: array
+            maxItems: 3
+            minItems: 3
+          type: object
+          title: Points
+          description: 'functional points, object frame: use (what the intent brings to the body), top,
+            ...'
+        condition:
+          $ref: '#/components/schemas/ObjectCondition'
+        inferred:
+          additionalProperties: true
+          type: object
+          title: Inferred
+          description: units, up axis, orientation, size check, kind and how each was found; rotation
+            and translation take the file's coordinates (times metres_per_unit) to the object frame
+        source:
+          additionalProperties: true
+          type: object
+          title: Source
+          description: 'the file as uploaded: format, bytes, vertices, faces, repair'
+        links:
+          additionalProperties:
+            type: string
+          type: object
+          title: Links
+          description: self (this document) and mesh (glb)
+        timings_ms:
+          anyOf:
+          - additionalProperties:
+              type: number
+            type: object
+          - type: 'null'
+          title: Timings Ms
+          description: 'POST: server time per stage'
+      type: object
+      required:
+      - id
+      - name
+      - created
+      - kind
+      - intents
+      - grasp
+      - extents
+      - mesh
+      - decimated
+      - sites
+      - points
+      - condition
+      - inferred
+      - source
+      - links
+      title: ObjectUpload
+      description: 'An uploaded object: its id (use it as `object` in POST /v1/motions) and what was inferred.'
     Readiness:
       properties:
         ready:
@@ -2639,6 +4310,50 @@ components:
       - bind_translations
       - bind_rotations
       title: Skeleton
+    UploadedSite:
+      properties:
+        name:
+          type: string
+          title: Name
+        hand:
+          type: string
+          enum:
+          - left
+          - right
+          - any
+          title: Hand
+        position:
+          items:
+            type: number
+          type: array
+          maxItems: 3
+          minItems: 3
+          title: Position
+          description: palm centre target, object frame, metres
+        palm_normal:
+          items:
+            type: number
+          type: array
+          maxItems: 3
+          minItems: 3
+          title: Palm Normal
+          description: unit, from the palm into the object
+        thumb_dir:
+          items:
+            type: number
+          type: array
+          maxItems: 3
+          minItems: 3
+          title: Thumb Dir
+          description: unit, across the palm from the little finger to the thumb
+      type: object
+      required:
+      - name
+      - hand
+      - position
+      - palm_normal
+      - thumb_dir
+      title: UploadedSite
     ValidationError:
       properties:
         loc:
@@ -2925,6 +4640,8 @@ tags:
   description: generate and fetch motions
 - name: vocabulary
   description: what can be asked for
+- name: objects
+  description: 'your own objects: upload a mesh, use its id as object'
 - name: operations
   description: probes and metrics
 - name: viewer
