@@ -178,7 +178,7 @@ def test_options_positions_in_place_samples(client, body):
         assert p.shape == (s["num_frames"], NUM_JOINTS, 3)
         root = np.array(s["root_translation"])
         assert np.allclose(p[:, 0], root, atol=1e-4)  # joint 0 is the root
-        assert np.allclose(root[:, [0, 2]], root[:1, [0, 2]], atol=1e-5)  # in place: no horizontal travel
+        assert not root[:, [0, 2]].any()  # in place: the root over the origin (x = z = 0)
     assert d["samples"][0]["rotations"] != d["samples"][1]["rotations"]  # independent samples
 
 

@@ -180,7 +180,7 @@ def test_frame_zero_is_the_grasp(synth, body, landmarks):
 def test_in_place_removes_horizontal_root_motion(synth):
     req = MotionRequest(intent="pass", object="apple", seed=3)
     free, fixed = synth.generate(req).keyframes[0], synth.generate(replace(req, in_place=True)).keyframes[0]
-    np.testing.assert_allclose(fixed.root_translation[:, [0, 2]], np.repeat(fixed.root_translation[:1, [0, 2]], 15, 0))
+    assert not fixed.root_translation[:, [0, 2]].any()  # both horizontal axes zero, every frame
     np.testing.assert_array_equal(fixed.root_translation[:, 1], free.root_translation[:, 1])
     # The object moves with the character: its offset from the root is unchanged.
     np.testing.assert_allclose(fixed.object_translation - fixed.root_translation,

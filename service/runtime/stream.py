@@ -59,7 +59,6 @@ class FrameAssembler:
             self.num_frames = len(self._w)
         self._keys: dict[str, np.ndarray] = {}  # per field (B, keyframes, ...), filled as keyframes come
         self._have = 0  # keyframes in
-        self._root0: np.ndarray | None = None
         self.sent = 0  # output frames handed out so far
 
     @property
@@ -74,10 +73,8 @@ class FrameAssembler:
             raise ValueError(f"keyframe {t} came after {self._have} keyframes")
         root = np.asarray(root, np.float32)
         obj_t = np.asarray(object_pose)[..., :3, 3].copy()
-        if self._root0 is None:
-            self._root0 = root.copy()
-        if self.in_place:  # as generate: minus the root's horizontal drift since keyframe 0
-            drift = root - self._root0
+        if self.in_place:  # as generate: the root over the origin (x = z = 0), the object moved with it
+            drift = root.copy()
             drift[..., 1] = 0.0
             root, obj_t = root - drift, obj_t - drift
         quats = matrix_to_quat_np(rotations)

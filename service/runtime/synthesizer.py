@@ -686,8 +686,8 @@ class Synthesizer:
         quats = matrix_to_quat_np(rotations)  # (B, F, J, 4)
         obj_quat = matrix_to_quat_np(obj_pose[..., :3, :3])
         obj_t = obj_pose[..., :3, 3].copy()
-        if req.in_place:  # remove the root's horizontal motion, and the object's with it
-            drift = root_w - root_w[:, :1]
+        if req.in_place:  # the root over the origin (x = z = 0), and the object moved with it
+            drift = root_w.copy()
             drift[..., 1] = 0.0
             root_w = root_w - drift
             obj_t = obj_t - drift
