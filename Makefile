@@ -7,6 +7,9 @@ BIN := $(VENV)/bin
 PORT ?= 8000
 LOCK := requirements.lock
 PIP := $(BIN)/pip install -q -c $(LOCK)
+# FBX export runs Blender (bpy) in its own venv: bpy 5.0.1 needs numpy < 2 (service/export/fbx.py).
+BLENDER_VENV := .venv-blender
+BLENDER_LOCK := requirements-blender.lock
 
 $(BIN)/activate:
 	python3 -m venv $(VENV)
@@ -17,12 +20,20 @@ $(VENV)/.runtime: $(BIN)/activate pyproject.toml $(LOCK)
 	$(PIP) -e .
 	touch $@
 
-$(VENV)/.dev: $(VENV)/.runtime $(LOCK)
+$(VENV)/.dev: $(VENV)/.runtime $(LOCK) $(BLENDER_VENV)/.installed
 	$(PIP) -e ".[train,test]"
 	bash scripts/install_test_tools.sh
 	touch $@
 
-.PHONY: serve test lock
+$(BLENDER_VENV)/.installed: $(BLENDER_LOCK)
+	python3 -m venv $(BLENDER_VENV)
+	$(BLENDER_VENV)/bin/pip install -q --upgrade pip
+	$(BLENDER_VENV)/bin/pip install -q -r $(BLENDER_LOCK)
+	touch $@
+
+.PHONY: serve test lock blender
+blender: $(BLENDER_VENV)/.installed  # FBX export (format=fbx); without it the API answers 501
+
 serve: $(VENV)/.runtime
 	$(BIN)/imos serve --host 0.0.0.0 --port $(PORT)
 

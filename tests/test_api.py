@@ -160,7 +160,7 @@ def test_glb_gltf_and_skeleton_pass_the_khronos_validator(client, tmp_path):
     assert r2.headers["X-Motion-Id"] == r1.headers["X-Motion-Id"]
     gltf = r2.json()
     assert gltf["asset"]["version"] == "2.0" and len(gltf["animations"]) == 2
-    assert len(gltf["skins"]) == 1 and any(n.get("name") == "object:mug" for n in gltf["nodes"])
+    assert len(gltf["skins"]) == 1 and any(n.get("name") == "object_mug" for n in gltf["nodes"])
     r3 = post(client, seed=5, format="glb", include_mesh=False, keyframes=8)
     assert r3.status_code == 200 and len(r3.content) < len(r1.content) / 4
     (tmp_path / "a.glb").write_bytes(r1.content)

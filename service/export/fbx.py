@@ -42,7 +42,7 @@ def blender_python() -> str | None:
     """The interpreter that runs the worker, or None."""
     env = os.environ.get("IMOS_BLENDER_PYTHON", "").strip()
     if env:
-        return env
+        return env if os.access(env, os.X_OK) else None
     if REPO_BLENDER_PYTHON.exists():
         return str(REPO_BLENDER_PYTHON)
     if importlib.util.find_spec("bpy") is not None:
@@ -107,10 +107,12 @@ def worker() -> BlenderWorker:
     """The process's Blender worker (started on first call); FbxUnavailable without bpy."""
     global _worker
     with _worker_lock:
-        if _worker is None:
-            python = blender_python()
-            if python is None:
-                raise FbxUnavailable(INSTALL_HINT)
+        python = blender_python()
+        if python is None:
+            raise FbxUnavailable(INSTALL_HINT)
+        if _worker is None or _worker.python != python:
+            if _worker is not None:
+                _worker.close()
             _worker = BlenderWorker(python)
         return _worker
 
