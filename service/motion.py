@@ -11,6 +11,10 @@ HOLD_NONE, HOLD_LEFT, HOLD_RIGHT, HOLD_BOTH = 0, 1, 2, 3
 HOLD_NAMES = ("none", "left", "right", "both")
 
 
+class InvalidMotion(ValueError):
+    """A generated motion that must not be returned (inconsistent or non-finite arrays)."""
+
+
 @dataclass
 class Motion:
     """One sample, in the public frame (+Y up, facing +Z, metres), at `fps` frames per second.
@@ -35,9 +39,14 @@ class Motion:
         return int(self.rotations.shape[0])
 
     def validate(self) -> None:
+        """Raises InvalidMotion if the arrays disagree on the frame count or hold non-finite values."""
         f = self.num_frames
-        assert self.root_translation.shape == (f, 3)
-        assert self.object_translation.shape == (f, 3) and self.object_rotation.shape == (f, 4)
-        assert self.holding.shape == (f,)
-        for a in (self.rotations, self.root_translation, self.object_translation, self.object_rotation):
-            assert np.isfinite(a).all(), "non-finite values in a motion"
+        shapes = {"root_translation": (self.root_translation, (f, 3)), "holding": (self.holding, (f,)),
+                  "object_translation": (self.object_translation, (f, 3)),
+                  "object_rotation": (self.object_rotation, (f, 4))}
+        for name, (a, want) in shapes.items():
+            if a.shape != want:
+                raise InvalidMotion(f"{name} has shape {a.shape}, not {want}")
+        for name in ("rotations", "root_translation", "object_translation", "object_rotation"):
+            if not np.isfinite(getattr(self, name)).all():
+                raise InvalidMotion(f"non-finite values in {name}")

@@ -148,6 +148,17 @@ def test_motion_contract(synth):
     assert m.fps == 30.0 and m.num_frames == math.floor(14 / res.keyframe_fps * 30 + 1e-6) + 1
     assert m.rotations.shape == (m.num_frames, 53, 4) and m.rotations.dtype == np.float32
     np.testing.assert_allclose(np.linalg.norm(m.rotations, axis=-1), 1.0, atol=1e-5)
+
+    from dataclasses import replace
+
+    from service.motion import InvalidMotion
+
+    broken = m.object_translation.copy()
+    broken[3, 1] = np.nan
+    with pytest.raises(InvalidMotion, match="object_translation"):  # an exception, not an assert: kept under -O
+        replace(m, object_translation=broken).validate()
+    with pytest.raises(InvalidMotion, match="holding has shape"):
+        replace(m, holding=m.holding[:-1]).validate()
     np.testing.assert_allclose(m.rotations[:, 0], np.tile([0, 0, 0, 1], (m.num_frames, 1)), atol=1e-6)  # Root
     assert m.holding[0] == HOLD_RIGHT and m.object_name == "mug" and m.shape.shape == (6,)
     # Frame 0 is the grasp: the object on the table in front of the character, the right hand on it.

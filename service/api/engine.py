@@ -24,6 +24,7 @@ from service.api.metrics import Metrics
 from service.api.schemas import SEED_MAX, MotionCreate, MotionSpec
 from service.api.store import MotionStore, StoredMotion, make_store
 from service.config import Settings, apply_thread_settings
+from service.motion import InvalidMotion
 
 log = logging.getLogger("service.api")
 
@@ -313,13 +314,13 @@ class Engine(BackgroundLoaded):
     def _stream_header(self, spec: MotionSpec, motion_id: str, num_frames: int, prefix: str, *,
                        seed: int | None = None, model: dict | None = None) -> tuple[Any, tuple, bytes]:
         """The rest body of the spec's shape, its bind transforms and the header line."""
-        from service.body.shape import shape_vector
+        from service.body.shape import body_shape_vector
         from service.export.motion_json import bind_local
         from service.export.stream_json import header, line
 
         key = tuple(spec.shape.items())
         if key not in self._rests:  # the rest body and its bind transforms, kept per shape (read-only)
-            rest = self.body.rest(shape_vector(spec.shape))
+            rest = self.body.rest(body_shape_vector(spec.shape, self.body.shape_params))
             self._rests[key] = (rest, bind_local(rest))
             while len(self._rests) > REST_CACHE_SIZE:
                 self._rests.popitem(last=False)
@@ -356,10 +357,10 @@ class Engine(BackgroundLoaded):
         motions = list(result.motions)
         try:
             if len(motions) != spec.num_samples:
-                raise AssertionError(f"{len(motions)} samples for {spec.num_samples} asked")
+                raise InvalidMotion(f"{len(motions)} samples for {spec.num_samples} asked")
             for m in motions:
                 m.validate()
-        except AssertionError as e:  # never present a broken result as whole
+        except InvalidMotion as e:  # never present a broken result as whole
             self.metrics.generations.labels("failed").inc()
             raise ApiError(500, "generation_failed", f"the model produced an invalid motion ({e})") from e
         stages = {_stage_name(k): round(float(v), 3) for k, v in (getattr(result, "timings", None) or {}).items()}
@@ -381,11 +382,11 @@ class Engine(BackgroundLoaded):
         """The motion as JSON (bytes of the API document) or glTF. `started`: perf_counter (of
         this process) when the work began, for timings_ms.total (the time before serialisation),
         `before_ms` the request's time before that (another process's)."""
-        from service.body.shape import shape_vector
+        from service.body.shape import body_shape_vector
         from service.export import motion_to_gltf, motion_to_json
 
         t = time.perf_counter()
-        rest = self.body.rest(shape_vector(item.spec["shape"]))
+        rest = self.body.rest(body_shape_vector(item.spec["shape"], self.body.shape_params))
         fps = float(item.spec["fps"])
         if fmt == "json":
             doc = motion_to_json(item.motions, self.body, rest, include_positions=include_positions, fps=fps)

@@ -364,7 +364,10 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _ray_hit(triangles: np.ndarray, at: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Where a ray travelling along `direction` towards `at` first meets the triangles (n, 3, 3),
-    coming from outside them (Moller-Trumbore over all triangles; the meshes are small)."""
+    coming from outside them (Moller-Trumbore over all triangles; the meshes are small). Kept
+    over trimesh's ray query, which misses hits on an edge or a vertex, where the recipes aim in
+    a symmetric object's mid-plane: a pyramid's apex (7.5 cm off), the piggybank's back (10 cm),
+    the frying pan's handle (1.7 cm); the test here has a tolerance and finds them."""
     origin = at - direction * 10.0
     e1, e2 = triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
     p = _cross(direction, e2)
