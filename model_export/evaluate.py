@@ -173,10 +173,10 @@ class Context:
 
         torch.set_num_threads(1)
         self.cfg = cfg
-        self.body = load_body_model(progress=False)
+        self.meta = load_meta(cfg.data)
+        self.body = load_body_model(self.meta.get("body_model"), progress=False)  # the data's body
         self.landmarks = compute_landmarks(self.body)
         self.measurer = SequenceMeasurer(self.body, self.landmarks)
-        self.meta = load_meta(cfg.data)
         self.key = load_split(cfg.data, cfg.split)
         self.full = load_split(cfg.data, cfg.split, full=True)
         self.fps = float(cfg.fps or self.meta.get("full_fps", 30.0))

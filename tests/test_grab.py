@@ -6,7 +6,8 @@ The loader: names, the contact window, the keyframe rate, the fitted shape, the 
 object frame, the split, skipped takes, `--no-lift`, and format errors that name the file and the
 key. The chain: `imos data grab`, `imos data check`, `imos train` (tiny, one epoch), `imos export`,
 then the app with IMOS_BODY_BACKEND=smplx and IMOS_MODEL_DIR answers POST /v1/motions with a glb
-the Khronos validator accepts, and an Anny service refuses the bundle.
+the Khronos validator accepts, the evaluation generates a test take through the same runtime, and
+an Anny service refuses the bundle.
 """
 
 from __future__ import annotations
@@ -186,11 +187,26 @@ def test_check_train_export_serve_on_smplx(dataset, grab, tmp_path, monkeypatch,
         assert r.status_code == 200, r.text
         assert r.content[:4] == b"glTF"
         d = client.post("/v1/motions", json={"intent": "drink", "object": "mug", "seed": 3, "keyframes": 8}).json()
+        # The API's shape names Anny's phenotypes: on SMPL-X only their defaults (the body's default shape).
+        bad = client.post("/v1/motions", json={"intent": "drink", "object": "mug", "keyframes": 8,
+                                               "shape": {"height": 0.8}})
+        assert bad.status_code == 422 and "its own shape parameters" in bad.text, bad.text
     assert d["model"]["body_model"] == "smplx" and len(d["skeleton"]["joints"]) == 53
     (tmp_path / "smplx.glb").write_bytes(r.content)
     (rep,) = validate(tmp_path / "smplx.glb")
     assert rep["errors"] == 0, rep["messages"]
     assert b"left_wrist" in r.content  # the glTF nodes carry SMPL-X's joint names
+
+    # The evaluation's generation path (the service's Synthesizer on each test take's conditions).
+    from model_export.evaluate import Context, EvalConfig, generate
+
+    ctx = Context(EvalConfig(data=dataset, repeats=1, physical_repeats=1, limit=1, rows=("gt", "ours")),
+                  {"ours": str(bundle)})
+    assert ctx.body.name == "smplx"
+    keys, fulls, flags = generate(ctx, ctx.synths["ours"], 0)
+    test = load_split(dataset, "test")
+    assert keys[0]["rot6d"].shape == test["rot6d"][0].shape and "placement_fallback" not in flags
+    np.testing.assert_allclose(keys[0]["obj_transl"][0], test["obj_transl"][0, 0], atol=1e-4)
 
 
 def test_anny_service_refuses_a_smplx_bundle(tmp_path):

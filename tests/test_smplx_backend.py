@@ -264,6 +264,22 @@ def test_gltf_uses_smplx_joint_names(body):
     assert names == list(body.export_joint_names) and "left_wrist" in names and "hand_l" not in names
 
 
+def test_shape_from_a_request(body):
+    from service.body.shape import DEFAULT_SHAPE, ShapeError, body_shape_vector
+
+    params = body.shape_params
+    assert list(params) == [f"beta_{i}" for i in range(NUM_BETAS)]
+    assert torch.equal(body_shape_vector(None, params), torch.zeros(NUM_BETAS))
+    assert torch.equal(body_shape_vector(DEFAULT_SHAPE, params), torch.zeros(NUM_BETAS))  # the API's default
+    assert body_shape_vector({"beta_1": -2.5}, params).tolist() == [0.0, -2.5, 0.0, 0.0, 0.0, 0.0]
+    with pytest.raises(ShapeError, match="its own shape parameters"):
+        body_shape_vector({**DEFAULT_SHAPE, "height": 0.8}, params)
+    with pytest.raises(ShapeError, match=r"beta_0 = 4.0 is out of range; accepted: a number in \[-3.0, 3.0\]"):
+        body_shape_vector({"beta_0": 4.0}, params)
+    with pytest.raises(ShapeError, match="unknown shape parameters"):
+        body_shape_vector({"beta_0": 1.0, "height": 0.5}, params)
+
+
 # ---- errors ----------------------------------------------------------------------------------
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 
 from service.body.model import BodyModel, RestBody
-from service.body.shape import shape_vector
+from service.body.shape import body_shape_vector
 from service.body.skeleton import FINGER_NAMES, JOINT_INDEX, SIDE_SUFFIX, SIDES
 
 SPARSE_HAND_VERTICES = 300
@@ -63,7 +63,7 @@ def _unit(v: torch.Tensor) -> torch.Tensor:
 
 
 def compute_landmarks(body: BodyModel) -> Landmarks:
-    rest = body.rest(shape_vector())
+    rest = body.rest(body_shape_vector(None, body.shape_params))  # the body's default shape
     verts = rest.vertices[0]  # (V, 3)
     world = rest.bone_poses  # rest pose = identity local rotations
     joints = world[0, :, :3, 3]

@@ -39,6 +39,33 @@ def shape_vector(shape: Mapping[str, float] | None = None) -> torch.Tensor:
     return torch.tensor(values, dtype=torch.float32)
 
 
+def body_shape_vector(shape: Mapping[str, float] | None, params: Mapping[str, list[float]]) -> torch.Tensor:
+    """A shape for a body whose shape parameters are `params` ({name: [lo, hi, default]}, the
+    body model's `shape_params`): Anny's six phenotypes, or another backend's own (SMPL-X's betas,
+    service/body/smplx_backend.py). The API names Anny's phenotypes; on another body they are
+    accepted only at their defaults (then the body's own default shape), never reinterpreted."""
+    if list(params) == list(PHENOTYPES):
+        return shape_vector(shape)
+    shape = dict(shape or {})
+    if shape and set(shape) <= set(PHENOTYPES):
+        changed = sorted(n for n, v in shape.items() if abs(float(v) - DEFAULT_SHAPE[n]) > 1e-9)
+        if changed:
+            raise ShapeError(f"shape.{changed[0]}: this service's body model takes its own shape parameters "
+                             f"{list(params)}, not Anny's phenotypes; accepted: the phenotypes at their "
+                             f"defaults ({DEFAULT_SHAPE[changed[0]]}), which give the body's default shape")
+        shape = {}
+    unknown = set(shape) - set(params)
+    if unknown:
+        raise ShapeError(f"unknown shape parameters {sorted(unknown)}; accepted: {list(params)}")
+    values = []
+    for name, (lo, hi, default) in params.items():
+        v = float(shape.get(name, default))
+        if not math.isfinite(v) or not lo <= v <= hi:
+            raise ShapeError(f"shape.{name} = {v} is out of range; accepted: a number in [{lo}, {hi}]")
+        values.append(v)
+    return torch.tensor(values, dtype=torch.float32)
+
+
 def shape_params_info() -> dict[str, list[float]]:
     """{name: [lo, hi, default]}"""
     return {n: [SHAPE_RANGE[0], SHAPE_RANGE[1], DEFAULT_SHAPE[n]] for n in PHENOTYPES}

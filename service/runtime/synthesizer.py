@@ -572,7 +572,7 @@ class Synthesizer:
         t = 1 .. keyframes-1; per sample, world frame, before in_place: local rotations relative to
         rest (B, J, 3, 3), root (B, 3), object pose (B, 4, 4), holding [left, right] (B, 2). The
         arrays are read-only views; an exception it raises stops the generation."""
-        from service.body.shape import shape_vector
+        from service.body.shape import body_shape_vector
 
         timings: dict[str, float] = {}
         t_start = time.perf_counter()
@@ -582,7 +582,7 @@ class Synthesizer:
         condition, known = self._condition(obj, req.intent)
         if not known:
             run_flags.append("unseen_intent_object_pair")
-        shape = shape_vector(req.shape)  # ShapeError (a ValueError) names the accepted range
+        shape = body_shape_vector(req.shape, self.body.shape_params)  # ShapeError names the accepted range
         hands = self.grasp_hands(req, obj)
         b, n = req.num_samples, req.keyframes
 
