@@ -11,8 +11,8 @@ Requests:
         seconds into frames at the scene rate), keep the armature and its skinned meshes, and
         write a binary FBX with one take per animation (the importer's NLA strips, named by
         the glTF animation names), every frame baked, the scene rate in the file.
-    {"cmd": "inspect", "path": path, "frames": [k, ...], "bones": [name, ...]}
-        import a .glb, .fbx or .bvh and report what a user gets: the scene rate, the
+    {"cmd": "inspect", "path": path, "frames": [k, ...], "bones": [name, ...], "fps": 24.0}
+        import a .glb, .fbx or .bvh (the scene at `fps` first) and report what a user gets: the scene rate, the
         armatures, their bones (name, parent), the takes (actions and their frame ranges), the
         meshes (vertices, how many have no weight, whether an Armature modifier deforms them),
         and for every take the world positions of `bones` at the take's frames start + k, in
@@ -113,14 +113,17 @@ def _play(arm, action) -> None:
         ad.action_slot = action.slots[0]
 
 
-def inspect(path: str, frames: list[int], bones: list[str]) -> dict:
-    _fresh(24.0)  # a rate no request uses by default: a reader that keeps it did not read the file's
+def inspect(path: str, frames: list[int], bones: list[str], fps: float = 24.0) -> dict:
+    # The scene's rate before the import: glTF has none (the importer turns seconds into frames at
+    # the scene's rate); FBX and BVH set it. 24 by default, a rate no request uses by default.
+    _fresh(fps)
     _import(path)
     arm = _armature()
     out = {"fps": _scene_fps(), "armatures": sum(o.type == "ARMATURE" for o in bpy.data.objects),
            "bones": [], "takes": [], "meshes": []}
+    shapes = {pb.custom_shape for pb in arm.pose.bones} if arm is not None else set()
     for o in bpy.data.objects:
-        if o.type != "MESH":
+        if o.type != "MESH" or o in shapes:  # the glTF importer's bone display shape is no mesh of the file
             continue
         unweighted = sum(1 for v in o.data.vertices if not any(g.weight > 0 for g in v.groups))
         out["meshes"].append({"name": o.name, "vertices": len(o.data.vertices), "unweighted": unweighted,
