@@ -64,6 +64,23 @@ def test_serve_ray_refuses_what_does_not_fit(argv, message):
     assert message in str(e.value)
 
 
+@needs_ray
+def test_the_serve_config_is_valid_and_builds():
+    import yaml
+    from ray import serve
+    from ray.serve.schema import ServeDeploySchema
+
+    from service.deploy.ray_serve import build_app
+
+    doc = yaml.safe_load((Path(__file__).resolve().parents[1] / "service/deploy/serve.yaml").read_text())
+    app = ServeDeploySchema.model_validate(doc).applications[0]
+    assert app.import_path == "service.deploy.ray_serve:build_app"
+    assert isinstance(build_app(app.args), serve.Application)
+    assert isinstance(build_app({"autoscale": "1:3"}), serve.Application)
+    with pytest.raises(ValueError, match="accepted: replicas, autoscale"):
+        build_app({"replica": 2})
+
+
 # ---- a local Ray with 2 replicas -------------------------------------------------------------------
 def _free_port() -> int:
     with socket.socket() as s:
@@ -146,20 +163,25 @@ def test_the_same_request_gives_the_same_bytes_on_each_replica(cluster):
     assert len(by_replica) == 2 and len(set(by_replica.values())) == 1
 
 
+def _scrape(client) -> tuple[list[str], float]:
+    """imos_ready lines, and motions generated on all replicas, from one /metrics."""
+    lines = client.get("/metrics").text.splitlines()
+    ready = [line for line in lines if line.startswith("imos_ready{")]
+    generated = sum(float(line.rsplit(" ", 1)[1]) for line in lines
+                    if line.startswith('imos_generations_total{outcome="ok"'))
+    return ready, generated
+
+
 @needs_ray
 def test_metrics_through_the_proxy_have_every_replica(cluster):
-    client = cluster["client"]
-    deadline = time.monotonic() + 15
+    deadline = time.monotonic() + 15  # another replica's series are at most FLUSH_S (2 s) old
     while True:
-        text = client.get("/metrics").text
-        ready = [line for line in text.splitlines() if line.startswith("imos_ready{")]
-        if len(ready) == 2 or time.monotonic() > deadline:
+        ready, generated = _scrape(cluster["client"])
+        if (len(ready) == 2 and generated >= 2) or time.monotonic() > deadline:
             break
         time.sleep(0.5)
     assert len(ready) == 2 and all(line.endswith(" 1.0") for line in ready), ready
-    generated = sum(float(line.rsplit(" ", 1)[1]) for line in text.splitlines()
-                    if line.startswith('imos_generations_total{outcome="ok"'))
-    assert generated >= 2, [line for line in text.splitlines() if "generations" in line]  # seeds 11, 12
+    assert generated >= 2  # seeds 11 and 12, wherever they ran
 
 
 @needs_ray

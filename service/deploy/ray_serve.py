@@ -156,6 +156,9 @@ def build_app(args: dict | None = None):
     """The Serve application. `args` (a Serve config's `args:`): replicas, autoscale ('MIN:MAX'),
     env (IMOS_* settings for the replicas, over those of the process that builds it)."""
     args = dict(args or {})
+    unknown = sorted(set(args) - {"replicas", "autoscale", "env"})
+    if unknown:
+        raise ValueError(f"unknown args {unknown}; accepted: replicas, autoscale ('MIN:MAX'), env")
     options = deployment_options(args.get("replicas"), args.get("autoscale"))
     return ImosReplica.options(**options).bind(replica_env(args.get("env")))
 

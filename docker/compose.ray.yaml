@@ -1,0 +1,46 @@
+# The service on Ray Serve: a Ray head (Serve controller and proxy, one replica) and a Ray worker
+# (one more replica), one image, one shared motion volume. Beside docker/compose.yaml (one process).
+#
+#   docker compose -f docker/compose.ray.yaml up --build          (then http://localhost:8000/readyz)
+#   podman-compose -f docker/compose.ray.yaml up --build
+#
+# The head deploys service/deploy/serve.yaml (2 replicas, 1 CPU each): one lands on the head, one on
+# the worker. Add workers with `--scale ray-worker=N` and raise `replicas:` (or use `autoscale:`).
+x-imos: &imos
+  build:
+    context: ..
+    dockerfile: docker/Dockerfile
+    args:
+      EXTRAS: ray
+  image: imos-service:0.1.0-ray
+  environment:
+    IMOS_STORE_BACKEND: shared
+    IMOS_STORE_DIR: /var/lib/imos/motions
+    RAY_USAGE_STATS_ENABLED: "0"
+  volumes:
+    - motions:/var/lib/imos/motions   # every replica's store and metrics: the one volume
+  shm_size: 1g                        # Ray's object store lives in /dev/shm
+  restart: unless-stopped
+
+services:
+  ray-head:
+    <<: *imos
+    hostname: ray-head
+    ports:
+      - "8000:8000"
+    # ray start returns once the head is up; serve run deploys and blocks (SIGTERM: replicas shut down).
+    command: ["bash", "-c", "ray start --head --port 6379 --num-cpus 1 --dashboard-host 127.0.0.1 --disable-usage-stats && exec serve run /etc/imos/serve.yaml"]
+    stop_grace_period: 30s
+    healthcheck:                      # the image's: /readyz through the proxy (a ready replica answers)
+      start_period: 120s
+
+  ray-worker:
+    <<: *imos
+    depends_on: [ray-head]
+    command: ["ray", "start", "--address", "ray-head:6379", "--num-cpus", "1", "--block", "--disable-usage-stats"]
+    healthcheck:                      # no replica may be here yet: the node is healthy when Ray sees it
+      test: ["CMD", "ray", "health-check", "--address", "ray-head:6379"]
+      start_period: 60s
+
+volumes:
+  motions: {}
