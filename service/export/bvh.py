@@ -75,7 +75,7 @@ def motion_to_bvh(motions: Sequence[Motion], body, rest, *, sample: int = 0, fps
                   decimals: int = 6) -> bytes:
     """Sample `sample` of the motions -> BVH text (UTF-8 bytes) with the prop joint."""
     import bvhio
-    import glm
+    from pyglm import glm
 
     check_motions(motions, body.num_joints)
     if not 0 <= sample < len(motions):
