@@ -18,7 +18,8 @@ def _body_info(args: argparse.Namespace) -> int:
         "rig": body.rig,
         "joints": list(body.joint_names),
         "parents": list(body.parents),
-        "groups": {k: list(v) for k, v in GROUPS.items()} if body.name == "anny" else {},
+        "groups": {k: list(v) for k, v in GROUPS.items()},  # every backend is in the rig's layout
+        **({"export_joint_names": list(body.export_joint_names)} if hasattr(body, "export_joint_names") else {}),
         "vertices": body.num_vertices,
         "shape_params": body.shape_params,
     }
