@@ -35,7 +35,10 @@ jaw and eyes dropped. Frame: GRAB's Z-up world turned to the public frame and ab
 the body faces +Z at the grasp, shifted so that the Root is above the origin there. The object
 frame: origin at the base centre of the mesh as it stands at the grasp, axes the world's turned
 180 degrees about +Y there (how the library stands an object before the character,
-docs/ARCHITECTURE.md, "Objects and grasps"); the runtime serves the library's mesh of the same name.
+docs/ARCHITECTURE.md, "Objects and grasps"); the networks are conditioned on the library object of
+the same name. GRAB's own meshes are also prepared as uploaded objects (decimated, grasp sites
+inferred: `service/objects/upload.py`) into `OUT/objects`, their ids in `meta.json`
+(`grab_objects`): with `IMOS_OBJECT_DIR=OUT/objects` a request may name one by id.
 """
 
 from __future__ import annotations
@@ -257,7 +260,8 @@ class Converter:
                     "contact": contact[sl]}
 
         return {"key": pack(slice(0, k)), "full": pack(slice(k, None)), "shape": betas.astype(np.float32),
-                "hands": contact[0].copy(), "table": obj_t[0].float().numpy()}
+                "hands": contact[0].copy(), "table": obj_t[0].float().numpy(),
+                "object_rest": o_rot[0].numpy()}  # mesh -> GRAB's Z-up world, as it stands at the grasp
 
     def base_centre(self, seq: Sequence, rot0: torch.Tensor, t0: torch.Tensor) -> np.ndarray:
         """The object's base centre (bounding-box centre in x, z; the lowest y) as it stands at the grasp,
@@ -286,6 +290,52 @@ def contact_window(seq: Sequence, key_fps: float, keyframes: int, full_fps: floa
         raise ValueError(f"{seq.n_frames - start} frames after the grasp (frame {start}), fewer than "
                          f"{duration:.2f} s at {seq.framerate:g} fps")
     return key, full
+
+
+# ---- GRAB's object meshes ----------------------------------------------------------------------
+
+
+OBJECTS_FOLDER = "objects"  # inside the dataset: an object store (service/objects/store.py)
+
+
+def prepare_objects(takes: list[dict], grab_dir: Path, out: Path) -> dict:
+    """Each GRAB object mesh once, as an uploaded object (service/objects/upload.py: decimated to the
+    optimizer's budget, grasp sites, points and intents inferred), stood as it rests at its first
+    take's grasp, into `out/objects`; returns {name: id and what was inferred, or the error}."""
+    import io
+
+    import trimesh
+
+    from service.objects.store import DiskObjectStore
+    from service.objects.upload import UploadError, UploadOptions, prepare
+
+    store = DiskObjectStore(out / OBJECTS_FOLDER)
+    result: dict[str, dict] = {}
+    for take in takes:
+        seq = take["seq"]
+        if seq.object in result:
+            continue
+        path = resolve_asset(grab_dir, seq.object_mesh, "object mesh (object.object_mesh)", seq.path)
+        mesh = trimesh.load(path, process=False, force="mesh")
+        mesh.apply_transform(_affine(take["object_rest"]))  # upright as on the table (GRAB's world: +Z up)
+        buf = io.BytesIO()
+        mesh.export(buf, file_type="ply")
+        try:
+            obj = prepare(buf.getvalue(), UploadOptions(format="ply", name=seq.object, units="m", up="+z"))
+        except UploadError as e:
+            result[seq.object] = {"file": seq.object_mesh, "error": str(e)}
+            continue
+        store.put(obj)
+        result[seq.object] = {"file": seq.object_mesh, "id": obj.id, "kind": obj.kind,
+                              "vertices": len(obj.spec.mesh.vertices), "full_vertices": len(obj.full_mesh.vertices),
+                              "grasp_sites": len(obj.spec.sites), "intents": list(obj.intents)}
+    return result
+
+
+def _affine(rot: np.ndarray) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rot
+    return m
 
 
 # ---- the dataset ------------------------------------------------------------------------------
@@ -335,8 +385,10 @@ def convert_grab(grab_dir: Path, smplx_model: Path, out: Path, *, lift: bool = T
         counts[split] = len(rs)
         if rs:
             _save(out, split, rs, INTENTS, OBJECTS, KEY_FPS, FULL_FPS)
+    grab_objects = prepare_objects(takes, grab_dir, out)
     meta = _meta(conv, takes, skipped, counts, grab_dir, lift, KEYFRAMES, KEY_FPS, FULL_FPS, INTENTS, OBJECTS,
                  SPLIT_OF, time.perf_counter() - t0)
+    meta["grab_objects"] = grab_objects
     save_meta(out, meta)
     return meta
 

@@ -179,6 +179,7 @@ def test_check_train_export_serve_on_smplx(dataset, grab, tmp_path, monkeypatch,
     monkeypatch.setenv("IMOS_MODEL_DIR", str(bundle))
     monkeypatch.setenv("IMOS_WORKERS", "1")
     monkeypatch.setenv("IMOS_STORE_DIR", str(tmp_path / "store"))
+    monkeypatch.setenv("IMOS_OBJECT_DIR", str(dataset / "objects"))  # GRAB's own meshes, prepared by data grab
     app = create_app(get_settings(), load="sync")
     assert app.state.engine.ready, app.state.engine.error
     with TestClient(app, raise_server_exceptions=False) as client:
@@ -187,6 +188,12 @@ def test_check_train_export_serve_on_smplx(dataset, grab, tmp_path, monkeypatch,
         assert r.status_code == 200, r.text
         assert r.content[:4] == b"glTF"
         d = client.post("/v1/motions", json={"intent": "drink", "object": "mug", "seed": 3, "keyframes": 8}).json()
+        # GRAB's own mesh of the cup, by its id (decimated, grasp sites inferred as for an upload).
+        cup = load_meta(dataset)["grab_objects"]["cup"]
+        assert cup["id"].startswith("obj_") and cup["grasp_sites"] >= 1
+        own = client.post("/v1/motions", json={"intent": "pass", "object": cup["id"], "seed": 1, "keyframes": 4})
+        assert own.status_code == 200, own.text
+        assert own.json()["samples"][0]["num_frames"] > 1
         # The API's shape names Anny's phenotypes: on SMPL-X only their defaults (the body's default shape).
         bad = client.post("/v1/motions", json={"intent": "drink", "object": "mug", "keyframes": 8,
                                                "shape": {"height": 0.8}})
