@@ -170,7 +170,11 @@ class Converter:
     """GRAB sequences onto the SMPL-X body in the rig's layout (module docstring)."""
 
     def __init__(self, smplx_model: Path, grab_dir: Path) -> None:
-        from service.body.smplx_backend import NUM_BETAS, load_smplx_body, resolve_model_file
+        from service.body.smplx_backend import (
+            NUM_BETAS,
+            load_smplx_body,
+            resolve_model_file,
+        )
 
         self.grab_dir = Path(grab_dir)
         self.body = load_smplx_body(smplx_model)
@@ -285,7 +289,7 @@ def contact_window(seq: Sequence, key_fps: float, keyframes: int, full_fps: floa
     start = int(np.argmax(hands))
     duration = (keyframes - 1) / key_fps
     key = start + np.round(np.arange(keyframes) * seq.framerate / key_fps).astype(int)
-    full = start + np.round(np.arange(int(round(duration * full_fps)) + 1) * seq.framerate / full_fps).astype(int)
+    full = start + np.round(np.arange(round(duration * full_fps) + 1) * seq.framerate / full_fps).astype(int)
     if key[-1] >= seq.n_frames:
         raise ValueError(f"{seq.n_frames - start} frames after the grasp (frame {start}), fewer than "
                          f"{duration:.2f} s at {seq.framerate:g} fps")

@@ -120,11 +120,11 @@ def sequence_arrays(subject: int, gender: str, stem: str, model: dict, n_frames:
     contact_body = np.zeros((n_frames, model["v_template"].shape[0]), np.int32)
     contact_body[GRASP_FRAME:, :20] = 1
 
-    f32 = lambda a: np.asarray(a, np.float32)  # noqa: E731 - GRAB's params are float32
+    f32 = lambda a: np.asarray(a, np.float32)
     z3 = np.zeros((n_frames, 3))
     fullpose = np.concatenate([go, body_pose.reshape(n_frames, 63), z3, z3, z3,
                                np.zeros((n_frames, 90))], 1)
-    mano = lambda: {"params": {"global_orient": f32(z3), "hand_pose": f32(np.zeros((n_frames, N_COMPS))),  # noqa: E731
+    mano = lambda: {"params": {"global_orient": f32(z3), "hand_pose": f32(np.zeros((n_frames, N_COMPS))),
                                "transl": f32(z3), "fullpose": f32(np.zeros((n_frames, 45)))},
                     "vtemp": f"tools/subject_meshes/{gender}/s{subject}_lhand.ply"}
     return {

@@ -20,11 +20,25 @@ import torch
 
 try:
     from tests.fixtures_grab import (
-        GRASP_FRAME, SHORT_TAKE, SUBJECT_BETAS, TAKES, sequence_arrays, write_sequence, write_tiny_grab,
+        GRASP_FRAME,
+        SHORT_TAKE,
+        SUBJECT_BETAS,
+        TAKES,
+        sequence_arrays,
+        write_sequence,
+        write_tiny_grab,
     )
     from tests.fixtures_smplx import fabricate_smplx_arrays
 except ImportError:  # pragma: no cover
-    from fixtures_grab import GRASP_FRAME, SHORT_TAKE, SUBJECT_BETAS, TAKES, sequence_arrays, write_sequence, write_tiny_grab
+    from fixtures_grab import (
+        GRASP_FRAME,
+        SHORT_TAKE,
+        SUBJECT_BETAS,
+        TAKES,
+        sequence_arrays,
+        write_sequence,
+        write_tiny_grab,
+    )
     from fixtures_smplx import fabricate_smplx_arrays
 
 from model_export.dataset import KEYFRAME_ARRAYS, load_meta, load_split
@@ -210,7 +224,7 @@ def test_check_train_export_serve_on_smplx(dataset, grab, tmp_path, monkeypatch,
     ctx = Context(EvalConfig(data=dataset, repeats=1, physical_repeats=1, limit=1, rows=("gt", "ours")),
                   {"ours": str(bundle)})
     assert ctx.body.name == "smplx"
-    keys, fulls, flags = generate(ctx, ctx.synths["ours"], 0)
+    keys, _fulls, flags = generate(ctx, ctx.synths["ours"], 0)
     test = load_split(dataset, "test")
     assert keys[0]["rot6d"].shape == test["rot6d"][0].shape and "placement_fallback" not in flags
     np.testing.assert_allclose(keys[0]["obj_transl"][0], test["obj_transl"][0, 0], atol=1e-4)

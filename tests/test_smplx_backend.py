@@ -9,6 +9,8 @@ glTF joint names, and the errors for bad files and for a bundle of the other bod
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import roma
@@ -17,14 +19,32 @@ import torch
 smplx = pytest.importorskip("smplx")
 
 try:  # tests/ as a package or as a plain folder on sys.path
-    from tests.fixtures_smplx import NUM_VERTICES, PARENTS, fabricate_smplx_arrays, joint_positions, write_tiny_smplx
+    from tests.fixtures_smplx import (
+        NUM_VERTICES,
+        PARENTS,
+        fabricate_smplx_arrays,
+        joint_positions,
+        write_tiny_smplx,
+    )
 except ImportError:  # pragma: no cover
-    from fixtures_smplx import NUM_VERTICES, PARENTS, fabricate_smplx_arrays, joint_positions, write_tiny_smplx
+    from fixtures_smplx import (
+        NUM_VERTICES,
+        PARENTS,
+        fabricate_smplx_arrays,
+        joint_positions,
+        write_tiny_smplx,
+    )
 
 from service.body import skeleton
 from service.body.model import BodyModel
 from service.body.smplx_backend import (
-    FINGERTIP_IDS, KEYPOINT_IDS, NUM_BETAS, REQUIRED_KEYS, SMPLX_GROUPS, SMPLX_TO_RIG, load_smplx_body,
+    FINGERTIP_IDS,
+    KEYPOINT_IDS,
+    NUM_BETAS,
+    REQUIRED_KEYS,
+    SMPLX_GROUPS,
+    SMPLX_TO_RIG,
+    load_smplx_body,
     smplx_vertex_ids,
 )
 
@@ -328,7 +348,7 @@ def test_missing_keys_raise_clear_error(tmp_path):
 
 
 def test_truncated_file_raises_clear_error(tmp_path, model_file):
-    data = open(model_file, "rb").read()
+    data = Path(model_file).read_bytes()
     p = tmp_path / "truncated.npz"
     p.write_bytes(data[: len(data) // 2])
     with pytest.raises(ValueError, match="could not be read as an SMPL-X model .npz"):

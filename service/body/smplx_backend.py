@@ -70,7 +70,7 @@ SMPLX_TO_RIG: tuple[str | None, ...] = (
 ) + tuple(f"{f}_{i:02d}_{s}" for s in "lr" for f in _FINGERS for i in (1, 2, 3))
 # The paper's SMPL-X joint groups, in SMPL-X joint indices.
 SMPLX_GROUPS: dict[str, tuple[int, ...]] = {
-    "body": tuple(range(0, 16)), "arms": tuple(range(16, 22)), "fingers": tuple(range(25, 55)),
+    "body": tuple(range(16)), "arms": tuple(range(16, 22)), "fingers": tuple(range(25, 55)),
 }
 FOLDED_INTO_HEAD = (22, 23, 24)
 ROOT_EXPORT_NAME = "root"
