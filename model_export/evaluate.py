@@ -46,6 +46,7 @@ import torch
 from model_export import metrics as M
 from model_export.baselines import TAKE_ARRAYS, Baselines, pose_matrix
 from model_export.classifier import Recognizer, joint_positions
+from service.limits import SAMPLES_MAX, SEED_MAX
 
 ABLATION_ROWS = ("random-text", "no-attention", "no-decoupling")
 BASELINE_ROWS = ("nn-retrieval", "intent-mean")
@@ -60,7 +61,6 @@ UNITS = {"mpjpe": "mm", "ave": "m^2", "fid": "feature units^2", "accuracy": "fra
 PHYSICAL = ("contact", "penetration_p95_mm", "skating_ratio", "jitter", "drift_cm", "semantic_ok_frac")
 FEET = ["sole_heel_l", "sole_toe_l", "sole_heel_r", "sole_toe_r"]
 SETS = ("test_subject", "heldout_pairs")
-MAX_SAMPLES = 16  # service.runtime.synthesizer.MAX_SAMPLES
 
 
 @dataclass
@@ -217,7 +217,8 @@ def _run_one(job: tuple[int, list[str]]) -> dict:
 
 
 def request_seed(seed: int, index: int, chunk: int) -> int:
-    return int(np.random.SeedSequence([seed, index, chunk]).generate_state(1, np.uint64)[0] >> np.uint64(1))
+    """A request seed in the service's range [0, SEED_MAX] for (run seed, sequence, chunk)."""
+    return int(np.random.SeedSequence([seed, index, chunk]).generate_state(1, np.uint32)[0]) & SEED_MAX
 
 
 def motion_take(m) -> dict[str, np.ndarray]:
@@ -270,7 +271,7 @@ def generate(ctx: Context, synth, i: int) -> tuple[list[dict], list[dict], list[
     tries = placements(fields["object_position"])
     fields["object_position"] = next(tries)
     while len(keys) < n:
-        b = min(MAX_SAMPLES, n - len(keys))
+        b = min(SAMPLES_MAX, n - len(keys))
         seed = request_seed(ctx.cfg.seed, i, chunk)
         while True:
             try:

@@ -85,11 +85,19 @@ def object_pose(placement: Placement) -> torch.Tensor:
     return t
 
 
-def default_placement(rest: RestBody, table_height: float = 0.78, distance: float = 0.38,
-                      lateral: float = 0.0) -> Placement:
-    """A table in front of the character: the object's base on it, `distance` in front of the pelvis."""
+# The service's default table: 0.8 m high for a body whose pelvis stands 0.93 m high (scaled with
+# the body, so a child reaches it as an adult does), 0.35 m in front of the pelvis.
+TABLE_HEIGHT_PER_PELVIS_HEIGHT = 0.8 / 0.93
+TABLE_DISTANCE = 0.35
+
+
+def default_placement(rest: RestBody, lateral: float = 0.0, table_height: float | None = None,
+                      distance: float = TABLE_DISTANCE) -> Placement:
+    """A table in front of the character: the object's base on it, `distance` in front of the pelvis,
+    `lateral` to its left (+x); the table's height scales with the body's unless given."""
     pelvis = rest.bone_poses[0, JOINT_INDEX["pelvis"], :3, 3]
-    return Placement(torch.tensor([float(pelvis[0]) + lateral, table_height, float(pelvis[2]) + distance]))
+    height = TABLE_HEIGHT_PER_PELVIS_HEIGHT * float(pelvis[1]) if table_height is None else table_height
+    return Placement(torch.tensor([float(pelvis[0]) + lateral, height, float(pelvis[2]) + distance]))
 
 
 def choose_sites(obj, hands: tuple[str, ...]) -> dict[str, object]:

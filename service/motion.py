@@ -6,9 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from service.limits import HOLDING
+
 # Which hand holds the object in a frame.
 HOLD_NONE, HOLD_LEFT, HOLD_RIGHT, HOLD_BOTH = 0, 1, 2, 3
-HOLD_NAMES = ("none", "left", "right", "both")
+HOLD_NAMES = HOLDING  # indexed by the codes above
 
 
 class InvalidMotion(ValueError):

@@ -67,6 +67,16 @@ TWO_HANDED_PAIRS: frozenset[tuple[str, str]] = frozenset(
         ("play", "gamecontroller"), ("wear", "headphones"), ("wear", "eyeglasses"),
     }
 )
+# Actions that take a big (two-handed) object in both hands; other actions take it in one.
+BIG_OBJECT_TWO_HANDED_ACTIONS = ("lift", "pass", "inspect")
+
+
+def grasps_with_both_hands(intent: str, obj: str, two_handed_object: bool) -> bool:
+    """The hand rule of the data and of `hands: auto`: both hands for the two-handed pairs, and for
+    lift, pass and inspect of an object that needs two hands; one hand otherwise."""
+    return (intent, obj) in TWO_HANDED_PAIRS or (two_handed_object and intent in BIG_OBJECT_TWO_HANDED_ACTIONS)
+
+
 # Actions where the second hand works on the object while one hand holds it (the object stays
 # rigidly in the holding hand; the other hand's motion is choreography only).
 ASSISTED_PAIRS: frozenset[tuple[str, str]] = frozenset(

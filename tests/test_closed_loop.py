@@ -27,9 +27,7 @@ def dataset(tmp_path_factory, body):
     val = load_split(folder, "val")
     for i in range(len(val["intent"])):
         rest = body.rest(torch.as_tensor(val["shape"][i]))
-        h = float(rest.bone_poses[0, 1, 1, 3])
-        pos = default_placement(rest, table_height=0.8 * h / 0.93, distance=0.35,
-                                lateral=LATERAL["right"] * 0.1).position
+        pos = default_placement(rest, LATERAL["right"] * 0.1).position
         val["obj_transl"][i] += pos.numpy() - val["obj_transl"][i, 0]
         val["object"][i] = OBJECTS.index("mug")
         val["hands"][i] = val["contact"][i] = [0.0, 1.0]

@@ -36,9 +36,7 @@ def dataset(tmp_path_factory, body) -> Path:
     mug = OBJECTS.index("mug")
     for i in range(len(test["intent"])):
         rest = body.rest(torch.as_tensor(test["shape"][i]))
-        h = float(rest.bone_poses[0, 1, 1, 3])
-        pos = default_placement(rest, table_height=0.8 * h / 0.93, distance=0.35,
-                                lateral=LATERAL["right"] * 0.1).position
+        pos = default_placement(rest, LATERAL["right"] * 0.1).position
         test["obj_transl"][i] += pos.numpy() - test["obj_transl"][i, 0]
         test["object"][i] = mug
         test["hands"][i] = [0.0, 1.0]

@@ -24,7 +24,19 @@ def test_grasp_puts_the_palm_on_the_object_without_penetration(body, landmarks):
         assert g.metrics["right_touching_vertices"] >= 2  # of the ~300 sparse hand vertices
         # the object is at rest and upright on the table
         assert torch.allclose(g.object_pose[:3, 1], torch.tensor([0.0, 1.0, 0.0]), atol=1e-6)
-        assert abs(float(g.object_pose[1, 3]) - 0.78) < 1e-6
+        assert abs(float(g.object_pose[1, 3]) - float(default_placement(rest).position[1])) < 1e-6
+
+
+def test_the_default_table_scales_with_the_body(body):
+    from service.grasp import TABLE_HEIGHT_PER_PELVIS_HEIGHT
+
+    heights = []
+    for h in (0.1, 0.9):
+        rest = body.rest(shape_vector({"height": h}))
+        pelvis_y = float(rest.bone_poses[0, JOINT_INDEX["pelvis"], 1, 3])
+        heights.append(float(default_placement(rest).position[1]))
+        assert heights[-1] == pytest.approx(TABLE_HEIGHT_PER_PELVIS_HEIGHT * pelvis_y)
+    assert heights[0] < heights[1] - 0.05
 
 
 def test_grasp_is_deterministic(body, landmarks):

@@ -176,9 +176,7 @@ def test_frame_zero_is_the_grasp(synth, body, landmarks):
     shape = {"height": 0.7, "weight": 0.3}
     key = synth.generate(MotionRequest(intent="pour", object="teapot", shape=shape)).keyframes[0]
     rest = body.rest(shape_vector(shape))
-    h = float(rest.bone_poses[0, 1, 1, 3])
-    g = GraspInitialiser(body, landmarks)(rest, get_object("teapot"),
-                                          default_placement(rest, 0.8 * h / 0.93, 0.35, LATERAL["right"] * 0.1))
+    g = GraspInitialiser(body, landmarks)(rest, get_object("teapot"), default_placement(rest, LATERAL["right"] * 0.1))
     np.testing.assert_allclose(key.root_translation[0], g.root.numpy(), atol=1e-6)
     np.testing.assert_allclose(key.object_translation[0], g.object_pose[:3, 3].numpy(), atol=1e-6)
     from service.body.skeleton import FINGER_JOINTS_R, JOINT_INDEX

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from service.vocabulary import ASSISTED_PAIRS, TWO_HANDED_PAIRS
+from service.vocabulary import ASSISTED_PAIRS, grasps_with_both_hands
 
 # Strokes, shakes and twists stay below half the keyframe rate (8 fps: 4 Hz) with margin, so the
 # 15 keyframes the model learns from sample each cycle at least four times instead of aliasing it.
@@ -74,7 +74,7 @@ def make_take(intent: str, obj: str, rng: np.random.Generator, amp: float, hand:
 def _beats(intent: str, obj: str, rng: np.random.Generator, amp: float, hand: str,
            two_handed_object: bool) -> Take:
     side = 1.0 if hand == "left" else -1.0  # +x is the body's left
-    two = (intent, obj) in TWO_HANDED_PAIRS or (two_handed_object and intent in ("lift", "pass", "inspect"))
+    two = grasps_with_both_hands(intent, obj, two_handed_object)
     hands: tuple[str, ...] = ("left", "right") if two else (hand,)
     beats = [Beat(0.0, "grasp")]
     wig: list[Wiggle] = []

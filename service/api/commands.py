@@ -10,6 +10,8 @@ import json
 import sys
 from pathlib import Path
 
+from service.limits import HANDS
+
 FORMAT_BY_SUFFIX = {".glb": "glb", ".gltf": "gltf", ".fbx": "fbx", ".bvh": "bvh", ".json": "json", ".ndjson": "ndjson"}
 
 
@@ -49,7 +51,7 @@ def add_generate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keyframes", type=int, default=15, help="keyframes to synthesise, 2-60")
     p.add_argument("--shape", type=parse_shape, default={}, help="body shape: name=value pairs in [0, 1], e.g. "
                    "height=0.8,gender=0.2 (gender, age, muscle, weight, height, proportions)")
-    p.add_argument("--hands", default="auto", choices=["auto", "left", "right", "both"])
+    p.add_argument("--hands", default="auto", choices=HANDS)
     p.add_argument("--object-position", type=parse_position, default=None, help="x,y,z metres, character frame")
     p.add_argument("--in-place", action="store_true", help="remove the root's horizontal translation")
     p.add_argument("--no-mesh", action="store_true", help="glb, gltf, fbx: the rig and the object, no body mesh")

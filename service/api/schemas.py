@@ -16,20 +16,12 @@ from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, StrictBool,
 from pydantic_core import PydanticCustomError
 
 from service.body.shape import DEFAULT_SHAPE, PHENOTYPES, SHAPE_DOC, SHAPE_RANGE
+from service.limits import (FPS_DEFAULT, FPS_MAX, FPS_MIN, KEYFRAMES_DEFAULT, KEYFRAMES_MAX, KEYFRAMES_MIN,
+                            POSITION_BOUND, SAMPLES_MAX, SAMPLES_MIN, SEED_MAX, WORK_MAX, Hands, Holding)
 from service.objects.ids import ID_PATTERN, ID_SCHEMA_PATTERN
 from service.vocabulary import INTENTS, OBJECTS, nearest
 
-# ---- limits (also in GET /v1/vocabulary and in the OpenAPI document) ------------------------
-KEYFRAMES_MIN, KEYFRAMES_MAX, KEYFRAMES_DEFAULT = 2, 60, 15
-FPS_MIN, FPS_MAX, FPS_DEFAULT = 1.0, 120.0, 30.0
-SAMPLES_MIN, SAMPLES_MAX = 1, 16
-SEED_MAX = 2**31 - 1
-# samples x keyframes: the work one request may ask for (16 samples of 15 keyframes, or 8 of 30).
-WORK_MAX = 240
-# object_position: a coarse box (metres, around the character's root on the floor); the runtime
-# then checks the point is within the hands' reach for the body shape.
-POSITION_BOUND = 2.5
-HANDS = ("auto", "left", "right", "both")
+# ---- limits (service/limits.py; also in GET /v1/vocabulary and in the OpenAPI document) ------
 FORMATS = ("json", "glb", "gltf", "fbx", "bvh")
 # The skeleton a file is written on: the networks' own (Anny game_engine, Unreal-mannequin names), or
 # the same motion mapped onto Anny's Mixamo rig of the same body (service/body/mixamo.py).
@@ -150,7 +142,7 @@ class MotionCreate(BaseModel):
         None, description="where the object stands at the start, metres, in the character's frame (origin on "
         "the floor under the root, +Y up, +Z ahead, +X the character's left); must be within reach for the "
         "body shape (else 422, type position_reach). Default: the model's own placement.")
-    hands: Literal["auto", "left", "right", "both"] = Field("auto", description="which hand(s) grasp the object")
+    hands: Hands = Field("auto", description="which hand(s) grasp the object")
     keyframes: StrictInt = Field(KEYFRAMES_DEFAULT, ge=KEYFRAMES_MIN, le=KEYFRAMES_MAX,
                            description="keyframes the model synthesises (the motion's length)")
     fps: float = Field(FPS_DEFAULT, ge=FPS_MIN, le=FPS_MAX, description="output frame rate (interpolated)")
@@ -276,7 +268,7 @@ class Sample(BaseModel):
     positions: list[list[Vec3]] | None = Field(None, description="per frame, per joint: world position "
                                                "(only with include_positions)")
     object: ObjectTrack
-    holding: list[Literal["none", "left", "right", "both"]] = Field(description="per frame: the hand(s) holding the object")
+    holding: list[Holding] = Field(description="per frame: the hand(s) holding the object")
     flags: list[str] = Field(description="flags from the object optimizer and the runtime")
 
 
@@ -343,7 +335,7 @@ class StreamFrameSample(BaseModel):
     rotations: list[Quat] = Field(description="per joint: node-local rotation")
     positions: list[Vec3] | None = Field(None, description="per joint: world position (only with include_positions)")
     object: dict[str, list[float]] = Field(description="translation [3] and rotation [4] of the object frame")
-    holding: Literal["none", "left", "right", "both"]
+    holding: Holding
 
 
 class StreamFrameMessage(BaseModel):

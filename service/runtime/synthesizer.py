@@ -31,17 +31,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from service.limits import FPS_MAX, FPS_MIN, HANDS, KEYFRAMES_MAX, KEYFRAMES_MIN, SAMPLES_MAX, SAMPLES_MIN, SEED_MAX
 from service.motion import HOLD_LEFT, HOLD_RIGHT, Motion
 from service.runtime.bundle import Bundle, BundleError, check_body, load_bundle
 from service.runtime.carry import carried_pose
 from service.runtime.interpolate import interpolate_motion
-from service.vocabulary import TWO_HANDED_PAIRS, is_known_pair, nearest
+from service.vocabulary import grasps_with_both_hands, is_known_pair, nearest
 
 N_ARM, N_BODY = 6, 16
-HANDS = ("auto", "left", "right", "both")
-MAX_KEYFRAMES = 60
-MAX_SAMPLES = 16
-FPS_RANGE = (1.0, 120.0)
 GRASP_CACHE_SIZE = 256
 REACH_TOLERANCE = 0.02  # m: the grasp initialiser's hand may miss its target by at most this
 # Accepted object positions, relative to the rest pelvis (x, z) and its height h (y).
@@ -513,22 +510,21 @@ class Synthesizer:
                                    "auto, left or right (the hand that starts)")
             return ("left",) if req.hands == "left" else ("right",)
         if req.hands == "auto":
-            two = (req.intent, obj.name) in TWO_HANDED_PAIRS or (
-                obj.two_handed and req.intent in ("lift", "pass", "inspect"))
+            two = grasps_with_both_hands(req.intent, obj.name, obj.two_handed)
             return ("left", "right") if two else ("right",)
         return ("left", "right") if req.hands == "both" else (req.hands,)
 
     def validate(self, req: MotionRequest) -> None:
-        if not isinstance(req.keyframes, int) or not 2 <= req.keyframes <= MAX_KEYFRAMES:
-            raise RequestError(f"keyframes = {req.keyframes!r}; accepted: an integer in [2, {MAX_KEYFRAMES}] "
+        if not isinstance(req.keyframes, int) or not KEYFRAMES_MIN <= req.keyframes <= KEYFRAMES_MAX:
+            raise RequestError(f"keyframes = {req.keyframes!r}; accepted: an integer in [{KEYFRAMES_MIN}, {KEYFRAMES_MAX}] "
                                f"(the model was trained on {self.networks.T})")
-        if not isinstance(req.num_samples, int) or not 1 <= req.num_samples <= MAX_SAMPLES:
-            raise RequestError(f"num_samples = {req.num_samples!r}; accepted: an integer in [1, {MAX_SAMPLES}]")
+        if not isinstance(req.num_samples, int) or not SAMPLES_MIN <= req.num_samples <= SAMPLES_MAX:
+            raise RequestError(f"num_samples = {req.num_samples!r}; accepted: an integer in [{SAMPLES_MIN}, {SAMPLES_MAX}]")
         fps_ok = isinstance(req.fps, (int, float)) and math.isfinite(req.fps)
-        if not (fps_ok and FPS_RANGE[0] <= req.fps <= FPS_RANGE[1]):
-            raise RequestError(f"fps = {req.fps!r}; accepted: a number in [{FPS_RANGE[0]:g}, {FPS_RANGE[1]:g}]")
-        if not isinstance(req.seed, int) or not 0 <= req.seed < 2 ** 63:
-            raise RequestError(f"seed = {req.seed!r}; accepted: an integer in [0, 2^63)")
+        if not (fps_ok and FPS_MIN <= req.fps <= FPS_MAX):
+            raise RequestError(f"fps = {req.fps!r}; accepted: a number in [{FPS_MIN:g}, {FPS_MAX:g}]")
+        if not isinstance(req.seed, int) or not 0 <= req.seed <= SEED_MAX:
+            raise RequestError(f"seed = {req.seed!r}; accepted: an integer in [0, {SEED_MAX}]")
 
     def reach_range(self, rest) -> dict[str, tuple[float, float]]:
         """The accepted object positions (m) for a body at rest: per axis [lo, hi]."""
@@ -544,9 +540,8 @@ class Synthesizer:
         rng = self.reach_range(rest)
         accepted = ", ".join(f"{a} in [{lo:.2f}, {hi:.2f}]" for a, (lo, hi) in rng.items())
         if req.object_position is None:
-            h = float(rest.bone_poses[0, 1, 1, 3])
             lateral = 0.0 if len(hands) == 2 else LATERAL[hands[0]] * 0.1
-            return default_placement(rest, table_height=0.8 * h / 0.93, distance=0.35, lateral=lateral), accepted
+            return default_placement(rest, lateral), accepted
         try:
             pos = [float(v) for v in req.object_position]
         except (TypeError, ValueError):

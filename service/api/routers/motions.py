@@ -34,6 +34,7 @@ from service.api.schemas import (
     MotionResponse,
 )
 from service.body.shape import PHENOTYPES, SHAPE_DOC
+from service.limits import Hands
 
 router = APIRouter(prefix="/v1", tags=["motions"])
 
@@ -230,7 +231,7 @@ async def _query_request(
     num_samples: int = Query(1, ge=1, le=SAMPLES_MAX, description="independent samples (animations)"),
     keyframes: int = Query(KEYFRAMES_DEFAULT, ge=KEYFRAMES_MIN, le=KEYFRAMES_MAX),
     fps: float = Query(FPS_DEFAULT, ge=FPS_MIN, le=FPS_MAX),
-    hands: Literal["auto", "left", "right", "both"] = Query("auto"),
+    hands: Hands = Query("auto"),
     in_place: bool = Query(False, description="remove the root's horizontal translation"),
     include_mesh: bool = Query(True, description=_MESH_DOC),
     include_positions: bool = Query(False, description="JSON: world joint positions per frame"),

@@ -10,7 +10,8 @@ from fastapi.responses import Response
 
 from service.api.deps import get_settings, url_prefix
 from service.api.errors import ApiError, short
-from service.api.schemas import FORMATS, HANDS, OBJECT_SCHEMA, ErrorResponse, Vocabulary, limits
+from service.api.schemas import FORMATS, OBJECT_SCHEMA, ErrorResponse, Vocabulary, limits
+from service.limits import HANDS
 from service.body.shape import SHAPE_DOC, shape_params_info
 from service.config import Settings
 from service.objects.ids import is_upload_id
