@@ -321,7 +321,7 @@ def test_unknown_names_give_the_nearest(client):
     ({"shape": {"tallness": 0.5}}, "tallness"), ({"shape": [0.5, 0.5]}, "shape"),
     ({"object_position": [0.1, 0.9]}, "object_position"), ({"object_position": [0.1, 0.9, 0.3, 1.0]}, "object_position"),
     ({"object_position": [0.1, 0.9, 30.0]}, "object_position"), ({"object_position": "near"}, "object_position"),
-    ({"hands": "three"}, "hands"), ({"format": "fbx"}, "format"), ({"samples": 2}, "samples"),
+    ({"hands": "three"}, "hands"), ({"format": "obj"}, "format"), ({"samples": 2}, "samples"),
     ({"num_samples": 16, "keyframes": 60}, "body"), ({"intent": 5}, "intent"),
 ])
 def test_bad_numbers_and_shapes_give_422(client, body, where):
@@ -567,3 +567,91 @@ def test_no_500_in_the_metrics(client):
     assert {"200", "422", "404"} <= counted
     assert "500" not in counted
     assert not any(math.isnan(float(line.split()[-1])) for line in lines)
+
+
+# ---- game-engine formats: fbx, bvh, skeleton=mixamo, sample (service/export, service/body/mixamo.py) ----
+from service.export import fbx  # noqa: E402  (this section's own imports)
+
+FBX, BVH = "application/vnd.autodesk.fbx", "application/x-bvh"
+
+
+def test_fbx_and_bvh_by_format_and_by_accept(client):
+    if not fbx.available():
+        pytest.skip(fbx.INSTALL_HINT)
+    r = post(client, seed=5, keyframes=6, num_samples=2, format="fbx")
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"] == FBX and r.content[:18] == b"Kaydara FBX Binary"
+    assert r.headers["Content-Disposition"] == 'inline; filename="drink-mug-5.fbx"'
+    again = client.get(f"/v1/motions/{r.headers['X-Motion-Id']}.fbx")
+    assert again.status_code == 200 and again.content == r.content  # deterministic, served from the cache
+    b = client.post("/v1/motions", json={**BASE, "seed": 5, "keyframes": 6, "num_samples": 2, "sample": 1},
+                    headers={"Accept": BVH})
+    assert b.status_code == 200 and b.headers["content-type"] == BVH and b.content.startswith(b"HIERARCHY\nROOT Root")
+    assert b.headers["X-Motion-Id"] == r.headers["X-Motion-Id"]
+    assert b"JOINT prop" in b.content
+    b0 = client.get(f"/v1/motions/{r.headers['X-Motion-Id']}.bvh")  # sample 0 differs from sample 1
+    assert b0.status_code == 200 and b0.content != b.content
+
+
+def test_bvh_sample_range(client):
+    r = post(client, seed=5, keyframes=6, num_samples=2, format="bvh", sample=2)
+    assert r.status_code == 422 and "sample" in r.text
+    ok = post(client, seed=5, keyframes=6, num_samples=2, format="bvh")
+    bad = client.get(f"/v1/motions/{ok.headers['X-Motion-Id']}.bvh?sample=3")
+    assert bad.status_code == 422 and bad.json()["error"] == "invalid_request", bad.text
+
+
+def test_mixamo_by_query_url(client):
+    r = client.get("/v1/motions.bvh", params={"intent": "drink", "object": "mug", "keyframes": 6,
+                                               "skeleton": "mixamo"})
+    assert r.status_code == 200, r.text
+    assert r.content.startswith(b"HIERARCHY\nROOT mixamorig:Hips") and "mixamo" in r.headers["ETag"]
+    bad = client.get("/v1/motions.glb", params={"intent": "drink", "object": "mug", "skeleton": "unreal"})
+    assert bad.status_code == 422 and "skeleton" in bad.text
+
+
+def test_every_gltf_option_combination_validates(client, tmp_path):
+    """format x include_mesh x skeleton x in_place, real responses: 0 errors, 0 warnings."""
+    files = []
+    for in_place in (False, True):
+        for skeleton in ("game_engine", "mixamo"):
+            for fmt in ("glb", "gltf"):
+                for mesh in (True, False):
+                    r = post(client, seed=3, keyframes=6, num_samples=2, format=fmt, include_mesh=mesh,
+                             skeleton=skeleton, in_place=in_place)
+                    assert r.status_code == 200, r.text
+                    files.append(tmp_path / f"{in_place}-{skeleton}-{mesh}.{fmt}")
+                    files[-1].write_bytes(r.content)
+    reports = validate(*files)
+    assert len(reports) == len(files) == 16
+    for path, rep in zip(files, reports):
+        assert rep["errors"] == 0 and rep["warnings"] == 0, (path.name, rep["messages"])
+
+
+def test_clip_names_say_what_they_are(client):
+    g = post(client, seed=9, keyframes=6, num_samples=2, format="gltf").json()
+    assert [a["name"] for a in g["animations"]] == ["drink_mug_seed9_s0", "drink_mug_seed9_s1"]
+    assert all(":" not in n.get("name", "") for n in g["nodes"])
+
+
+def test_fbx_without_blender_is_a_501_saying_how_to_install(monkeypatch, body):
+    """The engine's answer (the workers of the app above may be other processes, so it is asked
+    directly): 501 fbx_unavailable with the install command."""
+    from types import SimpleNamespace
+
+    import torch
+
+    from service.api.engine import Engine
+    from service.api.errors import ApiError
+    from test_export_gltf import make_motion
+
+    monkeypatch.setattr(fbx, "blender_python", lambda: None)
+    shape = torch.full((6,), 0.5)
+    m = make_motion(0, shape)
+    m.object_name = "mug"
+    item = SimpleNamespace(id="0" * 32, seed=1, motions=[m],
+                           spec={"intent": "drink", "object": "mug"})
+    engine = SimpleNamespace(body=body, settings=SimpleNamespace(anny_cache_dir=None))
+    with pytest.raises(ApiError) as e:
+        Engine._export_file(engine, item, "fbx", body.rest(shape), 30.0, True, "game_engine", 0)
+    assert e.value.status == 501 and e.value.code == "fbx_unavailable" and "make blender" in e.value.message

@@ -136,6 +136,7 @@ def motion_to_fbx(motions: Sequence, body, rest, *, fps: float, include_mesh: bo
     prop bone, the object bound to it, one take per sample named by clip_names, at `fps`."""
     from service.export.gltf import motion_to_gltf
 
+    worker()  # FbxUnavailable before any work
     glb = motion_to_gltf(motions, body, rest, include_mesh=include_mesh, object_mesh=object_mesh, fps=fps,
                          clip_names=clip_names)
     return glb_to_fbx(glb, fps)
