@@ -14,6 +14,8 @@ End to end (`Synthesizer.generate`, grasp + networks + forward kinematics + obje
 interpolation to 30 fps; skipped with --no-generate):
   generate_ms_p50, generate8_ms_p50 and the per-stage medians of the 1-sample request
 plus, when `service.optimizer.benchmark.run_benchmark` exists, its keys (skipped with --no-optimizer).
+Output formats (service/export/bench.py; skipped with --no-formats, alone with --formats-only):
+  format_<fmt>[_mixamo][_rig]_export_ms_p50 and _bytes_p50 for json, glb, gltf, bvh, fbx.
 Medians over `--repeats` runs; these machines are noisy, so compare numbers from one run only.
 """
 
@@ -175,6 +177,10 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-generate", action="store_true", help="skip the end-to-end request timing")
     parser.add_argument("--no-optimizer", action="store_true", help="skip the object optimizer's benchmark")
     parser.add_argument("--no-http", action="store_true", help="skip the HTTP benchmark (starts a local server)")
+    parser.add_argument("--no-formats", action="store_true", help="skip the output formats' export benchmark")
+    parser.add_argument("--formats-only", action="store_true", help="only the output formats' export benchmark "
+                        "(what glb, gltf, fbx, bvh and the mixamo skeleton add to a request, and file sizes)")
+    parser.add_argument("--format-repeats", type=int, default=7, help="motions for the formats' benchmark")
 
 
 def run_bench(args: argparse.Namespace) -> int:
@@ -183,8 +189,18 @@ def run_bench(args: argparse.Namespace) -> int:
     settings = get_settings()
     bundle = args.bundle or settings.model_dir
     threads = args.threads or settings.ort_threads
+    if args.formats_only:
+        from service.export.bench import bench_formats
+
+        out = bench_formats(args.format_repeats)
+        print(json.dumps(out) if args.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+        return 0
     out = run_all(bundle, repeats=args.repeats, threads=threads, generate=not args.no_generate,
                   optimizer=not args.no_optimizer, http=not args.no_http)
+    if not args.no_formats:
+        from service.export.bench import bench_formats
+
+        out.update(bench_formats(args.format_repeats))
     if args.json:
         print(json.dumps(out))
     else:
