@@ -107,9 +107,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -218,9 +219,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -586,9 +588,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -953,9 +956,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1322,9 +1326,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1690,9 +1695,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2052,9 +2058,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2179,9 +2186,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2305,9 +2313,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2433,9 +2442,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2560,9 +2570,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2681,9 +2692,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2801,9 +2813,10 @@ paths:
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape); and for free text near no
-            intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents and
-            their cosine similarity)'
+            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
+            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
+            and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2965,6 +2978,7 @@ paths:
           anyOf:
           - type: string
             maxLength: 100
+            pattern: ^[A-Za-z0-9](\.?[A-Za-z0-9_ -])*\.(glb|gltf|obj|stl|ply|GLB|GLTF|OBJ|STL|PLY)$
           - type: 'null'
           description: 'the file''s name, for its extension only (no path: ''/'', ''\\'' and ''..'' are
             refused)'
@@ -2978,6 +2992,7 @@ paths:
           anyOf:
           - type: string
             maxLength: 64
+            pattern: ^[A-Za-z0-9](\.?[A-Za-z0-9_ -])*$
           - type: 'null'
           description: a label (letters, digits, '.', '_', '-', ' ')
           title: Name
@@ -3048,6 +3063,7 @@ paths:
           anyOf:
           - type: string
             maxLength: 400
+            pattern: ^(pass|offhand|lift|inspect|drink|pour|toast|eat|peel|brush|squeeze|see|takepicture|browse|wear|clean|call|play|fly|on|cook|chop|use|staple|stamp|screw|shake|open|set)(,(pass|offhand|lift|inspect|drink|pour|toast|eat|peel|brush|squeeze|see|takepicture|browse|wear|clean|call|play|fly|on|cook|chop|use|staple|stamp|screw|shake|open|set))*$
           - type: 'null'
           description: 'comma-separated intents it supports (default: inferred from its kind)'
           title: Intents
@@ -3059,6 +3075,7 @@ paths:
           anyOf:
           - type: string
             maxLength: 100
+            pattern: ^-?[0-9]{1,6}(\.[0-9]{1,9})?,-?[0-9]{1,6}(\.[0-9]{1,9})?,-?[0-9]{1,6}(\.[0-9]{1,9})?$
           - type: 'null'
           description: 'x,y,z: the functional point in the file''s coordinates (default: inferred: a rim,
             a cap, a working end)'
@@ -3087,8 +3104,10 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorResponse'
         '422':
-          description: not a mesh, empty, degenerate, non-manifold beyond repair, an implausible size,
-            external file references, bad options
+          description: 'what the file''s contents make wrong, in details[].type: empty, not_a_mesh, unknown_format,
+            not_finite, degenerate, non_manifold, implausible_size, external_reference, no_grasp_site,
+            unprocessable_mesh (not a mesh, empty, degenerate, non-manifold beyond repair, an implausible
+            size, external file references); or an option out of its pattern'
           content:
             application/json:
               schema:

@@ -17,9 +17,11 @@ import zlib
 
 import schemathesis
 
+from service.api.routers.objects import CONTENT_ERRORS
 from service.vocabulary import INTENTS
 
-COMBINED_LIMITS = {"work_limit", "output_limit", "position_reach", "intent_unresolved"}
+COMBINED_LIMITS = {"work_limit", "output_limit", "position_reach", "intent_unresolved", "unknown_uploaded_object"}
+UPLOAD_CONTENT = set(CONTENT_ERRORS)  # POST /v1/objects: what only the uploaded file's contents can make wrong
 
 
 @schemathesis.check
@@ -32,7 +34,7 @@ def valid_data_refused_only_by_combined_limits(ctx, response, case):
         types = {d.get("type") for d in body.get("details", [])}
     except (ValueError, AttributeError):
         types, body = set(), {}
-    if not types & COMBINED_LIMITS:
+    if not types & COMBINED_LIMITS and not (case.path == "/v1/objects" and types & UPLOAD_CONTENT):
         raise AssertionError(f"schema-valid data got 422 for a reason that is not a documented combined limit: "
                              f"{str(body.get('message', response.content[:200]))[:300]}")
     return None

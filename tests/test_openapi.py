@@ -38,7 +38,9 @@ def test_openapi_documents_the_api():
     schemas = doc["components"]["schemas"]
     req = schemas["MotionCreate"]["properties"]
     assert req["fps"]["minimum"] == 1 and req["fps"]["maximum"] == 120 and req["num_samples"]["maximum"] == 16
-    assert "mug" in req["object"]["enum"] and "free text" in req["intent"]["description"]  # intents: words or text
+    assert "mug" in req["object"]["anyOf"][0]["enum"] and "free text" in req["intent"]["description"]  # intents: words or text
+    assert req["object"]["anyOf"][1]["pattern"] == "^obj_[0-9a-f]{24}$"  # or an uploaded object's id
+    assert {"/v1/objects", "/v1/objects/{object_id}"} <= set(paths)
     stream = paths["/v1/motions/stream"]["post"]["responses"]
     assert "application/x-ndjson" in stream["200"]["content"] and "Retry-After" in stream["503"]["headers"]
     for message in ("StreamHeaderMessage", "StreamFrameMessage", "StreamEndMessage"):
@@ -56,7 +58,7 @@ def test_openapi_spells_out_the_strict_request_and_its_errors():
         assert t in post["responses"]["422"]["description"], t
     query = {p["name"]: p for p in doc["paths"]["/v1/motions.glb"]["get"]["parameters"]}
     assert query["object_position"]["schema"]["anyOf"][0]["pattern"].startswith("^")
-    assert "mug" in query["object"]["schema"]["enum"] and "free text" in query["intent"]["description"]
+    assert "mug" in query["object"]["schema"]["anyOf"][0]["enum"] and "free text" in query["intent"]["description"]
     by_id = doc["paths"]["/v1/motions/{motion_id}"]["get"]["parameters"][0]
     assert by_id["schema"]["pattern"] == "^[0-9a-f]{32}$"
     req = doc["components"]["schemas"]["MotionCreate"]["properties"]

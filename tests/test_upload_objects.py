@@ -233,11 +233,13 @@ def test_upload_fetch_and_generate_over_http(client):
 
 def test_http_refusals(client):
     good = as_file(sample("dice").build(), "stl")
-    for name in ("../../etc/passwd.stl", "a/b.stl", "..stl", "x\\y.stl"):
+    for name in ("../../etc/passwd.stl", "a/b.stl", "..stl", "x\\y.stl", "a.stl\n", "a..stl", "a.fbx"):
         r = client.post("/v1/objects", params={"filename": name}, content=good)
-        assert r.status_code == 422 and "refused" in r.json()["message"], name
+        assert r.status_code == 422 and r.json()["details"][0]["loc"][-1] == "filename", name
     assert client.post("/v1/objects?name=../x", content=good).status_code == 422
-    assert client.post("/v1/objects?filename=a.fbx", content=good).status_code == 415
+    assert client.post("/v1/objects", content=good, headers={"Content-Type": "image/png"}).status_code == 415
+    r = client.post("/v1/objects", content=b"\x01\x02 no mesh here", headers={"Content-Type": "application/octet-stream"})
+    assert r.status_code == 422 and r.json()["details"][0]["type"] == "unknown_format"
     assert client.post("/v1/objects?format=obj", content=b"").status_code == 422
     r = client.post("/v1/objects?format=stl&units=km", content=good)
     assert r.status_code == 422 and r.json()["details"][0]["accepted"] == ["m", "cm", "mm", "in"]

@@ -42,7 +42,7 @@ def server(tmp_path_factory):
     settings = get_settings()
     if not (settings.model_dir / "manifest.json").is_file():
         pytest.xfail(f"no model bundle at {settings.model_dir}: the bundled default model has not landed")
-    settings = replace(settings, store_backend="memory")
+    settings = replace(settings, store_backend="memory", object_dir=tmp_path_factory.mktemp("objects"))
     app = create_app(settings, load="sync")
     assert app.state.engine.ready, app.state.engine.error
     port = free_port()
@@ -141,3 +141,20 @@ def test_screenshot_shows_a_body(rendered):
     assert ys.max() - ys.min() > 0.3 * H  # a figure, not a speck
     blue = (b > 100) & (b > r + 40) & (b > g + 20)  # the object
     assert blue.sum() > 50, f"object pixels: {blue.sum()}"
+
+
+def test_viewer_plays_an_uploaded_object(server):
+    """An object uploaded (POST /v1/objects, as the page's upload button does) and opened by its id:
+    the page takes its name and intents from GET /v1/objects/{id}, lists it, and plays its motion."""
+    from service.objects.upload_samples import as_file, sample
+
+    page = httpx.get(f"{server}/viewer").text
+    assert 'id="upload"' in page and "accept=\".glb,.gltf,.obj,.stl,.ply\"" in page
+    up = httpx.post(f"{server}/v1/objects?filename=tumbler.obj&name=tumbler",
+                    content=as_file(sample("tumbler").build(), "obj"), timeout=60)
+    assert up.status_code == 201, up.text[:300]
+    oid = up.json()["id"]
+    status, _ = open_page(server, f"object={oid}&intent=drink&seed=2&paused=1&t=0.5", budget_ms=20000)
+    assert status.get("ok"), status.get("error")
+    assert status["upload"] == {"id": oid, "name": "tumbler", "kind": "vessel", "intents": up.json()["intents"]}
+    assert status["request"]["object"] == oid and status["skinnedMeshes"] == 1 and status["meshes"] == 2

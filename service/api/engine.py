@@ -532,7 +532,7 @@ def _stage_name(key: str) -> str:
 
 
 # The runtime's refusals by the type the API documents (a combined limit: 422 for schema-valid input).
-_ERROR_TYPES = {"UnreachableError": "position_reach"}
+_ERROR_TYPES = {"UnreachableError": "position_reach", "UnknownUploadError": "unknown_uploaded_object"}
 
 
 def _request_error(e: ValueError) -> ApiError:

@@ -13,7 +13,8 @@ check (one JSON object): every sample of service/objects/upload_samples.py uploa
   generated for each of its natural intents (--samples per pair, seeds 0..), measured with the
   evaluation's own code (model_export/synth/check.py `SequenceMeasurer`: contact within 1 cm on
   held frames, penetration of the hand into the object per frame, the per-intent semantic check):
-  contact (fraction of held frames), penetration_p95_mm, semantic_ok_frac, and per pair.
+  contact (fraction of held frames), penetration_p95_mm, semantic_ok_frac, and per pair; with
+  --library, the same for the library object each resembles most (same intent, same seeds).
 """
 
 from __future__ import annotations
@@ -97,9 +98,10 @@ def bench(repeats: int = 5, faces: int = 50_000, big_faces: int = 1_000_000) -> 
     return out
 
 
-def check(samples: int = 5, names: list[str] | None = None, progress: bool = False) -> dict:
+def check(samples: int = 5, names: list[str] | None = None, progress: bool = False, reference: bool = False) -> dict:
     from model_export.evaluate import motion_take
     from model_export.synth.check import SequenceMeasurer
+    from service.objects import get_object
     from service.objects.resemblance import blend
     from service.objects.store import DiskObjectStore, use_object_dir
     from service.objects.upload import UploadOptions, prepare
@@ -111,30 +113,45 @@ def check(samples: int = 5, names: list[str] | None = None, progress: bool = Fal
     root = Path(tempfile.mkdtemp(prefix="imos-objects-check-"))
     use_object_dir(root)
     store = DiskObjectStore(root)
-    rows, frames, ok, pens, sem = [], 0, 0, [], []
+    rows, frames, ok, pens, sem, lib_sem = [], 0, 0, [], [], []
+
+    def measure(motions, spec) -> tuple[int, int, list[float], list[bool]]:
+        """Held frames, frames in contact, per-frame penetration (mm), semantic check per take."""
+        n, good, pen, ok_ = 0, 0, [], []
+        for m in motions:
+            take = motion_take(m)
+            q = measurer.measure(take["rot6d"], take["root_transl"], take["obj_transl"], take["obj_rot6d"],
+                                 take["contact"], m.shape, spec, m_intent[0])
+            n, good = n + q["contact_frames"], good + q["contact_ok"]
+            pen += list(q["penetration_mm"])
+            ok_.append(bool(q["semantic_ok"]))
+        return n, good, pen, ok_
+
+    m_intent = [""]
     for s in SAMPLES:
         if names and s.name not in names:
             continue
         obj = prepare(as_file(s.build(), "glb"), UploadOptions(format="glb", name=s.name))
         store.put(obj)
         for intent in s.intents:
+            m_intent[0] = intent
             t0 = time.perf_counter()
             res = synth.generate(MotionRequest(intent=intent, object=obj.id, seed=0, num_samples=samples))
             row = {"object": s.name, "kind": obj.kind, "intent": intent, "seconds": round(time.perf_counter() - t0, 2),
                    "condition": blend(obj.library_distances, intent),
                    "flags": sorted({f for m in res.motions for f in m.flags})}
-            r_frames, r_ok, r_pen, r_sem = 0, 0, [], []
-            for m in res.motions:
-                take = motion_take(m)
-                q = measurer.measure(take["rot6d"], take["root_transl"], take["obj_transl"], take["obj_rot6d"],
-                                     take["contact"], m.shape, obj.spec, intent)
-                r_frames += q["contact_frames"]
-                r_ok += q["contact_ok"]
-                r_pen += list(q["penetration_mm"])
-                r_sem.append(bool(q["semantic_ok"]))
+            r_frames, r_ok, r_pen, r_sem = measure(res.motions, obj.spec)
             row.update(contact=round(r_ok / max(r_frames, 1), 4),
                        penetration_p95_mm=round(float(np.percentile(r_pen, 95)) if r_pen else 0.0, 3),
                        semantic_ok_frac=round(float(np.mean(r_sem)), 3))
+            if reference:  # the library object it resembles most, same intent and seeds
+                lib = row["condition"][0][0]
+                ref = synth.generate(MotionRequest(intent=intent, object=lib, seed=0, num_samples=samples))
+                f2, ok2, pen2, sem2 = measure(ref.motions, get_object(lib))
+                row["library"] = {"object": lib, "contact": round(ok2 / max(f2, 1), 4),
+                                  "penetration_p95_mm": round(float(np.percentile(pen2, 95)) if pen2 else 0.0, 3),
+                                  "semantic_ok_frac": round(float(np.mean(sem2)), 3)}
+                lib_sem += sem2
             rows.append(row)
             frames, ok, pens, sem = frames + r_frames, ok + r_ok, pens + r_pen, sem + r_sem
             if progress:
@@ -143,6 +160,8 @@ def check(samples: int = 5, names: list[str] | None = None, progress: bool = Fal
            "contact": round(ok / max(frames, 1), 4),
            "penetration_p95_mm": round(float(np.percentile(pens, 95)) if pens else 0.0, 3),
            "semantic_ok_frac": round(float(np.mean(sem)) if sem else 0.0, 4), "rows": rows}
+    if reference:
+        out["library_semantic_ok_frac"] = round(float(np.mean(lib_sem)) if lib_sem else 0.0, 4)
     out["targets_met"] = {"contact": out["contact"] >= TARGETS["contact"],
                           "penetration_p95_mm": out["penetration_p95_mm"] <= TARGETS["penetration_p95_mm"],
                           "semantic_ok_frac": out["semantic_ok_frac"] >= TARGETS["semantic_ok_frac"]}
@@ -159,12 +178,14 @@ def add_objects_arguments(parser: argparse.ArgumentParser) -> None:
     c.add_argument("--samples", type=int, default=5, help="takes per (object, intent) pair")
     c.add_argument("--only", nargs="*", default=None, help="sample names (default: all)")
     c.add_argument("--progress", action="store_true", help="each pair's row on stderr as it is done")
+    c.add_argument("--library", action="store_true", help="also the library object each resembles most, same "
+                   "intent and seeds (library_semantic_ok_frac, rows[].library)")
 
 
 def run_objects(args: argparse.Namespace) -> int:
     if args.objects_cmd == "bench":
         out = bench(args.repeats, args.faces, args.big_faces)
     else:
-        out = check(args.samples, args.only, args.progress)
+        out = check(args.samples, args.only, args.progress, args.library)
     print(json.dumps(out))
     return 0

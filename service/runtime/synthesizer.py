@@ -76,6 +76,10 @@ class UnreachableError(RequestError):
     pass
 
 
+class UnknownUploadError(UnknownObjectError):
+    """An upload id (service.objects.ids) with no uploaded object behind it (never uploaded, or evicted)."""
+
+
 # ---- request and result ----------------------------------------------------------------------------
 
 
@@ -416,7 +420,7 @@ class Synthesizer:
 
         uploaded = uploaded_object(name)
         if uploaded is None:
-            raise UnknownObjectError(name, tuple(self.objects), extra="; no uploaded object has this id "
+            raise UnknownUploadError(name, tuple(self.objects), extra="; no uploaded object has this id "
                                      "(upload it with POST /v1/objects; uploads are evicted when the store is full)")
         return uploaded
 

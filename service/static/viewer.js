@@ -249,13 +249,47 @@ async function loadGlb(url, q) {
 
 // ---- the controls -------------------------------------------------------------------------------
 let vocabulary = null;
+const uploads = [];  // uploaded objects: { id, name, intents } (POST /v1/objects)
 function fillObjects(preferred) {
   const intent = vocabulary.intents.find((i) => i.name === $('intent').value);
   const names = intent ? intent.objects : vocabulary.objects.map((o) => o.name);
-  $('object').replaceChildren(...names.map((n) => new Option(n, n)));
-  $('object').value = names.includes(preferred) ? preferred : names[0];
+  const mine = uploads.filter((u) => !intent || u.intents.includes(intent.name));
+  $('object').replaceChildren(...mine.map((u) => new Option(`${u.name} (upload)`, u.id)),
+    ...names.map((n) => new Option(n, n)));
+  const values = mine.map((u) => u.id).concat(names);
+  $('object').value = values.includes(preferred) ? preferred : values[0];
 }
 
+function addUpload(doc) {
+  if (!uploads.some((u) => u.id === doc.id)) uploads.unshift({ id: doc.id, name: doc.name, intents: doc.intents });
+  if (!doc.intents.includes($('intent').value)) {  // the object's natural intent, else its first
+    const natural = doc.intents.find((i) => !['lift', 'pass', 'inspect', 'offhand'].includes(i));
+    $('intent').value = natural || doc.intents[0];
+  }
+  fillObjects(doc.id);
+  report({ upload: { id: doc.id, name: doc.name, kind: doc.kind, intents: doc.intents } });
+}
+
+async function uploadFile(file) {
+  message(`uploading ${file.name}\u2026`);
+  const name = file.name.replace(/\.[^.]*$/, '').replace(/[^A-Za-z0-9._ -]/g, '_').slice(0, 64) || 'object';
+  const q = new URLSearchParams({ filename: file.name.replace(/[^A-Za-z0-9._ -]/g, '_').slice(-100), name });
+  const res = await fetch(api('./v1/objects?' + q), { method: 'POST', body: file,
+    headers: { 'Content-Type': 'application/octet-stream' } });
+  const doc = await res.json();
+  if (!res.ok) throw new Error(`upload: ${res.status} ${doc.message || ''}`);
+  addUpload(doc);
+  message(`${doc.name}: ${doc.kind}, ${doc.grasp.replace('_', ' ')}, like ${doc.condition.nearest[0].object}`);
+  return doc;
+}
+
+$('upload').addEventListener('change', () => {
+  const file = $('upload').files[0];
+  if (file) uploadFile(file).then(() => generate()).catch((e) => {
+    message(String(e.message || e));
+    report({ ok: false, state: 'error', error: String(e.message || e) });
+  });
+});
 $('intent').addEventListener('change', () => fillObjects($('object').value));
 $('generate').addEventListener('click', () => generate());
 $('reseed').addEventListener('click', () => { $('seed').value = String(Math.floor(Math.random() * 2147483647)); generate(); });
@@ -293,7 +327,17 @@ async function main() {
   vocabulary = await res.json();
   $('intent').replaceChildren(...vocabulary.intents.map((i) => new Option(i.name, i.name)));
   $('intent').value = params.get('intent') || 'drink';
-  fillObjects(params.get('object') || 'mug');
+  const wanted = params.get('object') || 'mug';
+  if (/^obj_[0-9a-f]{24}$/.test(wanted)) {  // an uploaded object: its name and intents
+    const up = await fetch(api('./v1/objects/' + wanted));
+    if (!up.ok) throw new Error(`object ${wanted}: ${up.status}`);
+    const doc = await up.json();
+    const keep = params.get('intent');
+    addUpload(doc);
+    if (keep) { $('intent').value = keep; fillObjects(wanted); }
+  } else {
+    fillObjects(wanted);
+  }
   $('seed').value = params.get('seed') || '0';
   $('samples').value = params.get('num_samples') || params.get('samples') || '1';
   if (params.get('paused') === '1') playing = false;

@@ -47,7 +47,8 @@ _ERRORS = {
           "(nearest valid names for an unknown intent or object). Also for a schema-valid request over a "
           "combined limit (details[].type): work_limit (num_samples x keyframes <= 240), output_limit "
           "(frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES), position_reach (object_position out of reach "
-          "for the body shape); and for free text near no intent: intent_unresolved (details[].nearest and "
+          "for the body shape), unknown_uploaded_object (an upload id with no uploaded object: never uploaded, "
+          "or evicted); and for free text near no intent: intent_unresolved (details[].nearest and "
           "details[].scores: the nearest intents and their cosine similarity)"},
     500: {"model": ErrorResponse, "description": "a generation worker failed (a fault, never bad input)"},
     501: {"model": ErrorResponse, "description": "format fbx on a server without Blender's Python module (error "

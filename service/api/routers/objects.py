@@ -12,6 +12,7 @@ GET /v1/objects/{id}.glb (service/api/routers/vocabulary.py, with the library's)
 from __future__ import annotations
 
 import asyncio
+import logging
 import re
 import threading
 import time
@@ -22,13 +23,24 @@ from fastapi.responses import Response
 from service.api.deps import url_prefix
 from service.api.errors import ApiError, short
 from service.api.schemas import UPLOAD_ID_PATTERN, ErrorResponse, ObjectUpload
+from service.vocabulary import INTENTS
 
 router = APIRouter(prefix="/v1", tags=["objects"])
+log = logging.getLogger("service.api")
 
 UPLOAD_CONCURRENCY = 2
-# A file name is a label for its extension: letters, digits, ".", "_", "-", " ", no path, no "..".
-FILENAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._ -]{0,99}")
-NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._ -]{0,63}")
+# A file name is a label for its extension: letters, digits, ".", "_", "-", " ", no path, no "..",
+# one of the accepted extensions. FastAPI checks the patterns (422), and they are in the OpenAPI document.
+# (No look-ahead: the validator's regex has none. A "." is followed by a character that is not one.)
+FILENAME_PATTERN = r"^[A-Za-z0-9](\.?[A-Za-z0-9_ -])*\.(glb|gltf|obj|stl|ply|GLB|GLTF|OBJ|STL|PLY)$"
+NAME_PATTERN = r"^[A-Za-z0-9](\.?[A-Za-z0-9_ -])*$"
+_NUMBER = r"-?[0-9]{1,6}(\.[0-9]{1,9})?"
+POINT_PATTERN = rf"^{_NUMBER},{_NUMBER},{_NUMBER}$"
+_WORD = "(" + "|".join(INTENTS) + ")"
+INTENTS_PATTERN = rf"^{_WORD}(,{_WORD})*$"
+# What only the file's contents can make wrong (details[].type of a 422; tests/schemathesis_hooks.py).
+CONTENT_ERRORS = ("empty", "not_a_mesh", "unknown_format", "not_finite", "degenerate", "non_manifold",
+                  "implausible_size", "external_reference", "no_grasp_site", "unprocessable_mesh")
 CONTENT_TYPES = {"model/gltf-binary": "glb", "model/gltf+json": "gltf", "model/obj": "obj", "model/stl": "stl",
                  "application/sla": "stl", "model/x-stl": "stl", "application/vnd.ms-pki.stl": "stl",
                  "model/ply": "ply", "application/ply": "ply", "text/plain": None, "application/octet-stream": None}
@@ -58,38 +70,29 @@ def _invalid(param: str, message: str, accepted) -> ApiError:
 def _upload_format(fmt: str | None, filename: str | None, content_type: str, data: bytes) -> str:
     from service.objects.upload import FORMATS, sniff_format
 
-    if filename is not None:
-        if not FILENAME_RE.fullmatch(filename) or ".." in filename:
-            raise _invalid("filename", f"file name {short(filename)!r} is refused: a plain name (letters, digits, "
-                           "'.', '_', '-', ' '), no path and no '..'", "e.g. mug.glb")
     if fmt is not None:
         return fmt
-    if filename is not None and "." in filename:
-        ext = filename.rsplit(".", 1)[1].lower()
-        if ext not in FORMATS:
-            raise ApiError(415, "unsupported_format", f"file extension .{short(ext, 16)} is not accepted; accepted: "
-                           f"{', '.join(FORMATS)}", accepted={"formats": list(FORMATS)})
-        return ext
+    if filename is not None:
+        return filename.rsplit(".", 1)[1].lower()
     mime = content_type.split(";")[0].strip().lower()
     if CONTENT_TYPES.get(mime):
         return CONTENT_TYPES[mime]
+    if mime and mime not in CONTENT_TYPES:
+        raise ApiError(415, "unsupported_media_type", f"Content-Type {short(mime)!r} is not a mesh type; accepted: "
+                       f"{', '.join(CONTENT_TYPES)} (or give format=)", accepted={"content_types": list(CONTENT_TYPES)})
     sniffed = sniff_format(data)
     if sniffed is None:
-        raise ApiError(415, "unsupported_format", "the format could not be told from the file; give format= (one of "
-                       f"{', '.join(FORMATS)}) or a filename with its extension", accepted={"formats": list(FORMATS)})
+        message = (f"the format could not be told from the file; give format= (one of {', '.join(FORMATS)}) or a "
+                   "filename with its extension")
+        raise ApiError(422, "unknown_format", message, details=[{"loc": ["body"], "msg": message,
+                                                                 "type": "unknown_format"}],
+                       accepted={"formats": list(FORMATS)})
     return sniffed
 
 
-def _point(text: str | None, param: str):
-    if text is None:
-        return None
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 3 or not all(abs(v) < 1e6 for v in values):
-        raise _invalid(param, f"{param} must be three comma-separated finite numbers x,y,z", "x,y,z in the file's units")
-    return values
+def _point(text: str | None):
+    """x,y,z (the query's pattern has checked it)."""
+    return None if text is None else tuple(float(v) for v in text.split(","))
 
 
 def object_document(obj, *, prefix: str, created: bool, timings: dict | None = None) -> dict:
@@ -119,9 +122,16 @@ def _ingest(store, data: bytes, options) -> tuple[object, bool, dict]:
     existing = store.get(object_id(data, options))
     if existing is not None:
         return existing, False, {"total": round(1000 * (time.perf_counter() - t0), 3)}
-    from service.objects.upload import prepare
+    from service.objects.upload import UploadError, prepare
 
-    obj = prepare(data, options)
+    try:
+        obj = prepare(data, options)
+    except UploadError:
+        raise
+    except Exception as e:  # geometry the inference cannot handle (a degenerate hull, ...): the client's file
+        log.warning("upload: could not process a %s file of %d bytes", options.format, len(data), exc_info=True)
+        raise UploadError(422, "unprocessable_mesh", f"the mesh could not be processed ({type(e).__name__}: "
+                          f"{str(e)[:160]}); is it one closed solid?") from None
     t1 = time.perf_counter()
     created = store.put(obj)
     t2 = time.perf_counter()
@@ -144,16 +154,19 @@ def ingest_sync(store, data: bytes, options):
                         413: {"model": ErrorResponse, "description": "over IMOS_OBJECT_MAX_UPLOAD_BYTES or the "
                               "face limit"},
                         415: {"model": ErrorResponse, "description": "not one of the accepted formats"},
-                        422: {"model": ErrorResponse, "description": "not a mesh, empty, degenerate, non-manifold "
-                              "beyond repair, an implausible size, external file references, bad options"},
+                        422: {"model": ErrorResponse, "description": "what the file's contents make wrong, in "
+                              "details[].type: " + ", ".join(CONTENT_ERRORS) + " (not a mesh, empty, degenerate, "
+                              "non-manifold beyond repair, an implausible size, external file references); or an "
+                              "option out of its pattern"},
                         503: {"model": ErrorResponse, "description": "uploads busy (Retry-After)"}})
 async def post_object(
     request: Request,
     format: str | None = Query(None, description="glb, gltf, obj, stl or ply (default: from filename, "
                                "Content-Type or the bytes)", json_schema_extra={"enum": ["glb", "gltf", "obj", "stl", "ply"]}),
-    filename: str | None = Query(None, max_length=100, description="the file's name, for its extension only "
-                                 "(no path: '/', '\\\\' and '..' are refused)"),
-    name: str | None = Query(None, max_length=64, description="a label (letters, digits, '.', '_', '-', ' ')"),
+    filename: str | None = Query(None, max_length=100, pattern=FILENAME_PATTERN, description="the file's name, for "
+                                 "its extension only (no path: '/', '\\\\' and '..' are refused)"),
+    name: str | None = Query(None, max_length=64, pattern=NAME_PATTERN,
+                             description="a label (letters, digits, '.', '_', '-', ' ')"),
     units: str | None = Query(None, description="the file's length unit (default: inferred from the size)",
                               json_schema_extra={"enum": ["m", "cm", "mm", "in"]}),
     scale: float = Query(1.0, gt=0, le=1000, description="multiplies the units"),
@@ -162,10 +175,10 @@ async def post_object(
                            json_schema_extra={"enum": ["+y", "-y", "+z", "-z", "+x", "-x", "auto"]}),
     grasp: str | None = Query(None, description="one_hand or two_hands (default: from the size)",
                               json_schema_extra={"enum": ["one_hand", "two_hands"]}),
-    intents: str | None = Query(None, max_length=400, description="comma-separated intents it supports "
-                                "(default: inferred from its kind)"),
-    use_point: str | None = Query(None, max_length=100, description="x,y,z: the functional point in the file's "
-                                  "coordinates (default: inferred: a rim, a cap, a working end)"),
+    intents: str | None = Query(None, max_length=400, pattern=INTENTS_PATTERN, description="comma-separated "
+                                "intents it supports (default: inferred from its kind)"),
+    use_point: str | None = Query(None, max_length=100, pattern=POINT_PATTERN, description="x,y,z: the functional "
+                                  "point in the file's coordinates (default: inferred: a rim, a cap, a working end)"),
 ) -> Response:
     from service.api.engine import dumps
     from service.objects.upload import FORMATS, UploadError, UploadOptions
@@ -176,18 +189,15 @@ async def post_object(
         if value is not None and value not in accepted:
             raise _invalid(param, f"{param} {short(value)!r} is not accepted; accepted: {', '.join(accepted)}",
                            list(accepted))
-    if name is not None and (not NAME_RE.fullmatch(name) or ".." in name):
-        raise _invalid("name", f"name {short(name)!r} is refused: letters, digits, '.', '_', '-', ' ' (no path)",
-                       "e.g. my mug")
     data = await request.body()
     limit = request.app.state.settings.object_max_upload_bytes
     if len(data) > limit:  # the body middleware stops it sooner; this holds when mounted without it
         raise ApiError(413, "payload_too_large", f"upload of {len(data)} bytes exceeds {limit} bytes",
                        accepted={"max_upload_bytes": limit})
     fmt = _upload_format(format, filename, request.headers.get("content-type", ""), data)
-    listed = None if intents is None else tuple(i.strip() for i in intents.split(",") if i.strip())
+    listed = None if intents is None else tuple(intents.split(","))
     options = UploadOptions(format=fmt, name=name, units=units, scale=scale, up=up, grasp=grasp, intents=listed,
-                            use_point=_point(use_point, "use_point"))
+                            use_point=_point(use_point))
     if not _slots.acquire(blocking=False):
         raise ApiError(503, "busy", f"{UPLOAD_CONCURRENCY} uploads are being processed; retry shortly",
                        headers={"Retry-After": "2"})
