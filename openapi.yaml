@@ -108,9 +108,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -220,9 +220,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -589,9 +589,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -957,9 +957,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1327,9 +1327,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1696,9 +1696,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2059,9 +2059,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2187,9 +2187,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2314,9 +2314,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2443,9 +2443,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2571,9 +2571,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2693,9 +2693,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2814,9 +2814,9 @@ paths:
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
-            (an upload id with no uploaded object: never uploaded, or evicted); and for free text near
-            no intent: intent_unresolved (details[].nearest and details[].scores: the nearest intents
-            and their cosine similarity)'
+            (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
+            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:

@@ -20,7 +20,8 @@ import schemathesis
 from service.api.routers.objects import CONTENT_ERRORS
 from service.vocabulary import INTENTS
 
-COMBINED_LIMITS = {"work_limit", "output_limit", "position_reach", "intent_unresolved", "unknown_uploaded_object"}
+COMBINED_LIMITS = {"work_limit", "output_limit", "position_reach", "intent_unresolved", "unknown_uploaded_object",
+                   "sample_range"}  # bvh: sample below num_samples
 UPLOAD_CONTENT = set(CONTENT_ERRORS)  # POST /v1/objects: what only the uploaded file's contents can make wrong
 
 

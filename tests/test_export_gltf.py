@@ -18,6 +18,7 @@ import torch
 import trimesh
 
 from service.export import motion_to_gltf, motion_to_json, resample_motion
+from service.export.gltf import body_uv_layout
 from service.motion import HOLD_NAMES, Motion
 
 JS_DIR = Path(__file__).resolve().parent / "js"
@@ -244,7 +245,12 @@ def test_structure(body, rest, motions, glb):
     prim = g.meshes[g.nodes[NUM_JOINTS + 1].mesh].primitives[0]
     attrs = prim.attributes
     pos = accessor(g, blob, attrs.POSITION)
-    assert np.abs(pos - rest.vertices[0].numpy()).max() < 1e-6
+    ids, uvs, faces = body_uv_layout(body)  # the body split at its UV seams
+    assert len(np.unique(ids)) == body.num_vertices and len(ids) < 1.2 * body.num_vertices
+    assert np.abs(pos - rest.vertices[0].numpy()[ids]).max() < 1e-6
+    uv = accessor(g, blob, attrs.TEXCOORD_0)
+    assert np.array_equal(uv, uvs) and uv.min() >= 0 and uv.max() <= 1
+    assert np.array_equal(ids[faces], body.faces)  # the same triangles
     assert g.accessors[attrs.POSITION].min is not None and g.accessors[attrs.POSITION].max is not None
     normals = accessor(g, blob, attrs.NORMAL)
     assert np.abs(np.linalg.norm(normals, axis=1) - 1).max() < 1e-5
@@ -253,7 +259,7 @@ def test_structure(body, rest, motions, glb):
     assert np.abs(weights.sum(1) + w1.sum(1) - 1).max() < 1e-5
     assert (weights[:, :-1] >= weights[:, 1:]).all() and (weights[:, 3] >= w1[:, 0]).all()  # sorted
     idx = accessor(g, blob, prim.indices).reshape(-1, 3)
-    assert np.array_equal(idx, body.faces)
+    assert np.array_equal(idx, faces)
     # animations
     assert [a.name for a in g.animations] == ["sample_0", "sample_1"]
     assert g.animations[1].extras["holding"] == [HOLD_NAMES[h] for h in motions[1].holding]
@@ -311,7 +317,7 @@ def test_gltf_forward_kinematics_and_skinning_reproduce_the_motion(body, rest, m
         blend = np.einsum("vi,vixy->vxy", weights.astype(np.float64), jm[joints])
         skinned = (blend[:, :3, :3] @ verts[:, :, None])[..., 0] + blend[:, :3, 3]
         with torch.no_grad():
-            ref = body.skin(rest, world[k][None])[0].numpy()
+            ref = body.skin(rest, world[k][None])[0].numpy()[body_uv_layout(body)[0]]
         assert np.abs(skinned - ref).max() < 1e-4
 
 

@@ -419,7 +419,7 @@ class Engine(BackgroundLoaded):
         from service.objects import output_mesh
 
         spec = item.spec
-        if not 0 <= sample < len(item.motions):
+        if fmt == "bvh" and not 0 <= sample < len(item.motions):  # a combined limit (sample < num_samples)
             raise ApiError(422, "invalid_request", f"sample {sample} is not below num_samples {len(item.motions)}",
                            details=[{"loc": ["query", "sample"], "msg": "out of range", "type": "sample_range"}],
                            accepted={"sample": f"0 .. {len(item.motions) - 1}"})

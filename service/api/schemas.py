@@ -172,7 +172,7 @@ class MotionCreate(BaseModel):
 
     @model_validator(mode="after")
     def _sample(self) -> MotionCreate:
-        if self.sample >= self.num_samples:
+        if self.format == "bvh" and self.sample >= self.num_samples:  # other formats hold every sample
             raise PydanticCustomError("sample_range", "sample {sample} is not below num_samples {n}",
                                       {"sample": self.sample, "n": self.num_samples})
         return self

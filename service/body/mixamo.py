@@ -84,8 +84,10 @@ def _load(source: BodyModel, cache_dir: Path | None) -> BodyModel:
         poses[..., :3, 3] += shift[:, None]
         return poses, verts + shift[:, None]
 
-    return BodyModel(name=raw.name, rig=RIG, joint_names=raw.joint_names, parents=raw.parents, faces=raw.faces,
+    body = BodyModel(name=raw.name, rig=RIG, joint_names=raw.joint_names, parents=raw.parents, faces=raw.faces,
                      skin_weights=raw.skin_weights, rest_fn=rest_fn, shape_params=raw.shape_params)
+    body.backend_module = raw.backend_module  # the mesh's UVs (service/export/gltf.py body_uv_layout)
+    return body
 
 
 def _children(target: BodyModel) -> dict[int, list[int]]:

@@ -30,6 +30,10 @@ sets (Blender, Babylon.js, the glTF spec) reproduce `BodyModel.skin` exactly; th
 only set 0 and renormalises it, i.e. it shows the top 4 influences (visually indistinguishable
 at the joints we tried).
 
+UVs: TEXCOORD_0 on the body where the backend has them (Anny: MakeHuman's layout), the mesh
+split at the UV seams (`body_uv_layout`: each glTF vertex's body vertex, 13,718 -> 14,898 for
+Anny); SMPL-X has none.
+
 Materials: simple PBR colours, materials[0] "object" OBJECT_COLOUR, materials[1] "body"
 BODY_COLOUR (linear RGBA; no body material without the mesh).
 Everything is float32 (joint indices uint8/uint16, vertex indices uint16/uint32), buffer views
@@ -151,6 +155,30 @@ def body_influences(body) -> tuple[list[np.ndarray], list[np.ndarray]]:
     return _INFLUENCES[body]
 
 
+_UV_LAYOUTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def body_uv_layout(body) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The body's texture layout as glTF needs it (one UV per vertex), or None when the backend
+    has no UVs (SMPL-X). Anny (MakeHuman's base mesh) has UVs per face corner with seams, so the
+    mesh is split where a vertex has several UVs: returns vertex_ids (N,) (each glTF vertex's body
+    vertex), uvs (N, 2) float32 (glTF's origin at the top left: v flipped) and faces (F, 3) into
+    the N vertices. Computed once per body."""
+    if body in _UV_LAYOUTS:
+        return _UV_LAYOUTS[body]
+    anny = getattr(body, "backend_module", None)
+    uv, corner_uv = getattr(anny, "texture_coordinates", None), getattr(anny, "face_texture_coordinate_indices", None)
+    layout = None
+    if uv is not None and corner_uv is not None and tuple(corner_uv.shape) == np.asarray(body.faces).shape:
+        pairs = np.stack([np.asarray(body.faces).reshape(-1), np.asarray(corner_uv).reshape(-1)], 1)
+        unique, inverse = np.unique(pairs, axis=0, return_inverse=True)
+        uvs = np.asarray(uv, dtype=np.float64)[unique[:, 1]]
+        uvs[:, 1] = 1.0 - uvs[:, 1]
+        layout = (unique[:, 0].copy(), uvs.astype(np.float32), inverse.reshape(-1, 3))
+    _UV_LAYOUTS[body] = layout
+    return layout
+
+
 def _material(name: str, colour) -> G.Material:
     return G.Material(name=name, pbrMetallicRoughness=G.PbrMetallicRoughness(
         baseColorFactor=[float(c) for c in colour], metallicFactor=0.0, roughnessFactor=0.8))
@@ -230,11 +258,19 @@ def motion_to_gltf(
     if include_mesh:
         verts = rest.vertices[0].detach().float().numpy().astype(np.float32)
         faces = np.asarray(body.faces)
+        normals = vertex_normals(verts, faces)  # on the whole mesh: smooth across UV seams
+        joint_sets, weight_sets = body_influences(body)
+        layout = body_uv_layout(body)
+        if layout is not None:  # split at the UV seams
+            ids, uvs, faces = layout
+            verts, normals = verts[ids], normals[ids]
+            joint_sets, weight_sets = [js[ids] for js in joint_sets], [ws[ids] for ws in weight_sets]
         attrs = {
             "POSITION": buf.add(verts, target=_ARRAY_BUFFER, minmax=True),
-            "NORMAL": buf.add(vertex_normals(verts, faces), target=_ARRAY_BUFFER),
+            "NORMAL": buf.add(normals, target=_ARRAY_BUFFER),
         }
-        joint_sets, weight_sets = body_influences(body)
+        if layout is not None:
+            attrs["TEXCOORD_0"] = buf.add(uvs, target=_ARRAY_BUFFER)
         for s, (js, ws) in enumerate(zip(joint_sets, weight_sets)):
             attrs[f"JOINTS_{s}"] = buf.add(js, target=_ARRAY_BUFFER)
             attrs[f"WEIGHTS_{s}"] = buf.add(ws, target=_ARRAY_BUFFER)

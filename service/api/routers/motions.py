@@ -48,7 +48,8 @@ _ERRORS = {
           "combined limit (details[].type): work_limit (num_samples x keyframes <= 240), output_limit "
           "(frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES), position_reach (object_position out of reach "
           "for the body shape), unknown_uploaded_object (an upload id with no uploaded object: never uploaded, "
-          "or evicted); and for free text near no intent: intent_unresolved (details[].nearest and "
+          "or evicted), sample_range (bvh: sample below num_samples); and for free text near no intent: "
+          "intent_unresolved (details[].nearest and "
           "details[].scores: the nearest intents and their cosine similarity)"},
     500: {"model": ErrorResponse, "description": "a generation worker failed (a fault, never bad input)"},
     501: {"model": ErrorResponse, "description": "format fbx on a server without Blender's Python module (error "
