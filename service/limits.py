@@ -23,3 +23,18 @@ Hands = Literal["auto", "left", "right", "both"]  # which hand(s) grasp at frame
 HANDS: tuple[str, ...] = get_args(Hands)
 Holding = Literal["none", "left", "right", "both"]  # which hand(s) hold at a frame
 HOLDING: tuple[str, ...] = get_args(Holding)
+
+# Chained intents (`segments`, service/runtime/chain.py; README, "Chained intents"). A segment's
+# keyframes count its first keyframe, which is the previous segment's last (the join), so a chain
+# has 1 + sum(keyframes - 1) keyframes. The networks were trained on 15-keyframe takes: a segment
+# may be at most twice that, and a chain at most 120 keyframes (14.9 s at the default model's 8
+# keyframes per second). The output's frames are then also bounded by IMOS_MAX_OUTPUT_FRAMES x
+# num_samples, and num_samples x the chain's keyframes by WORK_MAX.
+SEGMENTS_MIN, SEGMENTS_MAX = 1, 6
+SEGMENT_KEYFRAMES_MIN, SEGMENT_KEYFRAMES_MAX = 2, 30
+CHAIN_KEYFRAMES_MAX = 120
+
+
+def chain_keyframes(segment_keyframes) -> int:
+    """The keyframes of a chain whose segments have these keyframes (the joins are shared)."""
+    return 1 + sum(int(k) - 1 for k in segment_keyframes)

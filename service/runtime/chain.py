@@ -1,0 +1,270 @@
+"""Chained intents: one object, several intents in a row, one motion (README, "Chained intents").
+
+    segments [lift 15, drink 15, pass 20]  ->  keyframes 0..14 | 14..28 | 28..47  (joins shared)
+
+The first segment is an ordinary request (`Synthesizer.generate`: the grasp, then the networks from
+it). Each later segment continues from where the one before left the body: its frame 0 is the
+previous segment's last keyframe and the networks' autoregressive past (k frames) is the chain's
+last k keyframes, exactly as frames inside one take continue (docs/ARCHITECTURE.md, "Pipeline",
+stage 4), with the new intent's condition. The canonical frame of a segment is its own frame 0's
+root (training's convention: a take's first frame at the horizontal origin). The object stays in
+hand: the object optimizer starts again at the join from the hands and object as they are there
+(its distances and contacts are the join's), and an offhand segment moves it to the other hand
+by the contact heads as in a single take. The grasp's hands are chosen once, by the first
+segment (`hands: auto` as for a single request); offhand needs one holding hand.
+
+Noise: segment 0 draws as a single request does (so a one-segment chain is that request bit for
+bit); segment s >= 1 draws from its own PCG64 streams, SeedSequence(seed, spawn_key=(CHAIN_STREAM,
+s)).spawn(num_samples), so a seed gives the same chain bit for bit and sample i does not depend on
+how many samples were asked for.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import torch
+
+from service.limits import (CHAIN_KEYFRAMES_MAX, KEYFRAMES_DEFAULT, SEGMENT_KEYFRAMES_MAX, SEGMENT_KEYFRAMES_MIN,
+                            SEGMENTS_MAX, SEGMENTS_MIN, chain_keyframes)
+from service.motion import HOLD_LEFT, HOLD_RIGHT, Motion
+from service.runtime.interpolate import interpolate_motion, sample_times
+from service.runtime.synthesizer import (GenerationResult, MotionRequest, RequestError, UnknownIntentError,
+                                         matrix_to_quat_np, matrix_to_rot6d_np, rot6d_to_matrix_np, sigmoid)
+
+CHAIN_STREAM = 0xC4A1  # the spawn key that sets the later segments' noise apart from a single request's
+_SWITCH = "switched_hand@"  # the optimizer's flag, numbered from its start: renumbered along the chain
+
+
+class ChainLimitError(RequestError):
+    """A chain over a limit that the request schema cannot express (the total keyframes)."""
+
+
+@dataclass(frozen=True)
+class Segment:
+    intent: str
+    keyframes: int = KEYFRAMES_DEFAULT
+
+
+@dataclass
+class ChainResult(GenerationResult):
+    segments: list[dict] = field(default_factory=list)  # segment_ranges(...)
+
+
+@dataclass
+class _Keyframe:
+    """One keyframe of every sample, world frame, before in_place."""
+
+    rot: np.ndarray  # (B, J, 3, 3) local rotations relative to rest
+    root: np.ndarray  # (B, 3)
+    obj: np.ndarray  # (B, 4, 4) object -> world
+    holding: np.ndarray  # (B, 2) bool [left, right]
+
+
+# ---- limits and frame ranges -----------------------------------------------------------------------
+
+
+def check_segments(segments: list[Segment], intents: tuple[str, ...]) -> None:
+    """RequestError (ChainLimitError for the total) naming what is accepted."""
+    if not SEGMENTS_MIN <= len(segments) <= SEGMENTS_MAX:
+        raise RequestError(f"{len(segments)} segments; accepted: {SEGMENTS_MIN} to {SEGMENTS_MAX}")
+    for i, seg in enumerate(segments):
+        if seg.intent not in intents:
+            raise UnknownIntentError(seg.intent, intents, extra=f" (segment {i})")
+        if not isinstance(seg.keyframes, int) or not SEGMENT_KEYFRAMES_MIN <= seg.keyframes <= SEGMENT_KEYFRAMES_MAX:
+            raise RequestError(f"segment {i}: keyframes = {seg.keyframes!r}; accepted: an integer in "
+                               f"[{SEGMENT_KEYFRAMES_MIN}, {SEGMENT_KEYFRAMES_MAX}]")
+    total = chain_keyframes(s.keyframes for s in segments)
+    if total > CHAIN_KEYFRAMES_MAX:
+        raise ChainLimitError(f"the chain has {total} keyframes (1 + the sum of keyframes - 1 over its segments), "
+                              f"over the limit of {CHAIN_KEYFRAMES_MAX}; ask for fewer or shorter segments")
+
+
+def segment_ranges(segments: list[Segment], keyframe_fps: float, fps: float) -> list[dict]:
+    """Where each segment lies in the chain: its keyframes [first, last] (the joins are shared) and
+    its output frames [frame_start, frame_end) at `fps` (each frame in exactly one segment: the
+    one whose time span holds it, the last segment keeping the final frame), as interpolate_motion
+    lays the frames out."""
+    total = chain_keyframes(s.keyframes for s in segments)
+    if total < 2 or abs(fps - keyframe_fps) < 1e-9:
+        times = np.arange(total, dtype=np.float64) / keyframe_fps
+    else:
+        times = sample_times(total, keyframe_fps, fps)[0]
+    out, first = [], 0
+    for i, seg in enumerate(segments):
+        last = first + seg.keyframes - 1
+        start = int(np.searchsorted(times, first / keyframe_fps - 1e-9))
+        end = len(times) if i == len(segments) - 1 else int(np.searchsorted(times, last / keyframe_fps - 1e-9))
+        out.append({"index": i, "intent": seg.intent, "keyframes": seg.keyframes, "keyframe_range": [first, last],
+                    "frame_start": start, "frame_end": end, "start_s": round(first / keyframe_fps, 6),
+                    "end_s": round(last / keyframe_fps, 6)})
+        first = last
+    return out
+
+
+# ---- generation ---------------------------------------------------------------------------------------
+
+
+def chain_hands(synth, req: MotionRequest, segments: list[Segment]) -> str:
+    """The hands of the chain's grasp, as an explicit choice (left, right or both): the first
+    segment's (`auto` as for a single request of it). Offhand needs one holding hand."""
+    obj = synth._object(req.object)
+    hands = synth.grasp_hands(replace(req, intent=segments[0].intent), obj)
+    if len(hands) == 2 and any(s.intent == "offhand" for s in segments):
+        raise RequestError("offhand passes the object from one hand to the other, but this chain holds it with both "
+                           "hands (chosen by its first segment, or hands=both); accepted: hands left or right, or "
+                           "a first segment that grasps with one hand")
+    return "both" if len(hands) == 2 else hands[0]
+
+
+def segment_noise(seed: int, segment: int, num_samples: int, frames: int, latent: int) -> np.ndarray:
+    """(num_samples, frames, latent) float32 unit noise of a later segment (s >= 1)."""
+    children = np.random.SeedSequence(int(seed), spawn_key=(CHAIN_STREAM, int(segment))).spawn(num_samples)
+    return np.stack([np.random.Generator(np.random.PCG64(c)).standard_normal((frames, latent), dtype=np.float32)
+                     for c in children])
+
+
+def generate_chain(synth, req: MotionRequest, segments: list[Segment], *, on_keyframe=None) -> ChainResult:
+    """The chain as one motion per sample (all segments on one time line) and its segment ranges.
+    req gives the object, shape, placement, hands, fps, seed, samples and in_place; its intent and
+    keyframes are the segments'. on_keyframe(t, ...) as for Synthesizer.generate, t along the chain."""
+    t_start = time.perf_counter()
+    segments = list(segments)
+    check_segments(segments, synth.intents)
+    hands = chain_hands(synth, req, segments)
+    keys: list[_Keyframe] = []
+
+    def record(t, rot, root, obj, holding):
+        keys.append(_Keyframe(np.array(rot), np.array(root), np.array(obj), np.array(holding)))
+        if on_keyframe is not None:
+            on_keyframe(t, rot, root, obj, holding)
+
+    first = replace(req, intent=segments[0].intent, keyframes=segments[0].keyframes, hands=hands, in_place=False)
+    res = synth.generate(first, on_keyframe=record)
+    flags = [list(m.flags) for m in res.keyframes]
+    timings = {k: v for k, v in res.timings.items() if k != "total_ms"}
+    for s in range(1, len(segments)):
+        seg_req = replace(first, intent=segments[s].intent, keyframes=segments[s].keyframes)
+        seg_flags, seg_timings = _continue(synth, seg_req, s, keys, record)
+        for mine, new in zip(flags, seg_flags):
+            mine.extend(f for f in new if f not in mine)
+        for k, v in seg_timings.items():
+            timings[k] = timings.get(k, 0.0) + v
+    t0 = time.perf_counter()
+    keyframes, motions = _motions(synth, keys, req, flags, res.keyframes[0])
+    timings["interpolate_ms"] = timings.get("interpolate_ms", 0.0) + 1000 * (time.perf_counter() - t0)
+    timings["total_ms"] = 1000 * (time.perf_counter() - t_start)
+    return ChainResult(motions=motions, seed=req.seed, timings=timings, keyframe_fps=synth.keyframe_fps,
+                       keyframes=keyframes, segments=segment_ranges(segments, synth.keyframe_fps, float(req.fps)))
+
+
+def _continue(synth, req: MotionRequest, s: int, keys: list[_Keyframe], record) -> tuple[list[list[str]], dict]:
+    """Segment s >= 1: keyframes 1 .. req.keyframes-1 after the chain's last one (keys[-1]),
+    appended through record(t, ...). Returns the flags per sample and the stage timings (ms)."""
+    from service.body.shape import body_shape_vector
+
+    net, body = synth.networks, synth.body
+    emb, run_flags = synth.intent_embedding(req.intent)
+    obj = synth._object(req.object)
+    condition, known = synth._condition(obj, req.intent)
+    if not known:
+        run_flags.append("unseen_intent_object_pair")
+    shape = body_shape_vector(req.shape, body.shape_params)
+    hands = synth.grasp_hands(req, obj)
+    join, g0, b, n = keys[-1], len(keys) - 1, req.num_samples, req.keyframes
+    with torch.no_grad():
+        rest = body.rest(shape)
+        placement, _ = synth.placement(req, rest, hands)
+        g = synth.cached_grasp(shape, rest, obj, placement, hands)  # the grasp's attachments (two-hand grip)
+
+    # The segment's frame 0 is the join; its past, the chain's keyframes before it (the first standing in
+    # for frames before the chain began, as in a single take).
+    past = [keys[max(i, 0)] for i in range(g0 - net.k + 1, g0)]
+    offset = join.root * np.array([1.0, 0.0, 1.0], np.float32)  # (B, 3): the segment's canonical frame
+
+    def canonical(kf: _Keyframe):
+        obj9 = np.concatenate([kf.obj[:, :3, 3] - offset, matrix_to_rot6d_np(kf.obj[:, :3, :3])], -1)
+        return matrix_to_rot6d_np(kf.rot[:, synth._pose_idx]), kf.root - offset, obj9
+
+    pose0, root0, obj0 = canonical(join)
+    history = [canonical(kf) for kf in past]
+    past_arrays = tuple(np.stack([h[i] for h in history], 1) for i in range(3))  # (B, k-1, ...)
+    t0 = time.perf_counter()
+    phi = net.encode(np.repeat(condition[None], b, 0), np.repeat(emb[None], b, 0),
+                     np.repeat(shape.numpy()[None], b, 0), join.holding.astype(np.float32))
+    noise = segment_noise(req.seed, s, b, n - 1, net.latent)
+    stage = {"encode": time.perf_counter() - t0, "networks": 0.0, "fk": 0.0, "optimizer": 0.0}
+
+    rotations = np.repeat(join.rot[:, None], n, 1)  # (B, F, J, 3, 3)
+    root_w = np.repeat(join.root[:, None], n, 1)
+    flags: list[list[str]] = [list(run_flags) for _ in range(b)]
+    tracker = synth._tracker(obj)
+    grip = synth._two_hand_grip(rest, g) if len(hands) == 2 else None
+    chain = body.chain_closure(list(tracker.world_joints) + synth._arm_joints)
+    fingers = synth._finger_idx
+    with torch.no_grad():
+        t0 = time.perf_counter()
+        world0 = body.forward_kinematics(rest, torch.from_numpy(join.rot), torch.from_numpy(join.root))
+        state = tracker.start(rest, world0, torch.from_numpy(join.rot[:, fingers]), torch.from_numpy(join.obj),
+                              torch.from_numpy(join.holding))
+        stage["optimizer"] += time.perf_counter() - t0
+        clock = [time.perf_counter()]
+
+        def object_fn(t, pose_t, root_t, logits_t):  # as Synthesizer.generate's, for frame t of the segment
+            t1 = time.perf_counter()
+            stage["networks"] += t1 - clock[0]
+            rot = rotations[:, t]
+            rot[:, fingers] = rotations[:, t - 1][:, fingers]
+            rot[:, synth._pose_idx] = rot6d_to_matrix_np(pose_t)
+            root_w[:, t] = root_t + offset
+            world = torch.from_numpy(body.forward_kinematics_chain(rest, rot, root_w[:, t], chain))
+            t2 = time.perf_counter()
+            res = tracker.step(state, world, torch.from_numpy(sigmoid(logits_t.astype(np.float64))))
+            pose_now = res.object_pose.numpy()
+            rot[:, fingers] = res.fingers.numpy()
+            if grip is not None:
+                rot[:] = grip(world, res.object_pose, res.holding, rot)
+            for i, fl in enumerate(res.flags):
+                for f in fl:
+                    f = f"{_SWITCH}{int(f[len(_SWITCH):]) + g0}" if f.startswith(_SWITCH) else f
+                    if f not in flags[i]:
+                        flags[i].append(f)
+            t3 = time.perf_counter()
+            stage["fk"] += t2 - t1
+            stage["optimizer"] += t3 - t2
+            record(g0 + t, rot, root_w[:, t], pose_now, res.holding.numpy())
+            clock[0] = time.perf_counter()
+            return np.concatenate([pose_now[:, :3, 3] - offset, matrix_to_rot6d_np(pose_now[:, :3, :3])], -1)
+
+        net.rollout(phi, pose0, root0, obj0, noise, n, object_fn=object_fn,
+                    contact0=join.holding.astype(np.float32), past=past_arrays)
+        stage["networks"] += time.perf_counter() - clock[0]
+    return flags, {f"{k}_ms": 1000 * v for k, v in stage.items()}
+
+
+def _motions(synth, keys: list[_Keyframe], req: MotionRequest, flags, template: Motion):
+    """The chain's keyframes as Motions (keyframe rate and req.fps), as Synthesizer.generate makes them."""
+    rotations = np.stack([k.rot for k in keys], 1)  # (B, F, J, 3, 3)
+    root_w = np.stack([k.root for k in keys], 1).astype(np.float32)
+    obj_pose = np.stack([k.obj for k in keys], 1)
+    holding = np.stack([k.holding for k in keys], 1)
+    quats = matrix_to_quat_np(rotations)
+    obj_quat = matrix_to_quat_np(obj_pose[..., :3, :3])
+    obj_t = obj_pose[..., :3, 3].copy()
+    if req.in_place:  # the root over the origin (x = z = 0), and the object moved with it
+        drift = root_w.copy()
+        drift[..., 1] = 0.0
+        root_w = root_w - drift
+        obj_t = obj_t - drift
+    code = (holding[..., 0] * HOLD_LEFT + holding[..., 1] * HOLD_RIGHT).astype(np.int64)
+    keyframes, motions = [], []
+    for i in range(rotations.shape[0]):
+        m = Motion(fps=synth.keyframe_fps, rotations=quats[i], root_translation=root_w[i].astype(np.float32),
+                   object_name=template.object_name, object_translation=obj_t[i].astype(np.float32),
+                   object_rotation=obj_quat[i], holding=code[i], shape=template.shape.copy(), flags=flags[i])
+        keyframes.append(m)
+        motions.append(interpolate_motion(m, float(req.fps)))
+    return keyframes, motions
+
