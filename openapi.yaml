@@ -109,8 +109,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -221,8 +223,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -590,8 +594,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -958,8 +964,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1328,8 +1336,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1697,8 +1707,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2060,8 +2072,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2188,8 +2202,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2315,8 +2331,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2444,8 +2462,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2572,8 +2592,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2694,8 +2716,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2815,8 +2839,10 @@ paths:
             work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
             position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
-            below num_samples); and for free text near no intent: intent_unresolved (details[].nearest
-            and details[].scores: the nearest intents and their cosine similarity)'
+            below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
+            over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
+            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
+            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -3476,6 +3502,11 @@ components:
       - keyframe_fps
       title: ModelInfo
     MotionCreate:
+      oneOf:
+      - required:
+        - intent
+      - required:
+        - segments
       properties:
         intent:
           anyOf:
@@ -3524,6 +3555,18 @@ components:
           examples:
           - drink
           - take a sip
+        segments:
+          items:
+            $ref: '#/components/schemas/SegmentCreate'
+          type: array
+          maxItems: 6
+          minItems: 1
+          title: Segments
+          description: 'chained intents for the one object, instead of `intent`: 1 to 6 segments, each
+            continuing from the last keyframes of the one before (the object stays in hand; offhand moves
+            it to the other hand); the response is one motion with each segment''s frame range (`segments`).
+            Each segment has 2-30 keyframes, the chain at most 120 (1 + the sum of keyframes - 1; else
+            422, type chain_limit); the grasp''s hands are the first segment''s'
         object:
           anyOf:
           - type: string
@@ -3692,7 +3735,6 @@ components:
       additionalProperties: false
       type: object
       required:
-      - intent
       - object
       title: MotionCreate
       description: 'A motion synthesis request. Limits: keyframes 2-60, fps 1-120, num_samples 1-16,
@@ -3718,6 +3760,13 @@ components:
         shape:
           gender: 0.2
           height: 0.8
+      - object: mug
+        seed: 3
+        segments:
+        - intent: lift
+        - intent: drink
+        - intent: pass
+          keyframes: 20
     MotionResponse:
       properties:
         id:
@@ -3786,6 +3835,15 @@ components:
           type: object
           title: Links
           description: URLs of this motion as json, glb and gltf
+        segments:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/SegmentRange'
+            type: array
+          - type: 'null'
+          title: Segments
+          description: 'chained intents: each segment''s intent and its keyframes and output frames on
+            the motion''s one time line'
       type: object
       required:
       - id
@@ -3855,6 +3913,16 @@ components:
           - type: 'null'
           title: Intent Similarity
           description: cosine similarity of intent_text to the resolved intent (not part of the id)
+        segments:
+          anyOf:
+          - items:
+              additionalProperties: true
+              type: object
+            type: array
+          - type: 'null'
+          title: Segments
+          description: 'chained intents: [{intent, keyframes}] per segment (`intent` is then theirs joined
+            by ''+'', `keyframes` the chain''s)'
       additionalProperties: false
       type: object
       required:
@@ -4218,6 +4286,98 @@ components:
       - holding
       - flags
       title: Sample
+    SegmentCreate:
+      properties:
+        intent:
+          type: string
+          enum:
+          - pass
+          - offhand
+          - lift
+          - inspect
+          - drink
+          - pour
+          - toast
+          - eat
+          - peel
+          - brush
+          - squeeze
+          - see
+          - takepicture
+          - browse
+          - wear
+          - clean
+          - call
+          - play
+          - fly
+          - 'on'
+          - cook
+          - chop
+          - use
+          - staple
+          - stamp
+          - screw
+          - shake
+          - open
+          - set
+          maxLength: 64
+          title: Intent
+          description: an intent word (GET /v1/vocabulary)
+        keyframes:
+          type: integer
+          maximum: 30.0
+          minimum: 2.0
+          title: Keyframes
+          description: 'the segment''s keyframes, its first being the previous segment''s last (the join);
+            default: the request''s keyframes'
+      additionalProperties: false
+      type: object
+      required:
+      - intent
+      title: SegmentCreate
+      description: 'One intent of a chain: it continues from where the previous segment left the body.'
+    SegmentRange:
+      properties:
+        index:
+          type: integer
+          title: Index
+        intent:
+          type: string
+          title: Intent
+        keyframes:
+          type: integer
+          title: Keyframes
+        keyframe_range:
+          items:
+            type: integer
+          type: array
+          title: Keyframe Range
+          description: '[first, last] keyframe of the chain (joins are shared)'
+        frame_start:
+          type: integer
+          title: Frame Start
+          description: first output frame of the segment
+        frame_end:
+          type: integer
+          title: Frame End
+          description: one past its last output frame (the next segment's frame_start)
+        start_s:
+          type: number
+          title: Start S
+        end_s:
+          type: number
+          title: End S
+      type: object
+      required:
+      - index
+      - intent
+      - keyframes
+      - keyframe_range
+      - frame_start
+      - frame_end
+      - start_s
+      - end_s
+      title: SegmentRange
     Shape:
       properties:
         gender:

@@ -21,7 +21,8 @@ from service.api.routers.objects import CONTENT_ERRORS
 from service.vocabulary import INTENTS
 
 COMBINED_LIMITS = {"work_limit", "output_limit", "position_reach", "intent_unresolved", "unknown_uploaded_object",
-                   "sample_range"}  # bvh: sample below num_samples
+                   "sample_range",  # bvh: sample below num_samples
+                   "chain_limit", "chain_hands"}  # segments: the chain's total keyframes, offhand with both hands
 UPLOAD_CONTENT = set(CONTENT_ERRORS)  # POST /v1/objects: what only the uploaded file's contents can make wrong
 
 

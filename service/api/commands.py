@@ -41,9 +41,28 @@ def parse_position(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"--object-position wants x,y,z in metres; got {text!r}") from None
 
 
+def parse_segments(text: str) -> list[dict]:
+    """`lift,drink,pass:20` -> [{"intent": "lift"}, {"intent": "drink"}, {"intent": "pass", "keyframes": 20}]."""
+    out = []
+    for part in (text or "").split(","):
+        intent, sep, keyframes = part.strip().partition(":")
+        if not intent:
+            raise argparse.ArgumentTypeError(f"--segments wants intent[:keyframes] items, comma-separated (e.g. "
+                                             f"lift,drink,pass:20); got {text!r}")
+        try:
+            out.append({"intent": intent, **({"keyframes": int(keyframes)} if sep else {})})
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--segments {part.strip()!r}: keyframes must be an integer") from None
+    return out
+
+
 def add_generate_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--intent", required=True, help="an intent word (GET /v1/vocabulary), or free text such as "
-                   "'take a sip' (resolved to the nearest intent, as the API does)")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--intent", help="an intent word (GET /v1/vocabulary), or free text such as "
+                      "'take a sip' (resolved to the nearest intent, as the API does)")
+    what.add_argument("--segments", type=parse_segments, help="chained intents, intent[:keyframes] comma-separated "
+                      "(e.g. lift,drink,pass:20): one motion, each segment continuing from the one before; a "
+                      "segment's keyframes default to --keyframes")
     p.add_argument("--object", required=True, help="an object name")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: one is picked and printed)")
     p.add_argument("--samples", type=int, default=1, help="independent samples, 1-16")
@@ -71,7 +90,7 @@ def generate_to_file(args: argparse.Namespace) -> dict:
     import time
     from dataclasses import replace
 
-    from service.api.engine import Engine, intent_fields
+    from service.api.engine import Engine, chain_fields, intent_fields
     from service.api.errors import ApiError, request_validation_error
     from service.api.schemas import MotionCreate
     from service.config import get_settings
@@ -82,7 +101,7 @@ def generate_to_file(args: argparse.Namespace) -> dict:
     if fmt is None or fmt == "ndjson" and not getattr(args, "stream", False):
         raise ApiError(422, "invalid_request", f"-o {out}: the suffix picks the format; accepted: .glb, .gltf, .fbx, "
                        ".bvh, .json (.ndjson with --stream)")
-    data = {"intent": args.intent, "object": args.object, "seed": args.seed, "num_samples": args.samples,
+    data = {"intent": args.intent, "segments": getattr(args, "segments", None), "object": args.object, "seed": args.seed, "num_samples": args.samples,
             "fps": args.fps, "keyframes": args.keyframes, "shape": args.shape, "hands": args.hands,
             "object_position": args.object_position, "in_place": args.in_place,
             "format": "json" if fmt == "ndjson" else fmt,
@@ -110,7 +129,7 @@ def generate_to_file(args: argparse.Namespace) -> dict:
         size, timings = len(rendered.content), rendered.timings_ms
     return {"id": item.id, "seed": item.seed, **intent_fields(item.spec), "out": str(out), "format": fmt,
             "bytes": size, "samples": len(item.motions), "frames": item.motions[0].num_frames,
-            "fps": float(item.spec["fps"]), "model": item.model, "timings_ms": timings}
+            "fps": float(item.spec["fps"]), "model": item.model, "timings_ms": timings, **chain_fields(item)}
 
 
 def stream_to_file(engine, spec, out: Path, *, include_positions: bool, started: float):

@@ -226,6 +226,9 @@ class Engine(BackgroundLoaded):
     # ---- requests --------------------------------------------------------------------------
     def spec_for(self, req: MotionCreate) -> MotionSpec:
         """The request normalised; a free-text intent is resolved here (422 when it cannot be)."""
+        if req.segments is not None:  # chained intents: vocabulary words
+            seed = req.seed if req.seed is not None else secrets.randbelow(SEED_MAX + 1)
+            return MotionSpec.from_request(req, seed)
         if self._resolver is None and not _is_intent(req.intent):
             self._resolver = load_resolver(self.settings)
         resolution = resolve_or_raise(self._resolver, req.intent)
@@ -342,8 +345,14 @@ class Engine(BackgroundLoaded):
             hands=spec.hands, keyframes=spec.keyframes, fps=spec.fps, seed=spec.seed,
             num_samples=spec.num_samples, in_place=spec.in_place)
         t = time.perf_counter()
+        run = synth.generate
+        if spec.segments:  # chained intents (service/runtime/chain.py)
+            from service.runtime.chain import Segment, generate_chain
+
+            chain = [Segment(**s) for s in spec.segments]
+            run = lambda r, **kw: generate_chain(synth, r, chain, **kw)  # noqa: E731
         try:
-            result = synth.generate(req) if on_keyframe is None else synth.generate(req, on_keyframe=on_keyframe)
+            result = run(req) if on_keyframe is None else run(req, on_keyframe=on_keyframe)
         except _stream_cancelled():
             self.metrics.generations.labels("cancelled").inc()
             raise
@@ -532,7 +541,8 @@ def _stage_name(key: str) -> str:
 
 
 # The runtime's refusals by the type the API documents (a combined limit: 422 for schema-valid input).
-_ERROR_TYPES = {"UnreachableError": "position_reach", "UnknownUploadError": "unknown_uploaded_object"}
+_ERROR_TYPES = {"UnreachableError": "position_reach", "UnknownUploadError": "unknown_uploaded_object",
+                "ChainLimitError": "chain_limit", "ChainHandsError": "chain_hands"}
 
 
 def _request_error(e: ValueError) -> ApiError:
@@ -578,4 +588,16 @@ def json_document(item: StoredMotion, doc: dict, *, cached: bool, prefix: str, t
         "timings_ms": timings,
         "cached": cached,
         "links": links(prefix, item.id),
+        **chain_fields(item),
     }
+
+
+def chain_fields(item: StoredMotion) -> dict:
+    """A chain's segments on its time line (service/runtime/chain.py), or nothing for one intent."""
+    if not item.spec.get("segments"):
+        return {}
+    from service.runtime.chain import Segment, segment_ranges
+
+    keyframe_fps = float(item.keyframe_fps or item.model["keyframe_fps"])
+    return {"segments": segment_ranges([Segment(**s) for s in item.spec["segments"]], keyframe_fps,
+                                       float(item.spec["fps"]))}

@@ -140,7 +140,9 @@ class Gateway(BackgroundLoaded):
 
     async def resolve(self, req: MotionCreate, loc: str = "body") -> MotionSpec:
         """spec_for with a free-text intent resolved (the encoder on its own thread; 422 when
-        no intent is near enough). A vocabulary word is taken as it is."""
+        no intent is near enough). A vocabulary word is taken as it is, and so are chained intents."""
+        if req.segments is not None:
+            return self.spec_for(req)
         return self.spec_for(req, await self._resolve_intent(req.intent, loc))
 
     async def _resolve_intent(self, text: str, loc: str):

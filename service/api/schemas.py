@@ -16,8 +16,9 @@ from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, StrictBool,
 from pydantic_core import PydanticCustomError
 
 from service.body.shape import DEFAULT_SHAPE, PHENOTYPES, SHAPE_DOC, SHAPE_RANGE
-from service.limits import (FPS_DEFAULT, FPS_MAX, FPS_MIN, KEYFRAMES_DEFAULT, KEYFRAMES_MAX, KEYFRAMES_MIN,
-                            POSITION_BOUND, SAMPLES_MAX, SAMPLES_MIN, SEED_MAX, WORK_MAX, Hands, Holding)
+from service.limits import (CHAIN_KEYFRAMES_MAX, FPS_DEFAULT, FPS_MAX, FPS_MIN, KEYFRAMES_DEFAULT, KEYFRAMES_MAX,
+                            KEYFRAMES_MIN, POSITION_BOUND, SAMPLES_MAX, SAMPLES_MIN, SEED_MAX, SEGMENT_KEYFRAMES_MAX,
+                            SEGMENT_KEYFRAMES_MIN, SEGMENTS_MAX, SEGMENTS_MIN, WORK_MAX, Hands, Holding, chain_keyframes)
 from service.objects.ids import ID_PATTERN, ID_SCHEMA_PATTERN
 from service.vocabulary import INTENTS, OBJECTS, nearest
 
@@ -71,6 +72,7 @@ def limits() -> dict[str, Any]:
                             "note": "metres, relative to the character; must also be within reach"},
         "output_frames": {"note": "frames x num_samples of one response <= IMOS_MAX_OUTPUT_FRAMES "
                           "(1000 by default; GET /readyz gives keyframe_fps)"},
+        **chain_limits(),
     }
 
 
@@ -79,6 +81,51 @@ def output_frames(keyframes: int, fps: float, keyframe_fps: float) -> int:
     if keyframe_fps <= 0 or abs(fps - keyframe_fps) < 1e-9:
         return int(keyframes)
     return int(math.floor((keyframes - 1) / keyframe_fps * fps + 1e-6)) + 1
+
+
+# ---- chained intents (`segments`; service/runtime/chain.py; limits in service/limits.py) ------------
+def chain_limits() -> dict[str, Any]:
+    return {"segments": {"min": SEGMENTS_MIN, "max": SEGMENTS_MAX},
+            "segment_keyframes": {"min": SEGMENT_KEYFRAMES_MIN, "max": SEGMENT_KEYFRAMES_MAX,
+                                  "default": "the request's keyframes (15 by default)"},
+            "chain_keyframes": {"max": CHAIN_KEYFRAMES_MAX, "note": "1 + the sum of (keyframes - 1) over the "
+                                "segments: each segment's first keyframe is the previous one's last"}}
+
+
+class SegmentCreate(BaseModel):
+    """One intent of a chain: it continues from where the previous segment left the body."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
+
+    intent: str = Field(..., max_length=64, description="an intent word (GET /v1/vocabulary)",
+                        json_schema_extra={"enum": list(INTENTS)})
+    keyframes: StrictInt = Field(None, ge=SEGMENT_KEYFRAMES_MIN, le=SEGMENT_KEYFRAMES_MAX, description=(
+        "the segment's keyframes, its first being the previous segment's last (the join); default: the "
+        "request's keyframes"))
+
+    @field_validator("intent")
+    @classmethod
+    def _intent(cls, v: str) -> str:
+        return _vocab_check("intent", v, INTENTS)
+
+
+SEGMENTS_DOC = (f"chained intents for the one object, instead of `intent`: {SEGMENTS_MIN} to {SEGMENTS_MAX} segments, "
+                "each continuing from the last keyframes of the one before (the object stays in hand; offhand "
+                "moves it to the other hand); the response is one motion with each segment's frame range "
+                f"(`segments`). Each segment has {SEGMENT_KEYFRAMES_MIN}-{SEGMENT_KEYFRAMES_MAX} keyframes, the "
+                f"chain at most {CHAIN_KEYFRAMES_MAX} (1 + the sum of keyframes - 1; else 422, type chain_limit); "
+                "the grasp's hands are the first segment's")
+
+
+class SegmentRange(BaseModel):
+    index: int
+    intent: str
+    keyframes: int
+    keyframe_range: list[int] = Field(description="[first, last] keyframe of the chain (joins are shared)")
+    frame_start: int = Field(description="first output frame of the segment")
+    frame_end: int = Field(description="one past its last output frame (the next segment's frame_start)")
+    start_s: float
+    end_s: float
 
 
 # ---- the request ----------------------------------------------------------------------------
@@ -127,14 +174,18 @@ class MotionCreate(BaseModel):
         {"intent": "drink", "object": "mug", "seed": 3},
         {"intent": "pass", "object": "camera", "shape": {"height": 0.8, "gender": 0.2}, "num_samples": 2,
          "format": "glb", "hands": "right", "object_position": [0.25, 0.9, 0.35]},
-    ]})
+        {"segments": [{"intent": "lift"}, {"intent": "drink"}, {"intent": "pass", "keyframes": 20}], "object": "mug",
+         "seed": 3},
+    ], "oneOf": [{"required": ["intent"]}, {"required": ["segments"]}]})
 
-    intent: str = Field(..., min_length=1, max_length=64, description="an intent word (GET /v1/vocabulary), or "
+    intent: str = Field(None, min_length=1, max_length=64, description="an intent word (GET /v1/vocabulary), or "
                         "free text (\"take a sip\"): resolved to the nearest intent by the shipped sentence encoder when "
                         "its cosine similarity reaches IMOS_INTENT_MIN_SIMILARITY (0.45), else 422 (type "
                         "intent_unresolved) with the nearest intents and their scores; the response says what it "
                         "understood (resolved_intent, intent_similarity)",
                         examples=["drink", "take a sip"], json_schema_extra=INTENT_SCHEMA)
+    segments: list[SegmentCreate] = Field(None, min_length=SEGMENTS_MIN, max_length=SEGMENTS_MAX,
+                                          description=SEGMENTS_DOC)
     object: str = Field(..., max_length=64, description="an object name (GET /v1/vocabulary), or the id of an "
                         "uploaded object (POST /v1/objects)", json_schema_extra=OBJECT_SCHEMA)
     shape: Shape = Field(default_factory=Shape, description="body shape (Anny phenotypes)")  # type: ignore[valid-type]
@@ -178,11 +229,39 @@ class MotionCreate(BaseModel):
         return self
 
     @model_validator(mode="after")
+    def _intent_or_segments(self) -> MotionCreate:
+        if (self.intent is None) == (self.segments is None):
+            raise PydanticCustomError("intent_or_segments", "give either intent (one intent) or segments (chained "
+                                      "intents), not both or neither")
+        if self.segments is not None:
+            for i, seg in enumerate(self.segments):
+                if seg.keyframes is None and self.keyframes > SEGMENT_KEYFRAMES_MAX:
+                    raise PydanticCustomError(
+                        "chain_limit", "segment {i} takes the request's keyframes {k}, over the segment limit of "
+                        "{limit}", {"i": i, "k": self.keyframes, "limit": SEGMENT_KEYFRAMES_MAX})
+            total = self.chain_keyframes
+            if total > CHAIN_KEYFRAMES_MAX:
+                raise PydanticCustomError(
+                    "chain_limit", "the chain has {total} keyframes (1 + the sum of keyframes - 1 over its segments), "
+                    "over the limit of {limit}; ask for fewer or shorter segments",
+                    {"total": total, "limit": CHAIN_KEYFRAMES_MAX})
+        return self
+
+    def segment_keyframes(self) -> list[int]:
+        return [self.keyframes if s.keyframes is None else s.keyframes for s in self.segments or []]
+
+    @property
+    def chain_keyframes(self) -> int:
+        """The motion's keyframes: `keyframes`, or the chain's (its joins shared)."""
+        return self.keyframes if self.segments is None else chain_keyframes(self.segment_keyframes())
+
+    @model_validator(mode="after")
     def _work(self) -> MotionCreate:
-        if self.num_samples * self.keyframes > WORK_MAX:
+        work = self.num_samples * self.chain_keyframes
+        if work > WORK_MAX:
             raise PydanticCustomError(
                 "work_limit", "num_samples x keyframes = {work} exceeds {limit}; ask for fewer samples or keyframes",
-                {"work": self.num_samples * self.keyframes, "limit": WORK_MAX})
+                {"work": work, "limit": WORK_MAX})
         return self
 
 
@@ -206,19 +285,25 @@ class MotionSpec(BaseModel):
                                     "a vocabulary word (`intent` is what it was resolved to)")
     intent_similarity: float | None = Field(None, description="cosine similarity of intent_text to the resolved "
                                             "intent (not part of the id)")
+    segments: list[dict[str, Any]] | None = Field(None, description="chained intents: [{intent, keyframes}] per "
+                                                  "segment (`intent` is then theirs joined by '+', `keyframes` the "
+                                                  "chain's)")
 
     @classmethod
     def from_request(cls, req: MotionCreate, seed: int, resolved: tuple[str, float] | None = None) -> MotionSpec:
         """resolved: (intent, similarity) when req.intent is free text resolved to a vocabulary intent."""
         shape = req.shape.model_dump()
         free = resolved is not None and resolved[0] != req.intent
+        segments = None if req.segments is None else [
+            {"intent": s.intent, "keyframes": k} for s, k in zip(req.segments, req.segment_keyframes())]
         return cls(
-            intent=resolved[0] if free else req.intent, object=req.object,
+            intent="+".join(s["intent"] for s in segments) if segments else resolved[0] if free else req.intent,
+            object=req.object, segments=segments,
             intent_text=req.intent if free else None, intent_similarity=round(float(resolved[1]), 4) if free else None,
             shape={n: round(float(shape[n]), SHAPE_DECIMALS) for n in PHENOTYPES},
             object_position=None if req.object_position is None else [
                 round(float(x), POSITION_DECIMALS) + 0.0 for x in req.object_position],
-            hands=req.hands, keyframes=req.keyframes, fps=round(float(req.fps), FPS_DECIMALS), seed=seed,
+            hands=req.hands, keyframes=req.chain_keyframes, fps=round(float(req.fps), FPS_DECIMALS), seed=seed,
             num_samples=req.num_samples, in_place=req.in_place,
         )
 
@@ -228,6 +313,8 @@ class MotionSpec(BaseModel):
         request = self.model_dump(exclude={"intent_similarity"})
         if request["intent_text"] is None:
             del request["intent_text"]
+        if request["segments"] is None:  # ids of single-intent motions as before chains existed
+            del request["segments"]
         doc = {"request": request, "model": [model_name, model_version, model_fingerprint]}
         canon = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(canon.encode("utf-8")).hexdigest()[:32]
@@ -302,6 +389,8 @@ class MotionResponse(BaseModel):
                                          "as of when the motion was made; export and total for this response)")
     cached: bool = Field(description="served from the motion store (not generated for this request)")
     links: dict[str, str] = Field(description="URLs of this motion as json, glb and gltf")
+    segments: list[SegmentRange] | None = Field(None, description="chained intents: each segment's intent and "
+                                                "its keyframes and output frames on the motion's one time line")
 
 
 # ---- stream messages (POST /v1/motions/stream, one a line; the WebSocket, one a message) -----------

@@ -42,6 +42,10 @@ class ChainLimitError(RequestError):
     """A chain over a limit that the request schema cannot express (the total keyframes)."""
 
 
+class ChainHandsError(RequestError):
+    """An offhand segment in a chain that holds the object with both hands."""
+
+
 @dataclass(frozen=True)
 class Segment:
     intent: str
@@ -113,7 +117,7 @@ def chain_hands(synth, req: MotionRequest, segments: list[Segment]) -> str:
     obj = synth._object(req.object)
     hands = synth.grasp_hands(replace(req, intent=segments[0].intent), obj)
     if len(hands) == 2 and any(s.intent == "offhand" for s in segments):
-        raise RequestError("offhand passes the object from one hand to the other, but this chain holds it with both "
+        raise ChainHandsError("offhand passes the object from one hand to the other, but this chain holds it with both "
                            "hands (chosen by its first segment, or hands=both); accepted: hands left or right, or "
                            "a first segment that grasps with one hand")
     return "both" if len(hands) == 2 else hands[0]

@@ -48,7 +48,10 @@ _ERRORS = {
           "combined limit (details[].type): work_limit (num_samples x keyframes <= 240), output_limit "
           "(frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES), position_reach (object_position out of reach "
           "for the body shape), unknown_uploaded_object (an upload id with no uploaded object: never uploaded, "
-          "or evicted), sample_range (bvh: sample below num_samples); and for free text near no intent: "
+          "or evicted), sample_range (bvh: sample below num_samples), chain_limit (segments: a segment's "
+          "keyframes taken from the request's over the segment limit, or the chain over its keyframe limit), "
+          "chain_hands (an offhand segment in a chain that holds the object with both hands); and for free text "
+          "near no intent: "
           "intent_unresolved (details[].nearest and "
           "details[].scores: the nearest intents and their cosine similarity)"},
     500: {"model": ErrorResponse, "description": "a generation worker failed (a fault, never bad input)"},
