@@ -121,7 +121,8 @@ def test_three_js_loads_and_plays_the_motion(rendered):
     for clip in status["clips"]:
         assert clip["tracks"] == NUM_JOINTS + 3  # joint rotations, root translation, object T and R
         assert clip["duration"] == pytest.approx((F - 1) / FPS, abs=1e-4)
-    assert status["skinnedMeshes"] == 1 and status["bones"] == NUM_JOINTS and status["meshes"] == 2
+    # the body and the object (bound to the prop bone) are both skinned, on the joints and the prop
+    assert status["skinnedMeshes"] == 2 and status["bones"] == NUM_JOINTS + 1 and status["meshes"] == 2
     assert status["mixerTime"] == pytest.approx(0.5, abs=1e-6)
     # three.js's bones after mixer.setTime(k / fps) = the body model's FK at frame k
     assert len(status["probes"]) == len(probes)

@@ -114,15 +114,16 @@ def test_viewer_plays_a_motion_while_it_streams(server):
     assert stream["done"] and stream["frames"] == stream["numFrames"] > 1
     assert stream["readsAfterFirstFrame"] >= 1 and stream["firstFrameMs"] is not None  # frames kept coming
     assert stream["endId"] == stream["id"] == status["motionId"]  # the glb is the streamed motion's
-    assert status["skinnedMeshes"] == 1 and status["clips"][0]["name"] == "sample_0"
+    # the body and the object (on the prop bone) skinned; clips named intent_object_seed_sample
+    assert status["skinnedMeshes"] == 2 and status["clips"][0]["name"] == "pass_camera_seed12_s0"
 
 
 def test_viewer_loads_and_plays_the_motion(rendered):
     status, _ = rendered
     assert status.get("ok"), status.get("error")
     assert status["revision"] == "187"
-    assert [c["name"] for c in status["clips"]] == ["sample_0", "sample_1"]
-    assert status["skinnedMeshes"] == 1 and status["bones"] == 53 and status["meshes"] == 2
+    assert [c["name"] for c in status["clips"]] == ["drink_mug_seed3_s0", "drink_mug_seed3_s1"]
+    assert status["skinnedMeshes"] == 2 and status["bones"] == 53 + 1 and status["meshes"] == 2  # + the prop
     assert status["state"] == "paused" and status["time"] == pytest.approx(0.6, abs=1e-3)
     assert len(status["motionId"]) == 32 and status["seed"] == 3
     height = status["box"]["max"][1] - status["box"]["min"][1]
@@ -157,4 +158,4 @@ def test_viewer_plays_an_uploaded_object(server):
     status, _ = open_page(server, f"object={oid}&intent=drink&seed=2&paused=1&t=0.5", budget_ms=20000)
     assert status.get("ok"), status.get("error")
     assert status["upload"] == {"id": oid, "name": "tumbler", "kind": "vessel", "intents": up.json()["intents"]}
-    assert status["request"]["object"] == oid and status["skinnedMeshes"] == 1 and status["meshes"] == 2
+    assert status["request"]["object"] == oid and status["skinnedMeshes"] == 2 and status["meshes"] == 2
