@@ -52,6 +52,7 @@ say "built in ${build_s} s, image $(( size / 1000000 )) MB"
 say "run $TAG on 127.0.0.1:$PORT"
 name=imos-local-$$
 if [ -n "$EXTRAS" ]; then  # the Ray image: a one-node Ray, serve.yaml's application, 1 replica
+  export RAY_AUTH_TOKEN=${RAY_AUTH_TOKEN:-$(python3 -c 'import secrets; print(secrets.token_hex(32))')}
   cmd=(bash -c "ray start --head --num-cpus 1 --disable-usage-stats && sed 's/replicas: 2/replicas: 1/; s/port: 8000/port: $PORT/' /etc/imos/serve.yaml > /tmp/serve.yaml && exec serve run /tmp/serve.yaml")
 else
   cmd=(imos serve --host 127.0.0.1 --port "$PORT")
@@ -61,6 +62,7 @@ fi
 if why=$(podman run --rm --network host "$TAG" true 2>&1); then
   runner=podman
   podman run -d --name "$name" --network host --shm-size 1g -e IMOS_PORT="$PORT" -e RAY_USAGE_STATS_ENABLED=0 \
+    ${RAY_AUTH_TOKEN:+-e RAY_AUTH_TOKEN} \
     "$TAG" "${cmd[@]}" >/dev/null
   running() { [ "$(podman inspect --format '{{.State.Running}}' "$name")" = true ]; }
   in_ctr() { podman exec "$name" "$@"; }
@@ -72,12 +74,16 @@ else
   buildah from --name "$name" "$TAG" >/dev/null
   log=$(mktemp)
   setsid buildah run --isolation chroot --network host --env IMOS_PORT="$PORT" --env RAY_USAGE_STATS_ENABLED=0 \
+    ${RAY_AUTH_TOKEN:+--env RAY_AUTH_TOKEN="$RAY_AUTH_TOKEN"} \
     "$name" -- "${cmd[@]}" >"$log" 2>&1 &  # its own process group: stopped as one
   pid=$!
   running() { kill -0 "$pid" 2>/dev/null; }
   in_ctr() { buildah run --isolation chroot --network host --env IMOS_PORT="$PORT" "$name" -- "$@"; }
   logs() { tail -30 "$log"; }
-  cleanup() { kill -TERM -- "-$pid" 2>/dev/null || true; sleep 3; buildah rm "$name" >/dev/null 2>&1 || true; }
+  cleanup() {  # Ray's daemons leave the process group: `ray stop` first
+    if [ -n "$EXTRAS" ]; then in_ctr ray stop --force >/dev/null 2>&1 || true; fi
+    kill -TERM -- "-$pid" 2>/dev/null || true; sleep 3; buildah rm "$name" >/dev/null 2>&1 || true
+  }
 fi
 trap cleanup EXIT
 start=$(date +%s.%N)

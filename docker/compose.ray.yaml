@@ -1,6 +1,7 @@
 # The service on Ray Serve: a Ray head (Serve controller and proxy, one replica) and a Ray worker
 # (one more replica), one image, one shared motion volume. Beside docker/compose.yaml (one process).
 #
+#   export RAY_AUTH_TOKEN=$(openssl rand -hex 32)                 (the cluster's token: Ray 2.61 wants one)
 #   docker compose -f docker/compose.ray.yaml up --build          (then http://localhost:8000/readyz)
 #   podman-compose -f docker/compose.ray.yaml up --build
 #
@@ -17,6 +18,8 @@ x-imos: &imos
     IMOS_STORE_BACKEND: shared
     IMOS_STORE_DIR: /var/lib/imos/motions
     RAY_USAGE_STATS_ENABLED: "0"
+    # Ray 2.61 starts no cluster without a token; head and worker share this one.
+    RAY_AUTH_TOKEN: ${RAY_AUTH_TOKEN:?export RAY_AUTH_TOKEN=$(openssl rand -hex 32) first}
   volumes:
     - motions:/var/lib/imos/motions   # every replica's store and metrics: the one volume
   shm_size: 1g                        # Ray's object store lives in /dev/shm

@@ -38,6 +38,8 @@ spec:
             IMOS_STORE_DIR: /var/lib/imos/motions
   rayClusterConfig:
     rayVersion: "2.61.0"
+    authOptions:
+      mode: token                          # Ray 2.61 refuses to start a head without one; KubeRay makes the token
     enableInTreeAutoscaling: true          # Serve's autoscaler asks for pods as replicas go pending
     headGroupSpec:
       rayStartParams:
