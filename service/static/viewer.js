@@ -158,7 +158,7 @@ async function onHeader(head) {
   mixer = null; current = null;
   live = { ...skeletonOf(head), object: null, frames: [], fps: head.fps, t: 0, done: false, shown: -1 };
   scene.add(live.group);
-  loader.loadAsync(api('.' + head.object.mesh.replace(/^.*\/v1\//, '/v1/'))).then((g) => {
+  loader.loadAsync(api('.' + head.object.mesh.replace(/^.*\/v1\//, '/v1/')).href).then((g) => {  // a string: three's loaders take no URL
     if (!live) return;
     live.object = g.scene;
     scene.add(live.object);
