@@ -65,7 +65,8 @@ def _data_synth(args: argparse.Namespace) -> int:
 
     from model_export.synth.generator import synth
 
-    meta = synth(Path(args.out), seed=args.seed, limit=args.limit, workers=args.workers)
+    meta = synth(Path(args.out), seed=args.seed, limit=args.limit, workers=args.workers,
+                 chained_fraction=args.chained_fraction)
     print(json.dumps({"counts": meta["counts"], "generation_seconds": meta["generation_seconds"]}))
     return 0
 
@@ -123,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--seed", type=int, default=0)
     synth.add_argument("--limit", type=int, default=None, help="the first N sequences of the full order")
     synth.add_argument("--workers", type=int, default=None, help="processes (default: 2)")
+    synth.add_argument("--chained-fraction", type=float, default=0.0, help="the fraction of takes, 0-1, that start "
+                       "where a lead intent of the same object left the body instead of at the grasp (chained "
+                       "intents; array `lead`)")
     synth.set_defaults(func=_data_synth)
     check = data.add_parser("check", help="physical and semantic checks")
     check.add_argument("dir")

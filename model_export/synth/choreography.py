@@ -10,7 +10,7 @@ on a window of the take. Ranges are sampled per take and scaled by the subject's
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -35,6 +35,7 @@ class Beat:
     # this body-frame direction from the use point: a phone at the ear with the wrist below and
     # ahead of it, not folded back onto the shoulder where the arm cannot follow smoothly.
     wrist_dir: tuple[float, float, float] | None = None
+    part: int = 0  # a chained take's part (0: the lead intent, 1: the main one); `at` is within it
 
 
 @dataclass
@@ -45,6 +46,7 @@ class Wiggle:
     axis: tuple[float, float, float]  # body frame
     amplitude: float  # metres or degrees
     hz: float
+    part: int = 0  # a chained take's part; start and end are within it
 
 
 @dataclass
@@ -55,6 +57,38 @@ class Take:
     switch: tuple[float, float] | None = None  # offhand: (both hands from, giver releases at)
     assisting: bool = False  # the free hand works on the object (choreography only)
     trunk_lean: float = 0.0  # extra forward lean at the peak, degrees
+    lean_from: float = 0.2  # when that lean starts, in take durations from the grasp
+    parts: int = 1  # 2 for a chained take: the lead intent, then the main one (`chain_takes`)
+
+
+# Chained takes (`imos data synth --chained-fraction F`): a take of the main intent that starts where a
+# lead intent left the body. Leads end somewhere a next intent can start from: not pass (held out at
+# arm's length by a leaning trunk) nor offhand (in the other hand).
+NOT_LEADS = frozenset({"pass", "offhand"})
+
+
+def chain_takes(lead: Take, main: Take) -> Take:
+    """The lead take, then the main take from where the lead left the object (part 1, one take
+    duration later); the main intent's grasp beat is dropped and its beats anchored at the grasp
+    are anchored where the lead left the object (model_export/synth/sequence.py). The hands must
+    agree: the main take's grasp hands are the lead's."""
+    grasp_hands = main.hands if main.switch is None else main.hands[:1]
+    if tuple(grasp_hands) != tuple(lead.hands) or lead.switch is not None:
+        raise ValueError(f"a chain holds the object in {lead.hands} from the lead; the main take grasps with "
+                         f"{grasp_hands}")
+    switch = None if main.switch is None else (1 + main.switch[0], 1 + main.switch[1])
+    return Take(beats=[*lead.beats, *(replace(b, part=1) for b in main.beats[1:])],
+                wiggles=[*lead.wiggles, *(replace(w, part=1) for w in main.wiggles)], hands=main.hands,
+                switch=switch, assisting=main.assisting, trunk_lean=main.trunk_lean,
+                lean_from=1 + main.lean_from, parts=2)
+
+
+def lead_intents(intent: str, obj: str, two_handed_object: bool, pairs, excluded=frozenset()) -> list[str]:
+    """The intents a chained take of (intent, obj) may start from: pairs of the object (not in
+    `excluded`), not NOT_LEADS, holding it with the hands the main intent grasps with."""
+    main_two = intent != "offhand" and grasps_with_both_hands(intent, obj, two_handed_object)
+    return [i for i, o in pairs if o == obj and i not in NOT_LEADS and (i, o) not in excluded
+            and grasps_with_both_hands(i, obj, two_handed_object) == main_two]
 
 
 def _u(rng: np.random.Generator, lo: float, hi: float) -> float:

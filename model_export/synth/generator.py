@@ -7,6 +7,12 @@ the second with the other) and the idle arm. Split by subject as the paper: s1 v
 test, s2-s9 train; a few pairs appear only in s10. Sequences are generated in a fixed order
 (every pair's first take, then the second takes), each from its own seed, so `--limit N` gives
 the first N sequences of the full run and the same seed gives identical arrays.
+
+Chained takes (`--chained-fraction F`, 0 by default): each sequence is, with probability F (drawn
+from its own index), a take of its intent that starts where a lead intent of the same object left
+the body (`choreography.chain_takes`): the lead is performed over one take duration from the
+grasp, and the sequence's keyframes are the main intent's, from the end of the lead on, so frame 0
+is mid-hold rather than the grasp. `lead` [N] names the lead intent (-1: none, a take from the grasp).
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import numpy as np
 import torch
 
 from model_export.dataset import SPLITS, save_meta, save_split
-from model_export.synth.choreography import make_take
+from model_export.synth.choreography import chain_takes, lead_intents, make_take
 from model_export.synth.sequence import DURATION, FULL_FPS, KEY_FPS, KEYFRAMES, Style, TakeBuilder
 from service.body.rotations import matrix_to_rot6d
 from service.body.shape import PHENOTYPES
@@ -63,8 +69,12 @@ def subject_style(subject: int, seed: int) -> Style:
                  sway=float(rng.uniform(0.005, 0.015)), elbow_out=float(rng.uniform(0.4, 0.8)))
 
 
-def plan(seed: int) -> list[dict]:
-    """The deterministic list of sequences: (take, pair, subject) in a fixed order."""
+CHAIN_KEY = 0xC4A1  # the random stream that picks the chained takes and their leads
+
+
+def plan(seed: int, chained_fraction: float = 0.0) -> list[dict]:
+    """The deterministic list of sequences: (take, pair, subject) in a fixed order; with
+    `chained_fraction` > 0 some are chained (`lead`: the intent they start after)."""
     items = []
     for take in range(TAKES_PER_PAIR):
         for subject in range(1, 11):
@@ -90,7 +100,23 @@ def plan(seed: int) -> list[dict]:
     for i, it in enumerate(order):
         it["index"] = i
         it["seed"] = int(np.random.default_rng([seed, i]).integers(2**31))
+        it["lead"] = choose_lead(it, seed, chained_fraction)
     return order
+
+
+def choose_lead(item: dict, seed: int, chained_fraction: float) -> str | None:
+    """The lead intent of a chained take, or None (drawn from the sequence's index: any prefix of
+    the plan is chained as in the full run). The lead pair obeys the held-out pairs too."""
+    if not chained_fraction > 0:
+        return None
+    from service.objects import get_object
+
+    rng = np.random.default_rng([seed, item["index"], CHAIN_KEY])
+    if rng.random() >= chained_fraction:
+        return None
+    excluded = frozenset(HELDOUT_PAIRS) if item["subject"] != 10 else frozenset()
+    leads = lead_intents(item["intent"], item["object"], get_object(item["object"]).two_handed, PAIRS, excluded)
+    return leads[int(rng.integers(len(leads)))] if leads else None
 
 
 _WORKER: dict = {}
@@ -126,11 +152,15 @@ def generate_one(item: dict, base_seed: int) -> dict:
     other = "right" if dominant == "left" else "left"
     hand = dominant if obj.two_handed or item.get("take", 0) % 2 == 0 else other
     take = make_take(item["intent"], item["object"], rng, style.amplitude, hand, obj.two_handed, style.speed)
+    if item.get("lead"):
+        lead = make_take(item["lead"], item["object"], rng, style.amplitude, hand, obj.two_handed, style.speed)
+        take = chain_takes(lead, take)
     shape = torch.tensor(SUBJECT_SHAPES[subject], dtype=torch.float32)
     rest = body.rest(shape)
     placement = table_placement(rest, take, rng)
-    t_full = torch.arange(0, DURATION + 1e-6, 1 / FULL_FPS)
-    t_key = torch.arange(KEYFRAMES) / KEY_FPS
+    start = (take.parts - 1) * DURATION  # a chained take's sequence: its main part, after the lead
+    t_full = start + torch.arange(0, DURATION + 1e-6, 1 / FULL_FPS)
+    t_key = start + torch.arange(KEYFRAMES) / KEY_FPS
     times = torch.cat([t_key, t_full])
     out = builder.build(rest, obj, take, placement, style, rng, times)
     k = KEYFRAMES
@@ -180,9 +210,12 @@ def table_placement(rest, take, rng: np.random.Generator):
                                    float(pelvis[2]) + rng.uniform(*v["table_distance"])], dtype=torch.float32))
 
 
-def synth(out_dir: Path, seed: int = 0, limit: int | None = None, workers: int | None = None) -> dict:
+def synth(out_dir: Path, seed: int = 0, limit: int | None = None, workers: int | None = None,
+          chained_fraction: float = 0.0) -> dict:
+    if not 0.0 <= chained_fraction <= 1.0:
+        raise ValueError(f"chained_fraction = {chained_fraction!r}; accepted: a number in [0, 1]")
     t0 = time.perf_counter()
-    items = plan(seed)
+    items = plan(seed, chained_fraction)
     if limit is not None:
         items = items[:limit]
     workers = workers or min(2, os.cpu_count() or 1)
@@ -219,6 +252,8 @@ def synth(out_dir: Path, seed: int = 0, limit: int | None = None, workers: int |
             tempo=np.array([r["variation"]["tempo"] for r in rs], np.float32),
             amplitude=np.array([r["variation"]["amplitude"] for r in rs], np.float32),
             table=np.stack([r["variation"]["table"] for r in rs]),
+            # chained takes: the intent the take starts after (-1: from the grasp)
+            lead=np.array([INTENTS.index(r["item"]["lead"]) if r["item"].get("lead") else -1 for r in rs], np.int64),
         )
         save_split(out_dir, split, key)
         full = {name: np.stack([r["full"][name] for r in rs]) for name in rs[0]["full"]}
@@ -234,7 +269,8 @@ def synth(out_dir: Path, seed: int = 0, limit: int | None = None, workers: int |
         "keyframes": KEYFRAMES, "keyframe_fps": KEY_FPS, "full_fps": FULL_FPS,
         "splits": {"train": [2, 3, 4, 5, 6, 7, 8, 9], "val": [1], "test": [10]},
         "counts": counts, "heldout_pairs": [list(p) for p in HELDOUT_PAIRS],
-        "takes_per_pair": TAKES_PER_PAIR,
+        "takes_per_pair": TAKES_PER_PAIR, "chained_fraction": chained_fraction,
+        "chained": sum(1 for r in results if r["item"].get("lead")),
         "variation": {k: list(v) if isinstance(v, tuple) else v for k, v in VARIATION.items()},
         "subjects": {str(k): dict(zip(PHENOTYPES, v)) for k, v in SUBJECT_SHAPES.items()},
         "styles": {str(k): asdict(subject_style(k, seed)) for k in SUBJECT_SHAPES},

@@ -55,9 +55,14 @@ def min_jerk(s: torch.Tensor) -> torch.Tensor:
     return s**3 * (10 - 15 * s + 6 * s**2)
 
 
+def beat_time(beat: Beat, style: Style) -> float:
+    """Seconds from the grasp: the beat's fraction of its part, reached earlier at a faster tempo."""
+    return (beat.part + min(1.0, beat.at / style.speed)) * DURATION
+
+
 def beat_weights(beats: list[Beat], t: torch.Tensor, style: Style) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """For each time: index of the beat before, after, and the min-jerk blend between them."""
-    times = torch.tensor([min(1.0, b.at / style.speed) if i else 0.0 for i, b in enumerate(beats)]) * DURATION
+    times = torch.tensor([beat_time(b, style) if i else 0.0 for i, b in enumerate(beats)])
     after = torch.searchsorted(times, t, right=True).clamp(1, len(beats) - 1)
     before = after - 1
     span = (times[after] - times[before]).clamp_min(1e-6)
@@ -127,7 +132,7 @@ class TakeBuilder:
     # ---- trunk and head -------------------------------------------------------------------
     def _trunk(self, pb: PoseBuilder, g: GraspPose, take: Take, t: torch.Tensor, rng) -> None:
         rise = min_jerk(t / (0.35 * DURATION))
-        peak = math.radians(take.trunk_lean) * min_jerk((t - 0.2 * DURATION) / (0.35 * DURATION))
+        peak = math.radians(take.trunk_lean) * min_jerk((t - take.lean_from * DURATION) / (0.35 * DURATION))
         lean = g.lean * (1 - rise) + peak + math.radians(3.0) * rise  # at t = 0 exactly the grasp posture
         drop = g.knee_drop * (1 - rise)
         shift_side = LATERAL[take.hands[0]] * 0.015 * min_jerk(t / DURATION)
@@ -173,8 +178,11 @@ class TakeBuilder:
         # Offsets were written for a 1.62 m adult: scale them with the subject's stature.
         scale = stature / 1.62
         keys_p, keys_r = [], []
+        start = anchors["grasp"]  # where the object stands at the start of the beat's part
         for i, b in enumerate(take.beats):
-            k = int(torch.argmin((t - min(1.0, b.at / style.speed) * DURATION).abs()))
+            k = int(torch.argmin((t - beat_time(b, style)).abs()))
+            if b.part and not take.beats[i - 1].part:  # a chained take's main part: from where the lead left it
+                start = keys_p[-1].expand_as(start)
             rot = rot0
             if b.face:
                 rot = face_body(rot0, use)
@@ -188,7 +196,7 @@ class TakeBuilder:
                 rot = turn_onto(rot @ (wrist - use), torch.tensor(b.wrist_dir)) @ rot
             offset = torch.tensor(b.offset) * scale
             if b.anchor in ("grasp", "aside"):
-                pos = anchors["grasp"][k] + offset
+                pos = start[k] + offset
                 if i == 0:
                     rot, pos = rot0, g.object_pose[:3, 3]
             else:
@@ -204,8 +212,9 @@ class TakeBuilder:
         q = roma.rotmat_to_unitquat(keys_r)
         rot = roma.unitquat_to_rotmat(_slerp(q[before], q[after], s))
         for w in take.wiggles:
-            env = envelope(t, w.start * DURATION, w.end * DURATION) * style.amplitude
-            phase = torch.sin(2 * math.pi * w.hz * (t - w.start * DURATION))
+            t0, t1 = (w.part + w.start) * DURATION, (w.part + w.end) * DURATION
+            env = envelope(t, t0, t1) * style.amplitude
+            phase = torch.sin(2 * math.pi * w.hz * (t - t0))
             axis = unit(torch.tensor(w.axis, dtype=torch.float32))
             if w.kind == "translate":
                 pos = pos + (env * phase * w.amplitude)[:, None] * axis
