@@ -159,6 +159,9 @@ def build_parser() -> argparse.ArgumentParser:
               "model_export.classifier", "add_classifier_arguments", "run_train_classifier")
     _add_lazy(sub, "evaluate", "the paper's metrics, physical measures, ablations and baselines as a report",
               "model_export.evaluate", "add_evaluate_arguments", "run_evaluate")
+    _add_lazy(sub, "evaluate-chains", "chained intents on the test subject's conditions: each segment's semantic "
+              "check and the joins' joint steps (docs/eval/README.md, Chains)", "model_export.evaluate_chains",
+              "add_arguments", "run")
     _add_lazy(sub, "generate", "synthesise a motion into a .glb, .gltf, .fbx, .bvh or .json file (the API's code path)",
               "service.api.commands", "add_generate_arguments", "run_generate")
     _add_lazy(sub, "openapi", "write openapi.yaml from the app (--check: compare)",

@@ -223,3 +223,57 @@ def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
     return Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(*q.shape[:-1], 3, 3).astype(np.float32)
+
+
+# ---- the generator's chained takes (model_export/synth; a tiny generation) -------------------------------
+def test_chain_takes_put_the_main_intent_after_the_lead():
+    from model_export.synth.choreography import chain_takes, make_take
+
+    rng = np.random.default_rng(0)
+    lead, main = make_take("drink", "mug", rng, 1.0, "right", False), make_take("offhand", "mug", rng, 1.0, "right", False)
+    take = chain_takes(lead, main)
+    assert take.parts == 2 and take.beats[: len(lead.beats)] == lead.beats
+    assert [b.part for b in take.beats[len(lead.beats):]] == [1] * (len(main.beats) - 1)  # its grasp beat dropped
+    assert take.switch == (1 + main.switch[0], 1 + main.switch[1]) and take.hands == ("right", "left")
+    with pytest.raises(ValueError, match="holds the object in"):  # a chain keeps the lead's hands
+        chain_takes(make_take("lift", "mug", rng, 1.0, "left", False), make_take("drink", "mug", rng, 1.0, "right", False))
+
+
+def test_the_plan_chains_a_fraction_of_takes_with_compatible_leads():
+    from model_export.synth.generator import HELDOUT_PAIRS, plan
+    from service.vocabulary import PAIRS
+
+    assert all(it["lead"] is None for it in plan(0)[:200])
+    half = plan(0, 0.5)
+    leads = [it for it in half if it["lead"]]
+    assert 0.4 < len(leads) / len(half) < 0.6
+    assert [it["lead"] for it in plan(0, 0.5)[:50]] == [it["lead"] for it in half[:50]]  # by index: prefixes agree
+    for it in leads:
+        assert (it["lead"], it["object"]) in PAIRS and it["lead"] not in ("pass", "offhand")
+        assert (it["lead"], it["object"]) not in HELDOUT_PAIRS or it["subject"] == 10
+
+
+def test_a_tiny_chained_generation_starts_mid_hold_and_does_its_intent(tmp_path):
+    from model_export.dataset import load_meta, load_split
+    from model_export.synth.check import check_dataset
+    from model_export.synth.generator import synth
+
+    meta = synth(tmp_path, seed=0, limit=2, workers=1, chained_fraction=1.0)
+    assert meta["chained_fraction"] == 1.0 and meta["chained"] == 2
+    key = next(load_split(tmp_path, s) for s in ("train", "val", "test") if (tmp_path / f"{s}.npz").is_file())
+    assert (key["lead"] >= 0).all() and key["rot6d"].shape[1:] == (15, 53, 6)
+    # frame 0 is where the lead left the body: the object held in the air, not standing on the table
+    assert (key["obj_transl"][:, 0, 1] > key["table"][:, 1] + 0.05).all() and (key["contact"][:, 0].sum(-1) > 0).all()
+    report = check_dataset(tmp_path, workers=1)
+    assert report["sequences"] == 2 and report["semantic_ok_frac"] == 1.0, report["per_intent"]
+    assert load_meta(tmp_path)["chained"] == 2
+
+
+def test_a_chained_lift_rises_from_where_the_lead_left_the_object():
+    from model_export.synth.generator import generate_one, plan
+
+    item = {**plan(0)[0], "intent": "lift", "object": "cup", "lead": "drink", "subject": 3, "split": "train"}
+    out = generate_one(item, 0)
+    y = out["full"]["obj_transl"][:, 1]
+    assert y[0] > out["variation"]["table"][1] + 0.1  # it starts near the chest, after drinking
+    assert y.max() - y[0] > 0.1  # and lifts it again (the semantic check's rise), not back to the table
