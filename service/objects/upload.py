@@ -54,8 +54,8 @@ MIN_THICKNESS_M = 0.002  # a thinner smallest side is a sheet, not a solid (422 
 MAX_OPEN_EDGE_FRACTION = 0.02  # open or over-shared edges left after repair (more: 422)
 MAX_REPAIRABLE_FRACTION = 0.10  # ... and before it: beyond this the surface is not one to repair
 TARGET_VERTICES = shapes.TARGET_VERTICES  # the optimizer's budget, as the library's meshes
-CLUSTER_ABOVE_FACES = 200_000  # denser meshes are vertex-clustered before the quadric decimation
-CLUSTER_CELLS = 160  # cells along the longest side for that clustering
+CLUSTER_ABOVE_FACES = 20_000  # denser meshes are vertex-clustered before the quadric decimation
+CLUSTER_CELLS = (64, 40, 24)  # cells along the longest side for that clustering, finest first
 FLAT_TILT_DEG = 20.0
 FLAT_SHARE = 0.02  # a flat side is at least this share of the hull's area (a ball's facets are not)
 TWO_HAND_WIDTH_M = 0.11  # a narrowest horizontal side above this is held with both hands (cubelarge 0.12)
@@ -302,10 +302,10 @@ def yaw_matrix(angle: float) -> np.ndarray:
 # ---- decimation ------------------------------------------------------------------------------------
 
 
-def cluster_vertices(mesh: trimesh.Trimesh, cells: int = CLUSTER_CELLS) -> tuple[np.ndarray, np.ndarray]:
+def cluster_vertices(mesh: trimesh.Trimesh, cells: int = CLUSTER_CELLS[0]) -> tuple[np.ndarray, np.ndarray]:
     """Vertex clustering on a grid of `cells` along the longest side: each cell's vertices merged at
-    their mean, collapsed faces dropped. O(n); it brings a million faces to the quadric decimator's
-    comfortable range while keeping detail far finer than 300 vertices can show."""
+    their mean, collapsed and duplicated faces dropped. O(n); it brings a million faces to the
+    quadric decimator's comfortable range while keeping detail finer than 300 vertices can show."""
     v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
     cell = float(np.ptp(v, 0).max()) / cells
     q = np.floor((v - v.min(0)) / cell).astype(np.int64)
@@ -315,22 +315,31 @@ def cluster_vertices(mesh: trimesh.Trimesh, cells: int = CLUSTER_CELLS) -> tuple
     nv = np.stack([np.bincount(inv, weights=v[:, i]) for i in range(3)], 1) / count[:, None]
     nf = inv[f]
     keep = (nf[:, 0] != nf[:, 1]) & (nf[:, 1] != nf[:, 2]) & (nf[:, 0] != nf[:, 2])
-    return nv, nf[keep]
+    nf = nf[keep]
+    _, first = np.unique(np.sort(nf, axis=1), axis=0, return_index=True)  # faces merged onto one triple
+    return nv, nf[np.sort(first)]
 
 
 def decimate(mesh: trimesh.Trimesh, target_vertices: int = TARGET_VERTICES) -> trimesh.Trimesh:
     """About `target_vertices` vertices (the optimizer's budget): quadric decimation
-    (fast_simplification) to 2 x target faces (a closed mesh has F = 2V - 4 for genus 0)."""
+    (fast_simplification) to 2 x target faces (a closed mesh has F = 2V - 4 for genus 0). Above
+    CLUSTER_ABOVE_FACES the mesh is vertex-clustered first, on CLUSTER_CELLS cells along its longest
+    side, then coarser ones while the quadric decimation stalls above 1.2 x target (it does on dense
+    flat regions: a subdivided 50k-face mug stopped at 3,800 vertices after 8 s)."""
     import fast_simplification
 
     if len(mesh.vertices) <= target_vertices * 1.1:
         return trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
-    v, f = (cluster_vertices(mesh) if len(mesh.faces) > CLUSTER_ABOVE_FACES
-            else (np.asarray(mesh.vertices), np.asarray(mesh.faces)))
-    dv, df = fast_simplification.simplify(np.ascontiguousarray(v, np.float32), np.ascontiguousarray(f, np.int32),
-                                          target_count=2 * target_vertices)
+    ladder = (None,) if len(mesh.faces) <= CLUSTER_ABOVE_FACES else CLUSTER_CELLS
+    for cells in ladder:
+        v, f = (np.asarray(mesh.vertices), np.asarray(mesh.faces)) if cells is None else cluster_vertices(mesh, cells)
+        dv, df = fast_simplification.simplify(np.ascontiguousarray(v, np.float32), np.ascontiguousarray(f, np.int32),
+                                              target_count=2 * target_vertices)
+        if len(dv) <= 1.2 * target_vertices:
+            break
     out = trimesh.Trimesh(np.asarray(dv, np.float64), np.asarray(df, np.int64), process=True)
     out.update_faces(out.nondegenerate_faces())
+    out.update_faces(out.unique_faces())
     out.remove_unreferenced_vertices()
     trimesh.repair.fix_normals(out)
     if len(out.faces) < 8:

@@ -138,14 +138,19 @@ def sample(name: str) -> Sample:
 
 
 def dense_mug(faces: int = 50_000) -> trimesh.Trimesh:
-    """A mug with about `faces` faces (the benchmark's 50k-face upload): subdivided."""
-    m = mug(sections=64)
-    while len(m.faces) * 4 <= faces:
-        m = m.subdivide()
-    if len(m.faces) < faces:  # one more split of the largest faces up to the count
-        order = np.argsort(-m.area_faces)[: (faces - len(m.faces)) // 3]
-        m = m.subdivide(order)
-    return m
+    """A closed mug with about `faces` faces (within ~15 %): the segment count chosen so that whole
+    midpoint subdivisions (which keep it watertight) land nearest the count."""
+    per_section = len(mug(sections=48).faces) / 48
+    best = None
+    for k in range(0, 7):
+        sections = int(round(faces / 4 ** k / per_section))
+        if 16 <= sections <= 400:
+            m = mug(sections=sections)
+            for _ in range(k):
+                m = m.subdivide()
+            if best is None or abs(len(m.faces) - faces) < abs(len(best.faces) - faces):
+                best = m
+    return best
 
 
 def as_file(mesh: trimesh.Trimesh, fmt: str, millimetres: bool = False) -> bytes:
