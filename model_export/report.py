@@ -229,9 +229,14 @@ def write_report(report: dict, out: Path) -> Path:
     if cfg.get("limit"):
         warn.append(f"only the first {cfg['sequences']} of {cfg['split_sequences']} {cfg['split']} sequences were "
                     "evaluated (`--limit`)")
-    missing = [r for r in ("ours", "random-text", "no-attention", "no-decoupling") if r not in cfg["rows"]]
+    evaluated = {r.partition("@")[0] for r in cfg["rows"]}  # a run's seeds (RUN@seedS) evaluate RUN
+    missing = [r for r in ("ours", "random-text", "no-attention", "no-decoupling") if r not in evaluated]
     if missing:
         warn.append("rows not evaluated (no bundle given): " + ", ".join(missing))
+    single = sorted(r.partition("@")[0] for r in cfg["rows"] if r.endswith("@seed0")
+                    and sum(x.startswith(r.partition("@")[0] + "@") for x in cfg["rows"]) == 1)
+    if single:
+        warn.append("one seed only (its seed-mean row has no spread): " + ", ".join(single))
     if warn:
         lines += ["**Caveats.** " + " ".join(f"({k + 1}) {w}." for k, w in enumerate(warn)), ""]
     lines += [f"Data `{data['path']}` ({data['id']}, split `{cfg['split']}`), {cfg['repeats']} repeats, physical "
