@@ -11,24 +11,9 @@ import torch
 
 from service.export import fbx, motion_to_bvh, resample_motion
 from service.export.rig import PROP_BONE
-from test_export_gltf import NUM_JOINTS, make_motion, require_tool
+from test_export_gltf import NUM_JOINTS, require_tool
 
 FRAMES = [0, 6, 12, 18, 24]
-
-
-@pytest.fixture(scope="module")
-def shape():
-    return torch.tensor([0.3, 0.5, 0.6, 0.4, 0.7, 0.5])
-
-
-@pytest.fixture(scope="module")
-def rest(body, shape):
-    return body.rest(shape)
-
-
-@pytest.fixture(scope="module")
-def motions(shape):
-    return [make_motion(0, shape), make_motion(1, shape)]
 
 
 def world_joints(body, rest, m) -> np.ndarray:

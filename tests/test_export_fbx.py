@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from service.export import fbx
 from service.export.names import clip_name
 from service.export.rig import PROP_BONE
-from test_export_gltf import NUM_JOINTS, make_motion, object_mesh, require_tool
+from test_export_gltf import NUM_JOINTS, object_mesh, require_tool
 
 FRAMES = [0, 6, 12, 18, 24]  # 5 frames within every test motion (30 frames at 30 fps, 25 at 25)
 MM = 1e-3
@@ -25,21 +24,6 @@ def blender():
     w = fbx.worker()
     yield w
     w.close()
-
-
-@pytest.fixture(scope="module")
-def shape():
-    return torch.tensor([0.3, 0.5, 0.6, 0.4, 0.7, 0.5])
-
-
-@pytest.fixture(scope="module")
-def rest(body, shape):
-    return body.rest(shape)
-
-
-@pytest.fixture(scope="module")
-def motions(shape):
-    return [make_motion(0, shape), make_motion(1, shape)]
 
 
 def names(n: int) -> list[str]:

@@ -65,21 +65,6 @@ def object_mesh() -> trimesh.Trimesh:
 
 
 @pytest.fixture(scope="module")
-def shape():
-    return torch.tensor([0.3, 0.5, 0.6, 0.4, 0.7, 0.5])
-
-
-@pytest.fixture(scope="module")
-def rest(body, shape):
-    return body.rest(shape)
-
-
-@pytest.fixture(scope="module")
-def motions(shape):
-    return [make_motion(0, shape), make_motion(1, shape)]
-
-
-@pytest.fixture(scope="module")
 def glb(body, rest, motions):
     return motion_to_gltf(motions, body, rest, object_mesh=object_mesh())
 

@@ -26,16 +26,6 @@ MIXAMO_PARENTS = {
 
 
 @pytest.fixture(scope="module")
-def shape():
-    return torch.tensor([0.3, 0.5, 0.6, 0.4, 0.7, 0.5])
-
-
-@pytest.fixture(scope="module")
-def rest(body, shape):
-    return body.rest(shape)
-
-
-@pytest.fixture(scope="module")
 def motions(shape):
     # Rotations of 0.1 rad (about 6 degrees) at every joint at once, a moving root and object.
     return [make_motion(0, shape, scale=0.1), make_motion(1, shape, scale=0.1)]
