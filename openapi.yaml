@@ -111,8 +111,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -225,8 +226,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -596,8 +598,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -966,8 +969,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1338,8 +1342,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -1709,8 +1714,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2074,8 +2080,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2204,8 +2211,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2333,8 +2341,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2464,8 +2473,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2594,8 +2604,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2718,8 +2729,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -2841,8 +2853,9 @@ paths:
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
-            in a chain that holds the object with both hands); and for free text near no intent: intent_unresolved
-            (details[].nearest and details[].scores: the nearest intents and their cosine similarity)'
+            in a chain that holds the object with both hands), chain_place (place anywhere but as the
+            last segment after another); and for free text near no intent: intent_unresolved (details[].nearest
+            and details[].scores: the nearest intents and their cosine similarity)'
           content:
             application/json:
               schema:
@@ -3566,7 +3579,8 @@ components:
             continuing from the last keyframes of the one before (the object stays in hand; offhand moves
             it to the other hand); the response is one motion with each segment''s frame range (`segments`).
             Each segment has 2-30 keyframes, the chain at most 120 (1 + the sum of keyframes - 1; else
-            422, type chain_limit); the grasp''s hands are the first segment''s'
+            422, type chain_limit); the grasp''s hands are the first segment''s. ''place'' as the last
+            segment puts the object back on the table (anywhere else: 422, type chain_place)'
         object:
           anyOf:
           - type: string
@@ -4320,9 +4334,11 @@ components:
           - shake
           - open
           - set
+          - place
           maxLength: 64
           title: Intent
-          description: an intent word (GET /v1/vocabulary)
+          description: 'an intent word (GET /v1/vocabulary), or ''place'' as the last segment: put the
+            object back on the table (the hand returns to its grasp there and lets go; not a trained intent)'
         keyframes:
           type: integer
           maximum: 30.0

@@ -15,6 +15,9 @@ frame. The joint-position step (cm, the 53 joints in the world) is reported the 
 
     imos evaluate-chains --model service/models/default --data DIR --split test --limit 60 [--docs docs/eval/README.md]
 
+`--place` closes every chain with the `place` segment (the object put back on the table; not a
+trained intent, so no semantic check): its joins are reported apart, with the steps inside it.
+
 `--docs` writes the "Chains" section (the end of that file, under its own heading; the rest of
 the file is kept as it is). The model was not trained on chained takes unless its manifest's
 training data says so (`imos data synth --chained-fraction`).
@@ -70,7 +73,7 @@ def ground_truth_steps(body, data: Path, split: str) -> dict[str, float]:
             "frame_steps": int(len(d)), "takes": int(len(lengths))}
 
 
-def chain_plan(key: dict, meta: dict, limit: int, seed: int) -> list[dict]:
+def chain_plan(key: dict, meta: dict, limit: int, seed: int, place: bool = False) -> list[dict]:
     """Chains over the split: base take, segment intents (the take's first), hands."""
     from service.vocabulary import PAIRS
 
@@ -88,7 +91,7 @@ def chain_plan(key: dict, meta: dict, limit: int, seed: int) -> list[dict]:
         for _ in range(SEGMENTS_PER_CHAIN[c % len(SEGMENTS_PER_CHAIN)] - 1):
             options = [p for p in choices if p != intents[-1]] or choices
             intents.append(options[int(rng.integers(len(options)))])
-        out.append({"chain": c, "take": i, "object": obj, "intents": intents})
+        out.append({"chain": c, "take": i, "object": obj, "intents": intents + (["place"] if place else [])})
     return out
 
 
@@ -125,21 +128,29 @@ def run_chain(synth, ctx, plan: dict, keyframes: int, fps: float, seed: int, bod
         rest = body.rest(torch.as_tensor(shape))
         world = body.forward_kinematics(rest, rot[None], torch.as_tensor(take["root_transl"])[None])[0]
     deg, cm = step_degrees(rot), step_cm(world)
-    seg_out, joins = [], []
+    seg_out, joins, place = [], [], None
     for r in res.segments:
         last = min(int(np.ceil(r["end_s"] * fps - 1e-6)), len(deg))  # the frame at (or just after) its end
+        j = r["frame_start"]  # the first frame at or after the join: the steps into and out of it
+        join = {"deg": float(deg[max(j - 1, 0):min(j + 1, len(deg))].max()),
+                "cm": float(cm[max(j - 1, 0):min(j + 1, len(deg))].max())}
+        if r["intent"] == "place":  # not a trained intent: its join and its own steps, apart
+            place = {"join": join, "max_step_deg": float(deg[j:].max()), "max_step_cm": float(cm[j:].max()),
+                     "end_held": bool(take["contact"][-1].any()), "end_height_m": float(take["obj_transl"][-1, 1])}
+            continue
         part = {k: v[r["frame_start"]:last + 1] for k, v in take.items()}
         ok = take_semantic_ok(body, landmarks, part, shape, obj, r["intent"])
         seg_out.append({"intent": r["intent"], "semantic_ok": bool(ok), "frames": [r["frame_start"], last]})
         if r["index"]:
-            j = r["frame_start"]  # the first frame at or after the join: the steps into and out of it
-            window = slice(max(j - 1, 0), min(j + 1, len(deg)))
-            joins.append({"deg": float(deg[window].max()), "cm": float(cm[window].max())})
+            joins.append(join)
     inner = np.ones(len(deg), bool)
     for r in res.segments[1:]:
         inner[max(r["frame_start"] - 1, 0):r["frame_start"] + 1] = False
+        if r["intent"] == "place":
+            inner[r["frame_start"]:] = False
     return {**plan, "served": True, "segments": seg_out, "joins": joins, "seconds": round(seconds, 2),
-            "inner_p99_deg": float(np.percentile(deg[inner], 99)), "flags": res.motions[0].flags}
+            "inner_p99_deg": float(np.percentile(deg[inner], 99)), "flags": res.motions[0].flags,
+            **({"place": place} if place else {}), "table_height_m": float(take["obj_transl"][0, 1])}
 
 
 class _Ctx:
@@ -178,7 +189,22 @@ def summarise(results: list[dict], gt: dict) -> dict:
         "joins_over_gt_p99_deg": int((deg > gt["p99_deg"]).sum()), "joins_over_gt_p99_cm": int((cm > gt["p99_cm"]).sum()),
         "generated_inner_step_p99_deg": _mean(r["inner_p99_deg"] for r in served),
         "gt": gt, "seconds_per_chain": _mean(r["seconds"] for r in served),
+        **_place_summary(served, gt),
     }
+
+
+def _place_summary(served: list[dict], gt: dict) -> dict:
+    places = [r for r in served if r.get("place")]
+    if not places:
+        return {}
+    deg = np.array([r["place"]["join"]["deg"] for r in places])
+    inner = np.array([r["place"]["max_step_deg"] for r in places])
+    return {"place": {"chains": len(places), "join_step_deg": _quantiles(deg),
+                      "joins_over_gt_p99_deg": int((deg > gt["p99_deg"]).sum()),
+                      "max_step_deg": _quantiles(inner), "steps_over_gt_p99": int((inner > gt["p99_deg"]).sum()),
+                      "released_on_the_table": _mean((not r["place"]["end_held"]) and
+                                                     abs(r["place"]["end_height_m"] - r["table_height_m"]) < 0.01
+                                                     for r in places)}}
 
 
 def _mean(values) -> float:
@@ -222,6 +248,14 @@ def markdown(summary: dict, args: dict) -> str:
                   f"{s['joins_over_gt_p99_cm']}) |",
                   f"| generated steps inside segments, p99 (mean over chains) | "
                   f"{s['generated_inner_step_p99_deg']:.1f} deg |"]
+    if s.get("place"):
+        pl = s["place"]
+        lines += ["", f"With `--place` ({pl['chains']} chains closed by `place`, the object put back on the table by "
+                  "the runtime's grasp and a blend, not a trained intent; not in the figures above): largest joint step "
+                  f"at its join p99 {pl['join_step_deg']['p99']:.1f} deg, max {pl['join_step_deg']['max']:.1f} "
+                  f"({pl['joins_over_gt_p99_deg']} over the ground truth's p99); largest step inside it p99 "
+                  f"{pl['max_step_deg']['p99']:.1f} deg ({pl['steps_over_gt_p99']} chains over); released standing on "
+                  f"the table it started on (within 1 cm of its height): {pl['released_on_the_table']:.2f}."]
     lines += ["", "Per intent (all segments):", "", "| intent | segments | semantic ok |", "|---|---|---|"]
     lines += [f"| {k} | {v['segments']} | {v['ok_frac']:.2f} |" for k, v in s["per_intent"].items()]
     lines += ["", f"{s['seconds_per_chain']:.1f} s per chain (wall, on a shared machine). Figures: "
@@ -247,6 +281,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None, help="the JSON results (default: standard output only)")
     p.add_argument("--docs", type=Path, default=None, help="write the Chains section of this markdown file "
                    "(docs/eval/README.md) and results_chains.json beside it")
+    p.add_argument("--place", action="store_true", help="close every chain with the place segment")
     p.add_argument("--progress", action="store_true", help="a JSON line per chain on standard error")
 
 
@@ -270,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
     gt = ground_truth_steps(body, args.data, args.split)
     ctx = _Ctx(key, meta, fps)
     results = []
-    for plan in chain_plan(key, meta, args.limit, args.seed):
+    for plan in chain_plan(key, meta, args.limit, args.seed, args.place):
         r = run_chain(synth, ctx, plan, keyframes, fps, args.seed, body, landmarks)
         results.append(r)
         if args.progress:
@@ -278,7 +313,7 @@ def run(args: argparse.Namespace) -> int:
                   flush=True)
     summary = summarise(results, gt)
     command = (f"imos evaluate-chains --model {args.model} --data {args.data} --split {args.split} "
-               f"--limit {args.limit} --seed {args.seed}")
+               f"--limit {args.limit} --seed {args.seed}" + (" --place" if args.place else ""))
     doc = {"command": command, "model": synth.name, "version": synth.version, "keyframes": keyframes, "fps": fps,
            "summary": summary, "chains": results, "wall_s": round(time.perf_counter() - t0, 1),
            "load_average": list(os.getloadavg())}

@@ -33,6 +33,9 @@ HOLDING: tuple[str, ...] = get_args(Holding)
 SEGMENTS_MIN, SEGMENTS_MAX = 1, 6
 SEGMENT_KEYFRAMES_MIN, SEGMENT_KEYFRAMES_MAX = 2, 30
 CHAIN_KEYFRAMES_MAX = 120
+# The closing segment that puts the object back on the table (not a trained intent: the runtime's
+# own grasp and a blend, service/runtime/chain.py); only as the last segment, after another.
+PLACE = "place"
 
 
 def chain_keyframes(segment_keyframes) -> int:

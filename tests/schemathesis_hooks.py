@@ -22,7 +22,8 @@ from service.vocabulary import INTENTS
 
 COMBINED_LIMITS = {"work_limit", "output_limit", "position_reach", "intent_unresolved", "unknown_uploaded_object",
                    "sample_range",  # bvh: sample below num_samples
-                   "chain_limit", "chain_hands"}  # segments: the chain's total keyframes, offhand with both hands
+                   "chain_limit", "chain_hands", "chain_place"}  # segments: the chain's total keyframes, offhand
+                                                                   # with both hands, place not last
 UPLOAD_CONTENT = set(CONTENT_ERRORS)  # POST /v1/objects: what only the uploaded file's contents can make wrong
 
 

@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import orjson
 import pytest
+import torch
 from fastapi.testclient import TestClient
 
 from service.api.commands import parse_segments
@@ -114,6 +115,31 @@ def test_limits_are_explicit_and_say_what_is_accepted(synth):
         generate_chain(synth, MotionRequest(intent="lift", object="bowl"), [Segment("lift", 3), Segment("offhand", 3)])
 
 
+def test_place_puts_the_object_back_on_the_table_and_lets_go(synth):
+    """The closing segment ends in the grasp the grasp initialiser makes for the holding hand (after
+    offhand: the other hand, beside it), the object standing where that grasp has it, released."""
+    from service.body.shape import body_shape_vector
+    from service.runtime.chain import _table_grasp
+
+    req = MotionRequest(intent="lift", object="cup", seed=3, num_samples=2)
+    res = generate_chain(synth, req, [Segment("offhand", 6), Segment("place", 5)])
+    with torch.no_grad():
+        shape = body_shape_vector(None, synth.body.shape_params)
+        rest = synth.body.rest(shape)
+        for k in res.keyframes:
+            side = (bool(k.holding[-2] & 1), bool(k.holding[-2] & 2))  # the hand that holds at the end
+            _, root, pose = _table_grasp(synth, req, rest, shape, synth._object("cup"), side)
+            assert k.holding[-1] == 0 and (k.holding[:-1] > 0).all()
+            assert np.allclose(k.object_translation[-1], pose[:3, 3], atol=1e-6)
+            assert np.allclose(k.root_translation[-1], root, atol=1e-6)
+            step = np.linalg.norm(np.diff(k.object_translation, axis=0), axis=1)
+            assert step[-4:].max() < 0.25  # carried down in steps, not teleported
+    with pytest.raises(RequestError, match="as the last segment"):
+        check_segments([Segment("place", 3), Segment("lift", 3)], synth.intents)
+    with pytest.raises(RequestError, match="after at least one other"):
+        check_segments([Segment("place", 3)], synth.intents)
+
+
 def test_segment_ranges_cover_the_time_line_once():
     for fps in (8.0, 30.0, 24.0, 120.0):
         ranges = segment_ranges(CHAIN, 8.0, fps)
@@ -186,6 +212,8 @@ def test_the_stream_of_a_chain_is_the_posted_motion_byte_for_byte(client):
     ({"segments": [{"intent": "drnk"}]}, "unknown_intent"),
     ({"segments": [{"intent": "take a sip"}]}, "unknown_intent"),  # segments take vocabulary words
     ({"segments": [{"intent": "lift", "hands": "left"}]}, "extra_forbidden"),
+    ({"segments": [{"intent": "place"}, {"intent": "lift"}]}, "chain_place"),
+    ({"segments": [{"intent": "place"}]}, "chain_place"),
 ])
 def test_bad_chains_get_a_422_that_says_what_is_accepted(client, change, kind):
     body = {k: v for k, v in {**BODY, **change}.items() if v is not None}
@@ -193,6 +221,16 @@ def test_bad_chains_get_a_422_that_says_what_is_accepted(client, change, kind):
     assert r.status_code == 422, r.text[:300]
     types = {d["type"] for d in r.json()["details"]}
     assert kind in types, r.text[:500]
+
+
+def test_place_over_the_api_ends_on_the_table(client):
+    r = client.post("/v1/motions", json={**BODY, "segments": [{"intent": "drink"}, {"intent": "place"}]})
+    assert r.status_code == 200, r.text[:300]
+    doc = r.json()
+    assert doc["resolved_intent"] == "drink+place" and doc["segments"][-1]["intent"] == "place"
+    sample = doc["samples"][0]
+    assert sample["holding"][-1] == "none" and sample["holding"][0] != "none"
+    assert abs(sample["object"]["translation"][-1][1] - sample["object"]["translation"][0][1]) < 1e-4  # on its table
 
 
 def test_offhand_in_a_two_handed_chain_is_a_documented_422(client):

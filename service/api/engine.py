@@ -542,7 +542,7 @@ def _stage_name(key: str) -> str:
 
 # The runtime's refusals by the type the API documents (a combined limit: 422 for schema-valid input).
 _ERROR_TYPES = {"UnreachableError": "position_reach", "UnknownUploadError": "unknown_uploaded_object",
-                "ChainLimitError": "chain_limit", "ChainHandsError": "chain_hands"}
+                "ChainLimitError": "chain_limit", "ChainHandsError": "chain_hands", "ChainPlaceError": "chain_place"}
 
 
 def _request_error(e: ValueError) -> ApiError:

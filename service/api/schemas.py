@@ -18,7 +18,8 @@ from pydantic_core import PydanticCustomError
 from service.body.shape import DEFAULT_SHAPE, PHENOTYPES, SHAPE_DOC, SHAPE_RANGE
 from service.limits import (CHAIN_KEYFRAMES_MAX, FPS_DEFAULT, FPS_MAX, FPS_MIN, KEYFRAMES_DEFAULT, KEYFRAMES_MAX,
                             KEYFRAMES_MIN, POSITION_BOUND, SAMPLES_MAX, SAMPLES_MIN, SEED_MAX, SEGMENT_KEYFRAMES_MAX,
-                            SEGMENT_KEYFRAMES_MIN, SEGMENTS_MAX, SEGMENTS_MIN, WORK_MAX, Hands, Holding, chain_keyframes)
+                            SEGMENT_KEYFRAMES_MIN, SEGMENTS_MAX, SEGMENTS_MIN, WORK_MAX, PLACE, Hands, Holding,
+                            chain_keyframes)
 from service.objects.ids import ID_PATTERN, ID_SCHEMA_PATTERN
 from service.vocabulary import INTENTS, OBJECTS, nearest
 
@@ -97,8 +98,9 @@ class SegmentCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
-    intent: str = Field(..., max_length=64, description="an intent word (GET /v1/vocabulary)",
-                        json_schema_extra={"enum": list(INTENTS)})
+    intent: str = Field(..., max_length=64, description=f"an intent word (GET /v1/vocabulary), or {PLACE!r} as the "
+                        "last segment: put the object back on the table (the hand returns to its grasp there and "
+                        "lets go; not a trained intent)", json_schema_extra={"enum": [*INTENTS, PLACE]})
     keyframes: StrictInt = Field(None, ge=SEGMENT_KEYFRAMES_MIN, le=SEGMENT_KEYFRAMES_MAX, description=(
         "the segment's keyframes, its first being the previous segment's last (the join); default: the "
         "request's keyframes"))
@@ -106,7 +108,7 @@ class SegmentCreate(BaseModel):
     @field_validator("intent")
     @classmethod
     def _intent(cls, v: str) -> str:
-        return _vocab_check("intent", v, INTENTS)
+        return _vocab_check("intent", v, (*INTENTS, PLACE))
 
 
 SEGMENTS_DOC = (f"chained intents for the one object, instead of `intent`: {SEGMENTS_MIN} to {SEGMENTS_MAX} segments, "
@@ -114,7 +116,8 @@ SEGMENTS_DOC = (f"chained intents for the one object, instead of `intent`: {SEGM
                 "moves it to the other hand); the response is one motion with each segment's frame range "
                 f"(`segments`). Each segment has {SEGMENT_KEYFRAMES_MIN}-{SEGMENT_KEYFRAMES_MAX} keyframes, the "
                 f"chain at most {CHAIN_KEYFRAMES_MAX} (1 + the sum of keyframes - 1; else 422, type chain_limit); "
-                "the grasp's hands are the first segment's")
+                f"the grasp's hands are the first segment's. {PLACE!r} as the last segment puts the object back on the "
+                "table (anywhere else: 422, type chain_place)")
 
 
 class SegmentRange(BaseModel):
@@ -234,6 +237,10 @@ class MotionCreate(BaseModel):
             raise PydanticCustomError("intent_or_segments", "give either intent (one intent) or segments (chained "
                                       "intents), not both or neither")
         if self.segments is not None:
+            places = [i for i, s in enumerate(self.segments) if s.intent == PLACE]
+            if places and (places[0] == 0 or places != [len(self.segments) - 1]):
+                raise PydanticCustomError("chain_place", "{place} puts the object back on the table: only as the "
+                                          "last segment, after at least one other", {"place": PLACE})
             for i, seg in enumerate(self.segments):
                 if seg.keyframes is None and self.keyframes > SEGMENT_KEYFRAMES_MAX:
                     raise PydanticCustomError(

@@ -13,6 +13,13 @@ hand: the object optimizer starts again at the join from the hands and object as
 by the contact heads as in a single take. The grasp's hands are chosen once, by the first
 segment (`hands: auto` as for a single request); offhand needs one holding hand.
 
+Closing segment `place` (not an intent of the trained vocabulary; no network runs): the object is
+put back on the table. The holding hand returns to the grasp the grasp initialiser makes for it
+(at the request's object_position, or the default placement beside that hand, the table the
+chain began at), on a minimum-jerk blend from the join (every joint's rotation by slerp, the root
+linearly), the object carried in the hand with its grip blended to that grasp's, so the last
+keyframe is that grasp exactly: the object standing upright on the table, where the hand lets go.
+
 Noise: segment 0 draws as a single request does (so a one-segment chain is that request bit for
 bit); segment s >= 1 draws from its own PCG64 streams, SeedSequence(seed, spawn_key=(CHAIN_STREAM,
 s)).spawn(num_samples), so a seed gives the same chain bit for bit and sample i does not depend on
@@ -27,12 +34,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
-from service.limits import (CHAIN_KEYFRAMES_MAX, KEYFRAMES_DEFAULT, SEGMENT_KEYFRAMES_MAX, SEGMENT_KEYFRAMES_MIN,
+from service.limits import (CHAIN_KEYFRAMES_MAX, KEYFRAMES_DEFAULT, PLACE, SEGMENT_KEYFRAMES_MAX, SEGMENT_KEYFRAMES_MIN,
                             SEGMENTS_MAX, SEGMENTS_MIN, chain_keyframes)
 from service.motion import HOLD_LEFT, HOLD_RIGHT, Motion
 from service.runtime.interpolate import interpolate_motion, sample_times
-from service.runtime.synthesizer import (GenerationResult, MotionRequest, RequestError, UnknownIntentError,
-                                         matrix_to_quat_np, matrix_to_rot6d_np, rot6d_to_matrix_np, sigmoid)
+from service.runtime.synthesizer import (REACH_TOLERANCE, GenerationResult, MotionRequest, RequestError,
+                                         UnknownIntentError, matrix_to_quat_np, matrix_to_rot6d_np, rot6d_to_matrix_np,
+                                         sigmoid)
 
 CHAIN_STREAM = 0xC4A1  # the spawn key that sets the later segments' noise apart from a single request's
 _SWITCH = "switched_hand@"  # the optimizer's flag, numbered from its start: renumbered along the chain
@@ -44,6 +52,10 @@ class ChainLimitError(RequestError):
 
 class ChainHandsError(RequestError):
     """An offhand segment in a chain that holds the object with both hands."""
+
+
+class ChainPlaceError(RequestError):
+    """`place` anywhere but last, or with nothing before it."""
 
 
 @dataclass(frozen=True)
@@ -75,8 +87,12 @@ def check_segments(segments: list[Segment], intents: tuple[str, ...]) -> None:
     if not SEGMENTS_MIN <= len(segments) <= SEGMENTS_MAX:
         raise RequestError(f"{len(segments)} segments; accepted: {SEGMENTS_MIN} to {SEGMENTS_MAX}")
     for i, seg in enumerate(segments):
-        if seg.intent not in intents:
-            raise UnknownIntentError(seg.intent, intents, extra=f" (segment {i})")
+        if seg.intent == PLACE:
+            if i == 0 or i != len(segments) - 1:
+                raise ChainPlaceError(f"segment {i}: {PLACE} puts the object back on the table; accepted: as the last "
+                                      "segment, after at least one other")
+        elif seg.intent not in intents:
+            raise UnknownIntentError(seg.intent, (*intents, PLACE), extra=f" (segment {i})")
         if not isinstance(seg.keyframes, int) or not SEGMENT_KEYFRAMES_MIN <= seg.keyframes <= SEGMENT_KEYFRAMES_MAX:
             raise RequestError(f"segment {i}: keyframes = {seg.keyframes!r}; accepted: an integer in "
                                f"[{SEGMENT_KEYFRAMES_MIN}, {SEGMENT_KEYFRAMES_MAX}]")
@@ -151,7 +167,8 @@ def generate_chain(synth, req: MotionRequest, segments: list[Segment], *, on_key
     timings = {k: v for k, v in res.timings.items() if k != "total_ms"}
     for s in range(1, len(segments)):
         seg_req = replace(first, intent=segments[s].intent, keyframes=segments[s].keyframes)
-        seg_flags, seg_timings = _continue(synth, seg_req, s, keys, record)
+        step = _place if segments[s].intent == PLACE else _continue
+        seg_flags, seg_timings = step(synth, seg_req, s, keys, record)
         for mine, new in zip(flags, seg_flags):
             mine.extend(f for f in new if f not in mine)
         for k, v in seg_timings.items():
@@ -246,6 +263,75 @@ def _continue(synth, req: MotionRequest, s: int, keys: list[_Keyframe], record) 
                     contact0=join.holding.astype(np.float32), past=past_arrays)
         stage["networks"] += time.perf_counter() - clock[0]
     return flags, {f"{k}_ms": 1000 * v for k, v in stage.items()}
+
+
+def _place(synth, req: MotionRequest, s: int, keys: list[_Keyframe], record) -> tuple[list[list[str]], dict]:
+    """The closing segment: keyframes 1 .. req.keyframes-1 from the join to the holding hand's grasp
+    on the table (see the module's docstring), appended through record(t, ...)."""
+    from service.body.rotations import quat_to_matrix
+    from service.body.shape import body_shape_vector
+    from service.runtime.interpolate import slerp
+
+    t0 = time.perf_counter()
+    join, g0, b, n = keys[-1], len(keys) - 1, req.num_samples, req.keyframes
+    body = synth.body
+    obj = synth._object(req.object)
+    shape = body_shape_vector(req.shape, body.shape_params)
+    with torch.no_grad():
+        rest = body.rest(shape)
+        targets = [_table_grasp(synth, req, rest, shape, obj, tuple(join.holding[i]) if join.holding[i].any()
+                                else tuple(keys[0].holding[i])) for i in range(b)]
+    rot_t = np.stack([x[0] for x in targets])  # (B, J, 3, 3)
+    root_t = np.stack([x[1] for x in targets])
+    obj_t = np.stack([x[2] for x in targets])
+    hand = [synth._hand_joint["left" if join.holding[i, 0] or not join.holding[i].any() else "right"]
+            for i in range(b)]
+    chain = body.chain_closure(sorted(set(hand)))
+    rows = np.arange(b)
+
+    def hand_world(rot, root):  # (B, 4, 4): each sample's holding hand
+        return body.forward_kinematics_chain(rest, rot, root, chain)[rows, hand].astype(np.float64)
+
+    grip0 = np.linalg.inv(hand_world(join.rot, join.root)) @ join.obj  # the object in the hand at the join
+    grip1 = np.linalg.inv(hand_world(rot_t, root_t)) @ obj_t  # ... and in the grasp on the table
+    q0, q1 = matrix_to_quat_np(join.rot), matrix_to_quat_np(rot_t)  # (B, J, 4)
+    g0q, g1q = matrix_to_quat_np(grip0[:, :3, :3]), matrix_to_quat_np(grip1[:, :3, :3])
+    for t in range(1, n):
+        u = t / (n - 1)
+        w = u ** 3 * (10 - 15 * u + 6 * u ** 2)  # minimum jerk: at rest at the end
+        rot = quat_to_matrix(torch.from_numpy(slerp(q0, q1, np.full(q0.shape[:-1], w)).astype(np.float32))).numpy()
+        root = ((1 - w) * join.root + w * root_t).astype(np.float32)
+        grip = np.repeat(np.eye(4)[None], b, 0)
+        grip[:, :3, :3] = quat_to_matrix(torch.from_numpy(slerp(g0q, g1q, np.full(b, w)).astype(np.float32))).numpy()
+        grip[:, :3, 3] = (1 - w) * grip0[:, :3, 3] + w * grip1[:, :3, 3]
+        pose = (hand_world(rot, root) @ grip).astype(np.float32)
+        if t == n - 1:  # exactly the grasp on the table, and the hand lets go
+            rot, root, pose = rot_t, root_t, obj_t
+        holding = join.holding if t < n - 1 else np.zeros_like(join.holding)
+        record(g0 + t, rot, root, pose, holding)
+    return [[] for _ in range(b)], {"place_ms": 1000 * (time.perf_counter() - t0)}
+
+
+def _table_grasp(synth, req: MotionRequest, rest, shape, obj, holding: tuple) -> tuple[np.ndarray, ...]:
+    """The grasp frame (rotations (J, 3, 3), root (3,), object pose (4, 4)) of these holding hands
+    ([left, right] bools) on the table: the request's object_position, else the default placement
+    beside that hand; as Synthesizer.generate builds its frame 0."""
+    from service.grasp import finger_ids
+
+    hands = tuple(side for side, held in zip(("left", "right"), holding) if held)
+    hand_req = replace(req, hands="both" if len(hands) == 2 else hands[0])
+    placement, _ = synth.placement(hand_req, rest, hands)
+    g = synth.cached_grasp(shape, rest, obj, placement, hands)
+    if req.object_position is not None and g.reach_error > REACH_TOLERANCE:  # the other hand: its own side
+        placement, _ = synth.placement(replace(hand_req, object_position=None), rest, hands)
+        g = synth.cached_grasp(shape, rest, obj, placement, hands)
+    rot = g.rotations.detach().clone()
+    for side in ("left", "right"):
+        if side not in hands:
+            rot[finger_ids(side)] = synth.relaxed_fingers(shape, rest, side)
+    rot[0] = torch.eye(3)
+    return (rot.numpy().astype(np.float32), g.root.detach().numpy().astype(np.float32),
+            g.object_pose.detach().numpy().astype(np.float32))
 
 
 def _motions(synth, keys: list[_Keyframe], req: MotionRequest, flags, template: Motion):

@@ -50,7 +50,8 @@ _ERRORS = {
           "for the body shape), unknown_uploaded_object (an upload id with no uploaded object: never uploaded, "
           "or evicted), sample_range (bvh: sample below num_samples), chain_limit (segments: a segment's "
           "keyframes taken from the request's over the segment limit, or the chain over its keyframe limit), "
-          "chain_hands (an offhand segment in a chain that holds the object with both hands); and for free text "
+          "chain_hands (an offhand segment in a chain that holds the object with both hands), chain_place "
+          "(place anywhere but as the last segment after another); and for free text "
           "near no intent: "
           "intent_unresolved (details[].nearest and "
           "details[].scores: the nearest intents and their cosine similarity)"},
