@@ -18,32 +18,19 @@ import numpy as np
 import pytest
 import torch
 
-try:
-    from tests.fixtures_grab import (
-        GRASP_FRAME,
-        SHORT_TAKE,
-        SUBJECT_BETAS,
-        TAKES,
-        sequence_arrays,
-        write_sequence,
-        write_tiny_grab,
-    )
-    from tests.fixtures_smplx import fabricate_smplx_arrays
-except ImportError:  # pragma: no cover
-    from fixtures_grab import (
-        GRASP_FRAME,
-        SHORT_TAKE,
-        SUBJECT_BETAS,
-        TAKES,
-        sequence_arrays,
-        write_sequence,
-        write_tiny_grab,
-    )
-    from fixtures_smplx import fabricate_smplx_arrays
-
 from model_export.dataset import KEYFRAME_ARRAYS, load_meta, load_split
 from model_export.grab import GrabFormatError, parse_name, read_sequence
 from service.cli import main as imos
+from tests.fixtures_grab import (
+    GRASP_FRAME,
+    SHORT_TAKE,
+    SUBJECT_BETAS,
+    TAKES,
+    sequence_arrays,
+    write_sequence,
+    write_tiny_grab,
+)
+from tests.fixtures_smplx import fabricate_smplx_arrays
 
 pytest.importorskip("smplx")
 torch.set_num_threads(1)

@@ -29,32 +29,30 @@ import threading
 import time
 from pathlib import Path
 
-from service.api.store import (RECORDS_PER_ITEM, StoredMotion, _atomic_write, _scan, _unlink, motions_npz,
-                               read_item)
+from service.api.store import (
+    RECORDS_PER_ITEM,
+    StoredMotion,
+    StoreFolder,
+    _atomic_write,
+    _scan,
+    _unlink,
+    motions_npz,
+    read_item,
+)
 
 PRUNE_EVERY_PUTS = 16
 PRUNE_INTERVAL_S = 30.0
 ORPHAN_GRACE_S = 60.0  # a motion file without a record this old is a write that never finished
 
 
-class SharedDirStore:
+class SharedDirStore(StoreFolder):
     def __init__(self, root: Path, max_items: int = 512, max_bytes: int = 256 * 2**20,
                  max_age_s: float = 86400.0) -> None:
-        self.root = Path(root)
-        self.max_items, self.max_bytes, self.max_age_s = max_items, max_bytes, max_age_s
-        self.records_dir, self.motions_dir = self.root / "records", self.root / "motions"
-        self.records_dir.mkdir(parents=True, exist_ok=True)
-        self.motions_dir.mkdir(parents=True, exist_ok=True)
+        super().__init__(root, max_items, max_bytes, max_age_s)
         self._lock = threading.Lock()  # this process's prune bookkeeping
         self._puts_since_prune = 0
         self._last_prune = 0.0
         self.prune()
-
-    def _record_path(self, motion_id: str) -> Path:
-        return self.records_dir / f"{motion_id}.json"
-
-    def _motion_path(self, motion_id: str) -> Path:
-        return self.motions_dir / f"{motion_id}.npz"
 
     # ---- reads ----------------------------------------------------------------------------------
     def has_record(self, motion_id: str) -> bool:

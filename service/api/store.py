@@ -190,7 +190,27 @@ def _scan(folder: Path, suffix: str) -> list[tuple[float, int, str]]:
     return sorted(out)
 
 
-class DiskStore:
+class StoreFolder:
+    """The on-disk layout both folder stores share (DiskStore here, SharedDirStore in
+    service/api/shared_store.py, which can read each other's folders): `root/records/<id>.json`
+    and `root/motions/<id>.npz`, and the store's bounds."""
+
+    def __init__(self, root: Path, max_items: int = 512, max_bytes: int = 256 * 2**20,
+                 max_age_s: float = 86400.0) -> None:
+        self.root = Path(root)
+        self.max_items, self.max_bytes, self.max_age_s = max_items, max_bytes, max_age_s
+        self.records_dir, self.motions_dir = self.root / "records", self.root / "motions"
+        self.records_dir.mkdir(parents=True, exist_ok=True)
+        self.motions_dir.mkdir(parents=True, exist_ok=True)
+
+    def _record_path(self, motion_id: str) -> Path:
+        return self.records_dir / f"{motion_id}.json"
+
+    def _motion_path(self, motion_id: str) -> Path:
+        return self.motions_dir / f"{motion_id}.npz"
+
+
+class DiskStore(StoreFolder):
     """`root/records/<id>.json` and `root/motions/<id>.npz`, with the index in memory.
 
     The folder is read once, when the store opens (oldest first); after that a write is two
@@ -201,11 +221,7 @@ class DiskStore:
 
     def __init__(self, root: Path, max_items: int = 512, max_bytes: int = 256 * 2**20,
                  max_age_s: float = 86400.0) -> None:
-        self.root = Path(root)
-        self.max_items, self.max_bytes, self.max_age_s = max_items, max_bytes, max_age_s
-        self.records_dir, self.motions_dir = self.root / "records", self.root / "motions"
-        self.records_dir.mkdir(parents=True, exist_ok=True)
-        self.motions_dir.mkdir(parents=True, exist_ok=True)
+        super().__init__(root, max_items, max_bytes, max_age_s)
         self._lock = threading.Lock()
         self._motions: OrderedDict[str, int] = OrderedDict()  # id -> file bytes, least recently used first
         self._records: OrderedDict[str, float] = OrderedDict()  # id -> created (time.time), oldest first
@@ -223,12 +239,6 @@ class DiskStore:
                 _unlink(self._motion_path(motion_id))
         with self._lock:
             self._prune_locked()
-
-    def _record_path(self, motion_id: str) -> Path:
-        return self.records_dir / f"{motion_id}.json"
-
-    def _motion_path(self, motion_id: str) -> Path:
-        return self.motions_dir / f"{motion_id}.npz"
 
     def has_record(self, motion_id: str) -> bool:
         with self._lock:
