@@ -97,7 +97,12 @@ def chain_plan(key: dict, meta: dict, limit: int, seed: int, place: bool = False
 
 def run_chain(synth, ctx, plan: dict, keyframes: int, fps: float, seed: int, body, landmarks) -> dict:
     """One chain: generated (placement fallback as `imos evaluate`), each segment checked, each join measured."""
-    from model_export.evaluate import motion_take, placements, request_fields, request_seed
+    from model_export.evaluate import (
+        motion_take,
+        placements,
+        request_fields,
+        request_seed,
+    )
     from model_export.validate import take_semantic_ok
     from service.body.rotations import rot6d_to_matrix
     from service.objects import get_object

@@ -16,10 +16,21 @@ from fastapi.testclient import TestClient
 
 from service.api.commands import parse_segments
 from service.config import get_settings
-from service.limits import CHAIN_KEYFRAMES_MAX, SEGMENT_KEYFRAMES_MAX, SEGMENTS_MAX, chain_keyframes
+from service.limits import (
+    CHAIN_KEYFRAMES_MAX,
+    SEGMENT_KEYFRAMES_MAX,
+    SEGMENTS_MAX,
+    chain_keyframes,
+)
 from service.runtime import MotionRequest, RequestError, Synthesizer, UnknownIntentError
-from service.runtime.chain import (ChainHandsError, ChainLimitError, Segment, check_segments, generate_chain,
-                                   segment_ranges)
+from service.runtime.chain import (
+    ChainHandsError,
+    ChainLimitError,
+    Segment,
+    check_segments,
+    generate_chain,
+    segment_ranges,
+)
 from service.runtime.synthesizer import matrix_to_rot6d_np
 from service.vocabulary import INTENTS
 

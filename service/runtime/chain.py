@@ -34,13 +34,29 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
-from service.limits import (CHAIN_KEYFRAMES_MAX, KEYFRAMES_DEFAULT, PLACE, SEGMENT_KEYFRAMES_MAX, SEGMENT_KEYFRAMES_MIN,
-                            SEGMENTS_MAX, SEGMENTS_MIN, chain_keyframes)
+from service.limits import (
+    CHAIN_KEYFRAMES_MAX,
+    KEYFRAMES_DEFAULT,
+    PLACE,
+    SEGMENT_KEYFRAMES_MAX,
+    SEGMENT_KEYFRAMES_MIN,
+    SEGMENTS_MAX,
+    SEGMENTS_MIN,
+    chain_keyframes,
+)
 from service.motion import HOLD_LEFT, HOLD_RIGHT, Motion
 from service.runtime.interpolate import interpolate_motion, sample_times
-from service.runtime.synthesizer import (REACH_TOLERANCE, GenerationResult, MotionRequest, RequestError,
-                                         UnknownIntentError, matrix_to_quat_np, matrix_to_rot6d_np, rot6d_to_matrix_np,
-                                         sigmoid)
+from service.runtime.synthesizer import (
+    REACH_TOLERANCE,
+    GenerationResult,
+    MotionRequest,
+    RequestError,
+    UnknownIntentError,
+    matrix_to_quat_np,
+    matrix_to_rot6d_np,
+    rot6d_to_matrix_np,
+    sigmoid,
+)
 
 CHAIN_STREAM = 0xC4A1  # the spawn key that sets the later segments' noise apart from a single request's
 _SWITCH = "switched_hand@"  # the optimizer's flag, numbered from its start: renumbered along the chain
@@ -133,9 +149,9 @@ def chain_hands(synth, req: MotionRequest, segments: list[Segment]) -> str:
     obj = synth._object(req.object)
     hands = synth.grasp_hands(replace(req, intent=segments[0].intent), obj)
     if len(hands) == 2 and any(s.intent == "offhand" for s in segments):
-        raise ChainHandsError("offhand passes the object from one hand to the other, but this chain holds it with both "
-                           "hands (chosen by its first segment, or hands=both); accepted: hands left or right, or "
-                           "a first segment that grasps with one hand")
+        raise ChainHandsError("offhand passes the object from one hand to the other, but this chain holds it with "
+                              "both hands (chosen by its first segment, or hands=both); accepted: hands left or "
+                              "right, or a first segment that grasps with one hand")
     return "both" if len(hands) == 2 else hands[0]
 
 
