@@ -111,7 +111,8 @@ def test_int8_resolves_as_the_fp32_model_does(resolver):
 
 def test_ids_of_vocabulary_words_are_unchanged():
     spec = MotionSpec.from_request(MotionCreate(intent="drink", object="mug"), 3)
-    old = {k: v for k, v in spec.model_dump().items() if k not in ("intent_text", "intent_similarity")}
+    new_fields = ("intent_text", "intent_similarity", "segments")  # unset, they leave the id as it was
+    old = {k: v for k, v in spec.model_dump().items() if k not in new_fields}
     canon = json.dumps({"request": old, "model": ["m", "1", "f"]}, sort_keys=True, separators=(",", ":"))
     assert spec.motion_id("m", "1", "f") == hashlib.sha256(canon.encode()).hexdigest()[:32]
     free = MotionSpec.from_request(MotionCreate(intent="take a sip", object="mug"), 3, ("drink", 0.61))

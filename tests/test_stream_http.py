@@ -155,17 +155,31 @@ def test_a_disconnect_stops_the_generation_and_nothing_is_stored(url):
 
 
 def test_streams_share_the_admission_of_post(url):
-    running, _ = open_stream(url, {**LONG, "seed": 41})  # the one worker is busy
-    try:
-        queued = threading.Thread(target=stream, args=(url, {**LONG, "seed": 42, "keyframes": 3}), daemon=True)
-        queued.start()
-        until(lambda: metric(url, "imos_queue_depth") == 1, "a second stream to queue")
-        for path, body in (("/v1/motions/stream", {**LONG, "seed": 43}), ("/v1/motions", {**LONG, "seed": 44})):
-            r = httpx.post(url + path, json=body, timeout=WAIT_S)
-            assert r.status_code == 503 and r.json()["error"] == "overloaded", path
-            assert int(r.headers["Retry-After"]) >= 1
-    finally:
-        running.close()
-    queued.join(WAIT_S)
-    assert not queued.is_alive()
-    until(lambda: metric(url, "imos_workers_busy") == 0, "the worker to be free")
+    """With the one worker busy and the queue full, a stream and a POST both get 503 + Retry-After.
+    The busy job is ~1 s of generation (4 samples x 60 keyframes, the work limit): on a fast, idle
+    machine it can end before the two probes, so the scenario is tried up to three times (fresh
+    seeds); an admission that let either through would fail every try."""
+    outcomes = []
+    for attempt in range(3):
+        seed = 41 + 10 * attempt
+        running, _ = open_stream(url, {**LONG, "seed": seed, "num_samples": 4})
+        try:
+            queued = threading.Thread(target=stream, args=(url, {**LONG, "seed": seed + 1, "keyframes": 3}),
+                                      daemon=True)
+            queued.start()
+            until(lambda: metric(url, "imos_queue_depth") == 1, "a second stream to queue")
+            probes = []
+            for path, body in (("/v1/motions/stream", {**LONG, "seed": seed + 2}),
+                               ("/v1/motions", {**LONG, "seed": seed + 3})):
+                r = httpx.post(url + path, json=body, timeout=WAIT_S)
+                probes.append((path, r.status_code, r.headers.get("Retry-After"),
+                               r.json().get("error") if r.status_code == 503 else None))
+        finally:
+            running.close()
+        queued.join(WAIT_S)
+        assert not queued.is_alive()
+        until(lambda: metric(url, "imos_workers_busy") == 0, "the worker to be free")
+        outcomes.append(probes)
+        if all(code == 503 and err == "overloaded" and int(retry) >= 1 for _, code, retry, err in probes):
+            return
+    raise AssertionError(f"no try saw both probes refused while the worker was busy: {outcomes}")
