@@ -44,7 +44,7 @@ from service.limits import (
     SEGMENTS_MIN,
     chain_keyframes,
 )
-from service.motion import HOLD_LEFT, HOLD_RIGHT, Motion
+from service.motion import Motion
 from service.runtime.interpolate import interpolate_motion, sample_times
 from service.runtime.synthesizer import (
     REACH_TOLERANCE,
@@ -54,6 +54,7 @@ from service.runtime.synthesizer import (
     UnknownIntentError,
     matrix_to_quat_np,
     matrix_to_rot6d_np,
+    motion_arrays,
     rot6d_to_matrix_np,
     sigmoid,
 )
@@ -356,15 +357,7 @@ def _motions(synth, keys: list[_Keyframe], req: MotionRequest, flags, template: 
     root_w = np.stack([k.root for k in keys], 1).astype(np.float32)
     obj_pose = np.stack([k.obj for k in keys], 1)
     holding = np.stack([k.holding for k in keys], 1)
-    quats = matrix_to_quat_np(rotations)
-    obj_quat = matrix_to_quat_np(obj_pose[..., :3, :3])
-    obj_t = obj_pose[..., :3, 3].copy()
-    if req.in_place:  # the root over the origin (x = z = 0), and the object moved with it
-        drift = root_w.copy()
-        drift[..., 1] = 0.0
-        root_w = root_w - drift
-        obj_t = obj_t - drift
-    code = (holding[..., 0] * HOLD_LEFT + holding[..., 1] * HOLD_RIGHT).astype(np.int64)
+    quats, root_w, obj_t, obj_quat, code = motion_arrays(rotations, root_w, obj_pose, holding, req.in_place)
     keyframes, motions = [], []
     for i in range(rotations.shape[0]):
         m = Motion(fps=synth.keyframe_fps, rotations=quats[i], root_translation=root_w[i].astype(np.float32),

@@ -20,20 +20,28 @@ sample i does not depend on how many samples were asked for.
 
 from __future__ import annotations
 
-from collections import OrderedDict
-
 import math
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from service.limits import FPS_MAX, FPS_MIN, HANDS, KEYFRAMES_MAX, KEYFRAMES_MIN, SAMPLES_MAX, SAMPLES_MIN, SEED_MAX
+from service.limits import (
+    FPS_MAX,
+    FPS_MIN,
+    HANDS,
+    KEYFRAMES_MAX,
+    KEYFRAMES_MIN,
+    SAMPLES_MAX,
+    SAMPLES_MIN,
+    SEED_MAX,
+)
 from service.motion import HOLD_LEFT, HOLD_RIGHT, Motion
-from service.runtime.bundle import Bundle, BundleError, check_body, load_bundle
+from service.runtime.bundle import Bundle, check_body, load_bundle
 from service.runtime.carry import carried_pose
 from service.runtime.interpolate import interpolate_motion
 from service.vocabulary import grasps_with_both_hands, is_known_pair, nearest
@@ -143,6 +151,23 @@ def matrix_to_quat_np(r: np.ndarray) -> np.ndarray:
     q = np.choose(k[..., None], [x, y, z, w])
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return np.where(q[..., 3:4] < 0, -q, q).astype(np.float32)
+
+
+def motion_arrays(rotations, root_w, obj_pose, holding, in_place: bool):
+    """Keyframe arrays -> a Motion's: rotations (B, F, J, 3, 3) -> quaternions (B, F, J, 4), the root
+    (B, F, 3), the object's translation and quaternion from its poses (B, F, 4, 4), the holding code
+    (B, F) from the hands (B, F, 2). in_place: the root over the origin (x = z = 0), the object
+    moved with it."""
+    quats = matrix_to_quat_np(rotations)
+    obj_quat = matrix_to_quat_np(obj_pose[..., :3, :3])
+    obj_t = obj_pose[..., :3, 3].copy()
+    if in_place:
+        drift = root_w.copy()
+        drift[..., 1] = 0.0
+        root_w = root_w - drift
+        obj_t = obj_t - drift
+    code = (holding[..., 0] * HOLD_LEFT + holding[..., 1] * HOLD_RIGHT).astype(np.int64)
+    return quats, root_w, obj_t, obj_quat, code
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
@@ -665,15 +690,7 @@ class Synthesizer:
             timings[f"{name}_ms"] = 1000 * v
 
         t0 = time.perf_counter()
-        quats = matrix_to_quat_np(rotations)  # (B, F, J, 4)
-        obj_quat = matrix_to_quat_np(obj_pose[..., :3, :3])
-        obj_t = obj_pose[..., :3, 3].copy()
-        if req.in_place:  # the root over the origin (x = z = 0), and the object moved with it
-            drift = root_w.copy()
-            drift[..., 1] = 0.0
-            root_w = root_w - drift
-            obj_t = obj_t - drift
-        code = (holding[..., 0] * HOLD_LEFT + holding[..., 1] * HOLD_RIGHT).astype(np.int64)
+        quats, root_w, obj_t, obj_quat, code = motion_arrays(rotations, root_w, obj_pose, holding, req.in_place)
         keyframes, motions = [], []
         for i in range(b):
             m = Motion(fps=self.keyframe_fps, rotations=quats[i], root_translation=root_w[i].astype(np.float32),
