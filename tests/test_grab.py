@@ -5,7 +5,8 @@ data and models are never used).
 The loader: names, the contact window, the keyframe rate, the fitted shape, the public frame, the
 object frame, the split, skipped takes, `--no-lift`, and format errors that name the file and the
 key. The chain: `imos data grab`, `imos data check`, `imos train` (tiny, one epoch), `imos export`,
-then the app with IMOS_BODY_BACKEND=smplx and IMOS_MODEL_DIR answers POST /v1/motions with a glb
+then the app with IMOS_BODY_BACKEND=smplx and IMOS_MODEL_DIR (in process, and `imos serve` over HTTP)
+answers POST /v1/motions with a glb
 the Khronos validator accepts, the evaluation generates a test take through the same runtime, and
 an Anny service refuses the bundle.
 """
@@ -155,6 +156,32 @@ def test_cli_reports_format_error_with_file(tmp_path, grab):
 # ---- the chain ---------------------------------------------------------------------------------
 
 
+def serve_once(tmp_path, body: dict) -> bytes:
+    """`imos serve` in its own process (this environment: IMOS_BODY_BACKEND=smplx, IMOS_MODEL_DIR,
+    the fixture's SMPL-X file), one POST /v1/motions over HTTP, the server stopped."""
+    import os
+    import subprocess
+    import sys
+
+    import httpx
+
+    from service.http_bench import free_port, wait_ready
+
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--log-level",
+                             "warning", "--no-access-log"], env={**os.environ, "IMOS_STORE_DIR": str(tmp_path / "s2")},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        wait_ready(url, timeout=300, proc=proc)
+        r = httpx.post(url + "/v1/motions", json=body, timeout=120)
+        assert r.status_code == 200, r.text
+        return r.content
+    finally:
+        proc.terminate()
+        proc.wait(30)
+
+
 def test_check_train_export_serve_on_smplx(dataset, grab, tmp_path, monkeypatch, smplx_env, capsys):
     from fastapi.testclient import TestClient
 
@@ -200,7 +227,9 @@ def test_check_train_export_serve_on_smplx(dataset, grab, tmp_path, monkeypatch,
                                                "shape": {"height": 0.8}})
         assert bad.status_code == 422 and "its own shape parameters" in bad.text, bad.text
     assert d["model"]["body_model"] == "smplx" and len(d["skeleton"]["joints"]) == 53
-    (tmp_path / "smplx.glb").write_bytes(r.content)
+    served = serve_once(tmp_path, {"intent": "drink", "object": "mug", "seed": 3, "keyframes": 8, "format": "glb"})
+    assert served == r.content  # `imos serve` over real HTTP gives the in-process app's bytes
+    (tmp_path / "smplx.glb").write_bytes(served)
     (rep,) = validate(tmp_path / "smplx.glb")
     assert rep["errors"] == 0, rep["messages"]
     assert b"left_wrist" in r.content  # the glTF nodes carry SMPL-X's joint names
