@@ -159,27 +159,14 @@ def test_cli_reports_format_error_with_file(tmp_path, grab):
 def serve_once(tmp_path, body: dict) -> bytes:
     """`imos serve` in its own process (this environment: IMOS_BODY_BACKEND=smplx, IMOS_MODEL_DIR,
     the fixture's SMPL-X file), one POST /v1/motions over HTTP, the server stopped."""
-    import os
-    import subprocess
-    import sys
-
     import httpx
 
-    from service.http_bench import free_port, wait_ready
+    from tests.helpers_http import imos_serve
 
-    port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--log-level",
-                             "warning", "--no-access-log"], env={**os.environ, "IMOS_STORE_DIR": str(tmp_path / "s2")},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
-    try:
-        wait_ready(url, timeout=300, proc=proc)
+    with imos_serve({"IMOS_STORE_DIR": str(tmp_path / "s2")}, timeout=300) as (url, _):
         r = httpx.post(url + "/v1/motions", json=body, timeout=120)
-        assert r.status_code == 200, r.text
-        return r.content
-    finally:
-        proc.terminate()
-        proc.wait(30)
+    assert r.status_code == 200, r.text
+    return r.content
 
 
 def test_check_train_export_serve_on_smplx(dataset, grab, tmp_path, monkeypatch, smplx_env, capsys):

@@ -72,22 +72,12 @@ EXAMPLES = int(os.environ.get("IMOS_SCHEMATHESIS_EXAMPLES", "10"))
 @pytest.fixture(scope="module")
 def server_url():
     from service.config import get_settings
-    from service.http_bench import free_port, wait_ready
+    from tests.helpers_http import imos_serve
 
     if not (get_settings().model_dir / "manifest.json").is_file():
         pytest.xfail("no model bundle: the API cannot be run")
-    port = free_port()
-    env = {**os.environ, "IMOS_STORE_BACKEND": "memory"}
-    proc = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--log-level",
-                             "warning", "--no-access-log"], env=env, cwd=REPO, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
-    try:
-        wait_ready(url, timeout=600, proc=proc)
+    with imos_serve({"IMOS_STORE_BACKEND": "memory"}) as (url, _):
         yield url
-    finally:
-        proc.terminate()
-        proc.wait(30)
 
 
 def test_schemathesis_all_checks_find_nothing(server_url, tmp_path):

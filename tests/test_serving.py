@@ -20,10 +20,10 @@ import socket
 import subprocess
 import sys
 import threading
-import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 import httpx
@@ -35,13 +35,15 @@ from service.api.server import GuardedHttpToolsProtocol, uvicorn_options
 from service.api.store import StoredMotion
 from service.api.workers import JobResult
 from service.config import get_settings
-from service.http_bench import free_port, wait_ready
+from service.http_bench import free_port
+from tests.helpers_http import imos_serve, metric, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 IDENTITY = {"name": "gated", "version": "0", "fingerprint": "0" * 16, "body_model": "anny", "rig": "game_engine",
             "keyframe_fps": 8.0}
 BODY = {"intent": "drink", "object": "mug", "keyframes": 4}
 WAIT_S = 15.0  # the most any condition below is waited for
+until = partial(wait_until, wait_s=WAIT_S)
 MEDIA = {"json": (b'{"gated": true}', "application/json"), "glb": (b"glTF-gated", "model/gltf-binary"),
          "gltf": (b'{"asset": {}}', "model/gltf+json")}
 
@@ -70,20 +72,6 @@ class GatedPool:
 
     def stop(self) -> None:
         self.gate.set()
-
-
-def until(condition, what: str) -> None:
-    deadline = time.monotonic() + WAIT_S
-    while not condition():
-        assert time.monotonic() < deadline, f"waited {WAIT_S:.0f} s for {what}"
-        time.sleep(0.02)
-
-
-def metric(url: str, line: str) -> float:
-    for text in httpx.get(f"{url}/metrics", timeout=5).text.splitlines():
-        if text.startswith(line + " "):
-            return float(text.rsplit(" ", 1)[1])
-    return 0.0
 
 
 @contextmanager
@@ -243,18 +231,8 @@ def real_server():
     settings = get_settings()
     if not (settings.model_dir / "manifest.json").is_file():
         pytest.xfail(f"no model bundle at {settings.model_dir}")
-    port = free_port()
-    env = {**os.environ, "IMOS_STORE_BACKEND": "memory", "IMOS_WORKERS": "2", "IMOS_WORKER_MODE": "process"}
-    proc = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--log-level",
-                             "warning", "--no-access-log"], env=env, cwd=REPO, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
-    try:
-        wait_ready(url, timeout=600, proc=proc)
-        yield url, proc
-    finally:
-        proc.terminate()
-        proc.wait(30)
+    with imos_serve({"IMOS_STORE_BACKEND": "memory", "IMOS_WORKERS": "2", "IMOS_WORKER_MODE": "process"}) as served:
+        yield served
 
 
 def test_generation_runs_in_worker_processes(real_server):

@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 import socket
 import threading
-import time
 from dataclasses import replace
+from functools import partial
 
 import httpx
 import orjson
@@ -22,8 +22,10 @@ from service.api.server import uvicorn_options
 from service.config import get_settings
 from service.export.stream_json import assemble
 from service.http_bench import free_port
+from tests.helpers_http import metric, wait_until
 
 WAIT_S = 60.0
+until = partial(wait_until, wait_s=WAIT_S)
 LONG = {"intent": "drink", "object": "mug", "keyframes": 60, "fps": 8}  # ~60 keyframes of work: a few 100 ms
 
 
@@ -47,20 +49,6 @@ def url():
     server.should_exit = True
     thread.join(30)
     app.state.engine.stop()
-
-
-def until(condition, what: str) -> None:
-    deadline = time.monotonic() + WAIT_S
-    while not condition():
-        assert time.monotonic() < deadline, f"waited {WAIT_S:.0f} s for {what}"
-        time.sleep(0.02)
-
-
-def metric(url: str, name: str) -> float:
-    for text in httpx.get(f"{url}/metrics", timeout=5).text.splitlines():
-        if text.startswith(name + " "):
-            return float(text.rsplit(" ", 1)[1])
-    return 0.0
 
 
 def stream(url: str, body: dict) -> tuple[httpx.Response, list[dict]]:
