@@ -368,6 +368,7 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
            "n_train": len(train_d["pose"]), "n_val": len(val_d["pose"]), "torch": torch.__version__,
            "machine": platform.processor() or platform.machine(), "threads": cfg.threads}
 
+    draw_weights = intent_weights(train_d, cfg.balance)  # (N,) or None: the same every epoch
     t_start = time.perf_counter() - state["train_seconds"]
     bar = _progress(cfg.epochs, state["epoch"], progress)
     first_epoch = state["epoch"]
@@ -379,7 +380,7 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
         t0, c0 = time.perf_counter(), time.process_time()
         p_own = own_fraction(epoch, cfg)
         sums, n_batches = {}, 0
-        for idx in batches(len(train_d["pose"]), cfg.batch_size, gen, intent_weights(train_d, cfg.balance)):
+        for idx in batches(len(train_d["pose"]), cfg.batch_size, gen, draw_weights):
             loss, terms = train_loss(model, subset(train_d, idx), table, cfg.weights, joints, p_own, gen)
             opt.zero_grad(set_to_none=True)
             loss.backward()
