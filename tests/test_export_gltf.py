@@ -186,6 +186,22 @@ def test_library_objects_export_and_validate(body, rest, shape, tmp_path):
         motion_to_gltf([bad], body, rest, include_mesh=False)
 
 
+def test_object_to_glb_is_the_mesh_alone(tmp_path):
+    """GET /v1/objects/{name}.glb's writer: one node, the mesh's vertices and faces, a valid file."""
+    from service.export.gltf import object_to_glb
+
+    mesh = object_mesh()
+    g, blob = load(object_to_glb("box_2", mesh))
+    assert [n.name for n in g.nodes] == ["object:box_2"] and g.scenes[0].nodes == [0]
+    prim = g.meshes[g.nodes[0].mesh].primitives[0]
+    assert np.abs(accessor(g, blob, prim.attributes.POSITION) - np.asarray(mesh.vertices)).max() < 1e-6
+    assert (accessor(g, blob, prim.indices).reshape(-1, 3) == np.asarray(mesh.faces)).all()
+    assert g.materials[prim.material].name == "object"
+    (tmp_path / "object.glb").write_bytes(object_to_glb("box_2", mesh))
+    (r,) = validate(tmp_path / "object.glb")
+    assert r["errors"] == 0 and r["warnings"] == 0, r["messages"]
+
+
 def test_validator_harness_sees_errors(glb, tmp_path):
     """The harness really validates: a file with a wrong POSITION min must be reported."""
     g, blob = load(glb)

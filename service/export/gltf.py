@@ -1,6 +1,8 @@
 """glTF 2.0 export of synthesised motions: a skinned body, the joint hierarchy, the held object
 as part of the rig, and one animation per sample. Binary (.glb) or JSON (.gltf with the buffer as
 a data URI). The FBX and BVH writers start from this file (service/export/fbx.py, bvh.py).
+`object_to_glb` writes an object's mesh alone (GET /v1/objects/{name}.glb): this file is the
+service's only glTF writer.
 
 Layout of the file (node indices are stable; consumers and tests rely on them):
     nodes[0 .. J-1]  the joints, node j = body joint j, named by joint name; TRS = the bind pose
@@ -190,6 +192,27 @@ def _object_mesh(name: str, object_mesh):
     from service.objects import get_object  # the object library (lazy: optional at import time)
 
     return get_object(name).mesh
+
+
+def object_to_glb(name: str, mesh) -> bytes:
+    """An object's mesh alone as a glb: one node ("object:<name>") and its mesh, in the object frame
+    (origin at the base centre, +Y up, metres), material "object" OBJECT_COLOUR. mesh: a
+    trimesh.Trimesh (a library object's, or an upload's full mesh)."""
+    buf = _Buffer()
+    v = np.asarray(mesh.vertices, dtype=np.float32)
+    f = np.asarray(mesh.faces)
+    attrs = {"POSITION": buf.add(v, target=_ARRAY_BUFFER, minmax=True),
+             "NORMAL": buf.add(vertex_normals(v, f), target=_ARRAY_BUFFER)}
+    idx = buf.add(f.astype(np.uint16 if len(v) < 65535 else np.uint32).reshape(-1), target=_ELEMENT_ARRAY_BUFFER)
+    blob = bytes(buf.data) + b"\0" * (-len(buf.data) % 4)
+    gltf = G.GLTF2(asset=G.Asset(version="2.0", generator=GENERATOR), scene=0,
+                   scenes=[G.Scene(name=name, nodes=[0])], nodes=[G.Node(name=f"object:{name}", mesh=0)],
+                   meshes=[G.Mesh(name=name, primitives=[G.Primitive(attributes=G.Attributes(**attrs), indices=idx,
+                                                                     material=0)])],
+                   materials=[_material("object", OBJECT_COLOUR)], accessors=buf.accessors, bufferViews=buf.views,
+                   buffers=[G.Buffer(byteLength=len(blob))])
+    gltf.set_binary_blob(blob)
+    return b"".join(gltf.save_to_bytes())
 
 
 def motion_to_gltf(

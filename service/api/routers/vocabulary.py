@@ -65,29 +65,10 @@ async def get_vocabulary(request: Request, settings: Settings = Depends(get_sett
 def object_glb(name: str) -> bytes:
     """The object's mesh alone as a glb (object frame: origin at the base centre, +Y up, metres);
     an uploaded object's full mesh for its id (the content-addressed id names one mesh forever)."""
-    import numpy as np
-    import pygltflib as G
-
-    from service.export import OBJECT_COLOUR
-    from service.export.gltf import GENERATOR, _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER, _Buffer, _material, vertex_normals
+    from service.export.gltf import object_to_glb
     from service.objects import output_mesh
 
-    mesh = output_mesh(name)
-    buf = _Buffer()
-    v = np.asarray(mesh.vertices, dtype=np.float32)
-    f = np.asarray(mesh.faces)
-    attrs = {"POSITION": buf.add(v, target=_ARRAY_BUFFER, minmax=True),
-             "NORMAL": buf.add(vertex_normals(v, f), target=_ARRAY_BUFFER)}
-    idx = buf.add(f.astype(np.uint16 if len(v) < 65535 else np.uint32).reshape(-1), target=_ELEMENT_ARRAY_BUFFER)
-    blob = bytes(buf.data) + b"\0" * (-len(buf.data) % 4)
-    gltf = G.GLTF2(asset=G.Asset(version="2.0", generator=GENERATOR), scene=0,
-                   scenes=[G.Scene(name=name, nodes=[0])], nodes=[G.Node(name=f"object:{name}", mesh=0)],
-                   meshes=[G.Mesh(name=name, primitives=[G.Primitive(attributes=G.Attributes(**attrs), indices=idx,
-                                                                     material=0)])],
-                   materials=[_material("object", OBJECT_COLOUR)], accessors=buf.accessors, bufferViews=buf.views,
-                   buffers=[G.Buffer(byteLength=len(blob))])
-    gltf.set_binary_blob(blob)
-    return b"".join(gltf.save_to_bytes())
+    return object_to_glb(name, output_mesh(name))
 
 
 @router.get("/objects/{name}.glb", response_class=Response, summary="An object's mesh (glb)",
