@@ -49,6 +49,8 @@ WORKDIR /app
 # Only what the runtime needs (.dockerignore keeps out tests, model_export, data, .venv, .git).
 COPY pyproject.toml README.md requirements.lock ./
 COPY service ./service
+# The `imos` command (its model_export and benchmarks commands say they are not in this image).
+COPY imos_cli.py ./
 # The Serve config of the Ray image (docker/compose.ray.yaml runs it on the head).
 COPY service/deploy/serve.yaml /etc/imos/serve.yaml
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import httpx
 
-from service.http_bench import free_port, wait_ready
+from benchmarks.http_api import free_port, wait_ready
 
 REPO = Path(__file__).resolve().parents[1]
 

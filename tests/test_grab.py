@@ -21,7 +21,7 @@ import torch
 
 from model_export.dataset import KEYFRAME_ARRAYS, load_meta, load_split
 from model_export.grab import GrabFormatError, parse_name, read_sequence
-from service.cli import main as imos
+from imos_cli import main as imos
 from tests.fixtures_grab import (
     GRASP_FRAME,
     SHORT_TAKE,

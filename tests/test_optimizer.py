@@ -16,7 +16,7 @@ import torch
 
 from service.body.skeleton import FINGER_JOINTS, JOINT_INDEX
 from service.optimizer import ObjectOptimizer, Weights, quality
-from service.optimizer import benchmark as bench
+from benchmarks import optimizer as bench
 from service.optimizer.energy import HandRig, distance_energy, grasp_model, pair_distances
 
 J = JOINT_INDEX

@@ -35,7 +35,7 @@ from service.api.server import GuardedHttpToolsProtocol, uvicorn_options
 from service.api.store import StoredMotion
 from service.api.workers import JobResult
 from service.config import get_settings
-from service.http_bench import free_port
+from benchmarks.http_api import free_port
 from tests.helpers_http import imos_serve, metric, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
@@ -236,7 +236,7 @@ def real_server():
 
 
 def test_generation_runs_in_worker_processes(real_server):
-    from service.loadtest import _tree
+    from benchmarks.loadtest import _tree
 
     url, proc = real_server
     workers = [p for p in _tree(proc.pid) if p != proc.pid and "spawn_main" in _cmdline(p)]  # spawned workers
@@ -249,7 +249,7 @@ def test_generation_runs_in_worker_processes(real_server):
 
 
 def test_a_dead_worker_is_replaced(real_server):
-    from service.loadtest import _tree
+    from benchmarks.loadtest import _tree
 
     url, proc = real_server
     victim = next(p for p in _tree(proc.pid) if "spawn_main" in _cmdline(p))
@@ -273,7 +273,7 @@ def _cmdline(pid: int) -> str:
 
 def test_the_loadtest_command_reports_one_json_object(real_server):
     url, proc = real_server
-    out = subprocess.run([sys.executable, "-m", "service.cli", "loadtest", "--url", url, "--pid", str(proc.pid),
+    out = subprocess.run([sys.executable, "-m", "imos_cli", "loadtest", "--url", url, "--pid", str(proc.pid),
                           "--concurrency", "1,3", "--seconds", "2", "--warmup-requests", "2",
                           "--health-interval", "0.1"], capture_output=True, text=True, timeout=180, cwd=REPO)
     assert out.returncode == 0, out.stderr[-2000:]
@@ -288,6 +288,6 @@ def test_the_loadtest_command_reports_one_json_object(real_server):
 
 
 def test_loadtest_refuses_other_hosts():
-    out = subprocess.run([sys.executable, "-m", "service.cli", "loadtest", "--url", "http://10.1.2.3:8000",
+    out = subprocess.run([sys.executable, "-m", "imos_cli", "loadtest", "--url", "http://10.1.2.3:8000",
                           "--seconds", "1"], capture_output=True, text=True, timeout=60, cwd=REPO)
     assert out.returncode != 0 and "loopback" in out.stderr

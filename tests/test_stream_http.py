@@ -21,7 +21,7 @@ from service.api.app import create_app
 from service.api.server import uvicorn_options
 from service.config import get_settings
 from service.export.stream_json import assemble
-from service.http_bench import free_port
+from benchmarks.http_api import free_port
 from tests.helpers_http import metric, wait_until
 
 WAIT_S = 60.0

@@ -83,7 +83,7 @@ def test_same_seed_gives_identical_arrays(small, tmp_path):
 
 
 def test_check_reports_sound_motions(small):
-    out = subprocess.run([sys.executable, "-m", "service.cli", "data", "check", str(small), "--json"],
+    out = subprocess.run([sys.executable, "-m", "imos_cli", "data", "check", str(small), "--json"],
                          capture_output=True, text=True, check=True)
     r = json.loads(out.stdout)
     assert r["sequences"] == 24 and r["intents"] >= 10

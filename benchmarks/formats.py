@@ -1,6 +1,6 @@
 """`imos bench --formats-only` (also part of `imos bench`): what each output format adds to a request.
 
-The request is the HTTP benchmark's (service/http_bench.py: drink a mug, 15 keyframes at 30 fps, one
+The request is the HTTP benchmark's (benchmarks/http_api.py: drink a mug, 15 keyframes at 30 fps, one
 sample); each repeat generates a fresh motion (a new seed) in an in-process Engine, then renders
 it in every format and skeleton through `Engine.render` (the workers' code path, its render
 cache missed since every motion is new). The request is the same up to the export, so the
@@ -35,7 +35,7 @@ def bench_formats(repeats: int = 7, seed0: int = 2_000_000) -> dict:
     from service.api.schemas import MotionCreate
     from service.config import get_settings
     from service.export import fbx
-    from service.http_bench import REQUEST
+    from benchmarks.http_api import REQUEST
 
     engine = Engine(replace(get_settings(), store_backend="memory", warmup=False))
     engine.load()

@@ -43,6 +43,18 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+HTTPX_MISSING = ("needs httpx (an HTTP client the runtime does not install); install the test extra: "
+                 "pip install -c requirements.lock -e '.[test]'")
+
+
+def require_httpx(what: str) -> None:
+    """Stop with the install command before any work when httpx is missing (a runtime-only install)."""
+    try:
+        import httpx  # noqa: F401
+    except ImportError:
+        raise SystemExit(f"{what} {HTTPX_MISSING}") from None
+
+
 def wait_ready(url: str, timeout: float = 600.0, proc: subprocess.Popen | None = None) -> dict:
     import httpx
 
@@ -198,5 +210,7 @@ def run_http_benchmark(url: str | None = None, repeats: int = 21, env: dict[str,
 
 if __name__ == "__main__":
     import json
+
+    require_httpx("python -m benchmarks.http_api")
 
     print(json.dumps(run_http_benchmark(sys.argv[1] if len(sys.argv) > 1 else None)))

@@ -13,8 +13,9 @@ Networks (onnxruntime, `--threads` intra-op threads, default 1):
 End to end (`Synthesizer.generate`, grasp + networks + forward kinematics + object optimizer +
 interpolation to 30 fps; skipped with --no-generate):
   generate_ms_p50, generate8_ms_p50 and the per-stage medians of the 1-sample request
-plus, when `service.optimizer.benchmark.run_benchmark` exists, its keys (skipped with --no-optimizer).
-Output formats (service/export/bench.py; skipped with --no-formats, alone with --formats-only):
+plus the object optimizer's keys (benchmarks/optimizer.py; skipped with --no-optimizer),
+the HTTP benchmark's (benchmarks/http_api.py, needs httpx; skipped with --no-http).
+Output formats (benchmarks/formats.py; skipped with --no-formats, alone with --formats-only):
   format_<fmt>[_mixamo][_rig]_export_ms_p50 and _bytes_p50 for json, glb, gltf, bvh, fbx.
 Medians over `--repeats` runs; these machines are noisy, so compare numbers from one run only.
 """
@@ -149,16 +150,13 @@ def run_all(bundle_dir: Path, repeats: int = 50, threads: int = 1, generate: boo
     if generate:
         out.update(bench_generate(bundle_dir, max(3, repeats // 5), threads))
     if optimizer:
-        try:
-            from service.optimizer.benchmark import run_benchmark
-        except ImportError:
-            run_benchmark = None
-        if run_benchmark is not None:
-            opt = run_benchmark()
-            clash = set(opt) & set(out)
-            out.update({(f"optimizer_{k}" if k in clash else k): v for k, v in opt.items()})
+        from benchmarks.optimizer import run_benchmark
+
+        opt = run_benchmark()
+        clash = set(opt) & set(out)
+        out.update({(f"optimizer_{k}" if k in clash else k): v for k, v in opt.items()})
     if http:  # POST /v1/motions over loopback to a real server
-        from service.http_bench import run_http_benchmark
+        from benchmarks.http_api import run_http_benchmark
 
         out.update(run_http_benchmark())
     out["runtime_targets_met"] = bool(
@@ -186,11 +184,15 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
 def run_bench(args: argparse.Namespace) -> int:
     from service.config import get_settings
 
+    if not (args.formats_only or args.no_http):
+        from benchmarks.http_api import require_httpx
+
+        require_httpx("imos bench (its HTTP part; --no-http skips it)")
     settings = get_settings()
     bundle = args.bundle or settings.model_dir
     threads = args.threads or settings.ort_threads
     if args.formats_only:
-        from service.export.bench import bench_formats
+        from benchmarks.formats import bench_formats
 
         out = bench_formats(args.format_repeats)
         print(json.dumps(out) if args.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
@@ -198,7 +200,7 @@ def run_bench(args: argparse.Namespace) -> int:
     out = run_all(bundle, repeats=args.repeats, threads=threads, generate=not args.no_generate,
                   optimizer=not args.no_optimizer, http=not args.no_http)
     if not args.no_formats:
-        from service.export.bench import bench_formats
+        from benchmarks.formats import bench_formats
 
         out.update(bench_formats(args.format_repeats))
     if args.json:

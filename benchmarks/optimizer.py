@@ -528,5 +528,5 @@ def run_benchmark(repeats: int = 50, ref_repeats: int = 1,
     return out
 
 
-if __name__ == "__main__":  # python -m service.optimizer.benchmark
+if __name__ == "__main__":  # python -m benchmarks.optimizer
     print(json.dumps(run_benchmark(), indent=2))

@@ -360,7 +360,7 @@ async def measure(url: str, args, pid: int | None) -> dict:
 
 
 def run(args) -> dict:
-    from service.http_bench import free_port, wait_ready
+    from benchmarks.http_api import free_port, wait_ready
 
     if args.url:
         url = check_loopback(args.url)
@@ -429,8 +429,11 @@ def add_loadtest_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_loadtest(args: argparse.Namespace) -> int:
+    from benchmarks.http_api import require_httpx
+
     if not 0 < args.seconds <= 3600:
         raise SystemExit("--seconds must be in (0, 3600]")
+    require_httpx("imos loadtest")
     print(json.dumps(run(args)))
     return 0
 
