@@ -6,8 +6,6 @@ frame ranges, the API (POST, the stream equal to it byte for byte, the 422s) and
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import orjson
 import pytest
@@ -15,6 +13,7 @@ import torch
 from fastapi.testclient import TestClient
 
 from service.api.commands import parse_segments
+from service.body.rotations import matrix_to_rot6d_np
 from service.config import get_settings
 from service.limits import (
     CHAIN_KEYFRAMES_MAX,
@@ -31,7 +30,6 @@ from service.runtime.chain import (
     generate_chain,
     segment_ranges,
 )
-from service.runtime.synthesizer import matrix_to_rot6d_np
 from service.vocabulary import INTENTS
 
 CHAIN = [Segment("lift", 4), Segment("drink", 4), Segment("pass", 3)]  # 1 + 3 + 3 + 2 = 9 keyframes
@@ -173,7 +171,7 @@ def client(tmp_path_factory):
     from service.api.app import create_app
 
     bundle_dir()
-    settings = replace(get_settings(), store_backend="memory", workers=1, worker_mode="thread", warmup=False)
+    settings = get_settings().replace(store_backend="memory", workers=1, worker_mode="thread", warmup=False)
     app = create_app(settings, load="sync")
     assert app.state.engine.ready, app.state.engine.error
     with TestClient(app, raise_server_exceptions=False) as c:

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 
+from service.body.rotations import matrix_to_quat_np, rot6d_to_matrix_np, slerp_np
 from service.motion import HOLD_BOTH, HOLD_RIGHT, Motion
 from service.runtime import (
     BundleError,
@@ -26,13 +27,9 @@ from service.runtime import (
     load_bundle,
 )
 from service.runtime.bundle import write_manifest
-from service.runtime.interpolate import interpolate_motion, sample_times, slerp
-from service.runtime.synthesizer import (
-    RigidCarry,
-    matrix_to_quat_np,
-    rot6d_to_matrix_np,
-    sample_noise,
-)
+from service.runtime.interpolate import interpolate_motion, sample_times
+from service.runtime.networks import sample_noise
+from service.runtime.tracking import RigidCarry
 
 DEFAULT_BUNDLE = Path(__file__).resolve().parents[1] / "service" / "models" / "default"
 
@@ -283,11 +280,11 @@ def test_slerp():
 
     q0 = np.array([0.0, 0.0, 0.0, 1.0])
     q1 = roma.rotvec_to_unitquat(torch.tensor([0.0, 1.2, 0.0], dtype=torch.float64)).numpy()
-    np.testing.assert_allclose(slerp(q0, q1, np.array(0.0)), q0, atol=1e-12)
-    np.testing.assert_allclose(slerp(q0, q1, np.array(1.0)), q1, atol=1e-12)
+    np.testing.assert_allclose(slerp_np(q0, q1, np.array(0.0)), q0, atol=1e-12)
+    np.testing.assert_allclose(slerp_np(q0, q1, np.array(1.0)), q1, atol=1e-12)
     half = roma.rotvec_to_unitquat(torch.tensor([0.0, 0.6, 0.0], dtype=torch.float64)).numpy()
-    np.testing.assert_allclose(slerp(q0, q1, np.array(0.5)), half, atol=1e-12)
-    np.testing.assert_allclose(slerp(q0, -q1, np.array(0.5)), half, atol=1e-12)  # the shortest arc
+    np.testing.assert_allclose(slerp_np(q0, q1, np.array(0.5)), half, atol=1e-12)
+    np.testing.assert_allclose(slerp_np(q0, -q1, np.array(0.5)), half, atol=1e-12)  # the shortest arc
 
 
 def test_interpolation_to_the_requested_fps():

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
+from service.body.rotations import matrix_to_quat_np, quat_to_matrix, slerp_np
 from service.limits import (
     CHAIN_KEYFRAMES_MAX,
     KEYFRAMES_DEFAULT,
@@ -45,22 +46,15 @@ from service.limits import (
     chain_keyframes,
 )
 from service.motion import Motion
-from service.runtime.interpolate import interpolate_motion, sample_times
-from service.runtime.synthesizer import (
-    REACH_TOLERANCE,
-    GenerationResult,
-    MotionRequest,
-    RequestError,
-    UnknownIntentError,
-    matrix_to_quat_np,
-    matrix_to_rot6d_np,
-    motion_arrays,
-    rot6d_to_matrix_np,
-    sigmoid,
-)
+from service.runtime.errors import RequestError, UnknownIntentError
+from service.runtime.interpolate import sample_times
+from service.runtime.networks import unit_noise
+from service.runtime.placement import REACH_TOLERANCE
+from service.runtime.request import GenerationResult, MotionRequest
+from service.runtime.rollout import Frame, roll_out
+from service.runtime.synthesizer import to_motions
 
 CHAIN_STREAM = 0xC4A1  # the spawn key that sets the later segments' noise apart from a single request's
-_SWITCH = "switched_hand@"  # the optimizer's flag, numbered from its start: renumbered along the chain
 
 
 class ChainLimitError(RequestError):
@@ -84,16 +78,6 @@ class Segment:
 @dataclass
 class ChainResult(GenerationResult):
     segments: list[dict] = field(default_factory=list)  # segment_ranges(...)
-
-
-@dataclass
-class _Keyframe:
-    """One keyframe of every sample, world frame, before in_place."""
-
-    rot: np.ndarray  # (B, J, 3, 3) local rotations relative to rest
-    root: np.ndarray  # (B, 3)
-    obj: np.ndarray  # (B, 4, 4) object -> world
-    holding: np.ndarray  # (B, 2) bool [left, right]
 
 
 # ---- limits and frame ranges -----------------------------------------------------------------------
@@ -158,9 +142,8 @@ def chain_hands(synth, req: MotionRequest, segments: list[Segment]) -> str:
 
 def segment_noise(seed: int, segment: int, num_samples: int, frames: int, latent: int) -> np.ndarray:
     """(num_samples, frames, latent) float32 unit noise of a later segment (s >= 1)."""
-    children = np.random.SeedSequence(int(seed), spawn_key=(CHAIN_STREAM, int(segment))).spawn(num_samples)
-    return np.stack([np.random.Generator(np.random.PCG64(c)).standard_normal((frames, latent), dtype=np.float32)
-                     for c in children])
+    return unit_noise(np.random.SeedSequence(int(seed), spawn_key=(CHAIN_STREAM, int(segment))), num_samples, frames,
+                      latent)
 
 
 def generate_chain(synth, req: MotionRequest, segments: list[Segment], *, on_keyframe=None) -> ChainResult:
@@ -171,10 +154,10 @@ def generate_chain(synth, req: MotionRequest, segments: list[Segment], *, on_key
     segments = list(segments)
     check_segments(segments, synth.intents)
     hands = chain_hands(synth, req, segments)
-    keys: list[_Keyframe] = []
+    keys: list[Frame] = []
 
     def record(t, rot, root, obj, holding):
-        keys.append(_Keyframe(np.array(rot), np.array(root), np.array(obj), np.array(holding)))
+        keys.append(Frame(np.array(rot), np.array(root), np.array(obj), np.array(holding)))
         if on_keyframe is not None:
             on_keyframe(t, rot, root, obj, holding)
 
@@ -198,96 +181,41 @@ def generate_chain(synth, req: MotionRequest, segments: list[Segment], *, on_key
                        keyframes=keyframes, segments=segment_ranges(segments, synth.keyframe_fps, float(req.fps)))
 
 
-def _continue(synth, req: MotionRequest, s: int, keys: list[_Keyframe], record) -> tuple[list[list[str]], dict]:
+def _continue(synth, req: MotionRequest, s: int, keys: list[Frame], record) -> tuple[list[list[str]], dict]:
     """Segment s >= 1: keyframes 1 .. req.keyframes-1 after the chain's last one (keys[-1]),
     appended through record(t, ...). Returns the flags per sample and the stage timings (ms)."""
-    from service.body.shape import body_shape_vector
-
-    net, body = synth.networks, synth.body
-    emb, run_flags = synth.intent_embedding(req.intent)
-    obj = synth._object(req.object)
-    condition, known = synth._condition(obj, req.intent)
-    if not known:
-        run_flags.append("unseen_intent_object_pair")
-    shape = body_shape_vector(req.shape, body.shape_params)
-    hands = synth.grasp_hands(req, obj)
+    cond = synth.condition(req)
     join, g0, b, n = keys[-1], len(keys) - 1, req.num_samples, req.keyframes
     with torch.no_grad():
-        rest = body.rest(shape)
-        placement, _ = synth.placement(req, rest, hands)
-        g = synth.cached_grasp(shape, rest, obj, placement, hands)  # the grasp's attachments (two-hand grip)
-
+        rest = synth.body.rest(cond.shape)
+        placement, _ = synth.placement(req, rest, cond.hands)
+        g = synth.cached_grasp(cond.shape, rest, cond.obj, placement, cond.hands)  # the attachments (two-hand grip)
     # The segment's frame 0 is the join; its past, the chain's keyframes before it (the first standing in
     # for frames before the chain began, as in a single take).
-    past = [keys[max(i, 0)] for i in range(g0 - net.k + 1, g0)]
-    offset = join.root * np.array([1.0, 0.0, 1.0], np.float32)  # (B, 3): the segment's canonical frame
-
-    def canonical(kf: _Keyframe):
-        obj9 = np.concatenate([kf.obj[:, :3, 3] - offset, matrix_to_rot6d_np(kf.obj[:, :3, :3])], -1)
-        return matrix_to_rot6d_np(kf.rot[:, synth._pose_idx]), kf.root - offset, obj9
-
-    pose0, root0, obj0 = canonical(join)
-    history = [canonical(kf) for kf in past]
-    past_arrays = tuple(np.stack([h[i] for h in history], 1) for i in range(3))  # (B, k-1, ...)
+    history = [keys[max(i, 0)] for i in range(g0 - synth.networks.k + 1, g0)]
     t0 = time.perf_counter()
-    phi = net.encode(np.repeat(condition[None], b, 0), np.repeat(emb[None], b, 0),
-                     np.repeat(shape.numpy()[None], b, 0), join.holding.astype(np.float32))
-    noise = segment_noise(req.seed, s, b, n - 1, net.latent)
-    stage = {"encode": time.perf_counter() - t0, "networks": 0.0, "fk": 0.0, "optimizer": 0.0}
-
-    rotations = np.repeat(join.rot[:, None], n, 1)  # (B, F, J, 3, 3)
-    root_w = np.repeat(join.root[:, None], n, 1)
-    flags: list[list[str]] = [list(run_flags) for _ in range(b)]
-    tracker = synth._tracker(obj)
-    grip = synth._two_hand_grip(rest, g) if len(hands) == 2 else None
-    chain = body.chain_closure(list(tracker.world_joints) + synth._arm_joints)
-    fingers = synth._finger_idx
+    phi = synth.encode(cond, join.holding)
+    noise = segment_noise(req.seed, s, b, n - 1, synth.networks.latent)
+    encode_ms = 1000 * (time.perf_counter() - t0)
+    tracker = synth._tracker(cond.obj)
+    grip = synth.two_hand_grip(rest, g) if len(cond.hands) == 2 else None
+    flags: list[list[str]] = [list(cond.flags) for _ in range(b)]
     with torch.no_grad():
         t0 = time.perf_counter()
-        world0 = body.forward_kinematics(rest, torch.from_numpy(join.rot), torch.from_numpy(join.root))
-        state = tracker.start(rest, world0, torch.from_numpy(join.rot[:, fingers]), torch.from_numpy(join.obj),
+        world0 = synth.body.forward_kinematics(rest, torch.from_numpy(join.rot), torch.from_numpy(join.root))
+        state = tracker.start(rest, world0, torch.from_numpy(join.rot[:, synth._finger_idx]), torch.from_numpy(join.obj),
                               torch.from_numpy(join.holding))
-        stage["optimizer"] += time.perf_counter() - t0
-        clock = [time.perf_counter()]
-
-        def object_fn(t, pose_t, root_t, logits_t):  # as Synthesizer.generate's, for frame t of the segment
-            t1 = time.perf_counter()
-            stage["networks"] += t1 - clock[0]
-            rot = rotations[:, t]
-            rot[:, fingers] = rotations[:, t - 1][:, fingers]
-            rot[:, synth._pose_idx] = rot6d_to_matrix_np(pose_t)
-            root_w[:, t] = root_t + offset
-            world = torch.from_numpy(body.forward_kinematics_chain(rest, rot, root_w[:, t], chain))
-            t2 = time.perf_counter()
-            res = tracker.step(state, world, torch.from_numpy(sigmoid(logits_t.astype(np.float64))))
-            pose_now = res.object_pose.numpy()
-            rot[:, fingers] = res.fingers.numpy()
-            if grip is not None:
-                rot[:] = grip(world, res.object_pose, res.holding, rot)
-            for i, fl in enumerate(res.flags):
-                for f in fl:
-                    f = f"{_SWITCH}{int(f[len(_SWITCH):]) + g0}" if f.startswith(_SWITCH) else f
-                    if f not in flags[i]:
-                        flags[i].append(f)
-            t3 = time.perf_counter()
-            stage["fk"] += t2 - t1
-            stage["optimizer"] += t3 - t2
-            record(g0 + t, rot, root_w[:, t], pose_now, res.holding.numpy())
-            clock[0] = time.perf_counter()
-            return np.concatenate([pose_now[:, :3, 3] - offset, matrix_to_rot6d_np(pose_now[:, :3, :3])], -1)
-
-        net.rollout(phi, pose0, root0, obj0, noise, n, object_fn=object_fn,
-                    contact0=join.holding.astype(np.float32), past=past_arrays)
-        stage["networks"] += time.perf_counter() - clock[0]
-    return flags, {f"{k}_ms": 1000 * v for k, v in stage.items()}
+        start_ms = 1000 * (time.perf_counter() - t0)
+        _, stages = roll_out(synth, rest, tracker, state, grip, phi, noise, join, flags, history=history, first=g0,
+                             emit=record)
+    stages["optimizer_ms"] += start_ms
+    return flags, {"encode_ms": encode_ms, **stages}
 
 
-def _place(synth, req: MotionRequest, s: int, keys: list[_Keyframe], record) -> tuple[list[list[str]], dict]:
+def _place(synth, req: MotionRequest, s: int, keys: list[Frame], record) -> tuple[list[list[str]], dict]:
     """The closing segment: keyframes 1 .. req.keyframes-1 from the join to the holding hand's grasp
     on the table (see the module's docstring), appended through record(t, ...)."""
-    from service.body.rotations import quat_to_matrix
     from service.body.shape import body_shape_vector
-    from service.runtime.interpolate import slerp
 
     t0 = time.perf_counter()
     join, g0, b, n = keys[-1], len(keys) - 1, req.num_samples, req.keyframes
@@ -316,10 +244,10 @@ def _place(synth, req: MotionRequest, s: int, keys: list[_Keyframe], record) -> 
     for t in range(1, n):
         u = t / (n - 1)
         w = u ** 3 * (10 - 15 * u + 6 * u ** 2)  # minimum jerk: at rest at the end
-        rot = quat_to_matrix(torch.from_numpy(slerp(q0, q1, np.full(q0.shape[:-1], w)).astype(np.float32))).numpy()
+        rot = quat_to_matrix(torch.from_numpy(slerp_np(q0, q1, np.full(q0.shape[:-1], w)).astype(np.float32))).numpy()
         root = ((1 - w) * join.root + w * root_t).astype(np.float32)
         grip = np.repeat(np.eye(4)[None], b, 0)
-        grip[:, :3, :3] = quat_to_matrix(torch.from_numpy(slerp(g0q, g1q, np.full(b, w)).astype(np.float32))).numpy()
+        grip[:, :3, :3] = quat_to_matrix(torch.from_numpy(slerp_np(g0q, g1q, np.full(b, w)).astype(np.float32))).numpy()
         grip[:, :3, 3] = (1 - w) * grip0[:, :3, 3] + w * grip1[:, :3, 3]
         pose = (hand_world(rot, root) @ grip).astype(np.float32)
         if t == n - 1:  # exactly the grasp on the table, and the hand lets go
@@ -333,8 +261,6 @@ def _table_grasp(synth, req: MotionRequest, rest, shape, obj, holding: tuple) ->
     """The grasp frame (rotations (J, 3, 3), root (3,), object pose (4, 4)) of these holding hands
     ([left, right] bools) on the table: the request's object_position, else the default placement
     beside that hand; as Synthesizer.generate builds its frame 0."""
-    from service.grasp import finger_ids
-
     hands = tuple(side for side, held in zip(("left", "right"), holding) if held)
     hand_req = replace(req, hands="both" if len(hands) == 2 else hands[0])
     placement, _ = synth.placement(hand_req, rest, hands)
@@ -342,28 +268,11 @@ def _table_grasp(synth, req: MotionRequest, rest, shape, obj, holding: tuple) ->
     if req.object_position is not None and g.reach_error > REACH_TOLERANCE:  # the other hand: its own side
         placement, _ = synth.placement(replace(hand_req, object_position=None), rest, hands)
         g = synth.cached_grasp(shape, rest, obj, placement, hands)
-    rot = g.rotations.detach().clone()
-    for side in ("left", "right"):
-        if side not in hands:
-            rot[finger_ids(side)] = synth.relaxed_fingers(shape, rest, side)
-    rot[0] = torch.eye(3)
-    return (rot.numpy().astype(np.float32), g.root.detach().numpy().astype(np.float32),
-            g.object_pose.detach().numpy().astype(np.float32))
+    return synth.grasp_frame(g, hands, shape, rest)
 
 
-def _motions(synth, keys: list[_Keyframe], req: MotionRequest, flags, template: Motion):
+def _motions(synth, keys: list[Frame], req: MotionRequest, flags, template: Motion):
     """The chain's keyframes as Motions (keyframe rate and req.fps), as Synthesizer.generate makes them."""
-    rotations = np.stack([k.rot for k in keys], 1)  # (B, F, J, 3, 3)
-    root_w = np.stack([k.root for k in keys], 1).astype(np.float32)
-    obj_pose = np.stack([k.obj for k in keys], 1)
-    holding = np.stack([k.holding for k in keys], 1)
-    quats, root_w, obj_t, obj_quat, code = motion_arrays(rotations, root_w, obj_pose, holding, req.in_place)
-    keyframes, motions = [], []
-    for i in range(rotations.shape[0]):
-        m = Motion(fps=synth.keyframe_fps, rotations=quats[i], root_translation=root_w[i].astype(np.float32),
-                   object_name=template.object_name, object_translation=obj_t[i].astype(np.float32),
-                   object_rotation=obj_quat[i], holding=code[i], shape=template.shape.copy(), flags=flags[i])
-        keyframes.append(m)
-        motions.append(interpolate_motion(m, float(req.fps)))
-    return keyframes, motions
-
+    stacked = Frame(np.stack([k.rot for k in keys], 1), np.stack([k.root for k in keys], 1).astype(np.float32),
+                    np.stack([k.obj for k in keys], 1), np.stack([k.holding for k in keys], 1))  # (B, F, ...)
+    return to_motions(stacked, synth.keyframe_fps, req, template.object_name, template.shape, flags)

@@ -11,26 +11,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from service.body.rotations import slerp_np
 from service.motion import Motion
-
-
-def slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Shortest-arc spherical interpolation of unit quaternions [x, y, z, w]: q0, q1 (..., 4),
-    t (...,) in [0, 1] -> (..., 4), unit length."""
-    q0 = np.asarray(q0, dtype=np.float64)
-    q1 = np.asarray(q1, dtype=np.float64)
-    t = np.asarray(t, dtype=np.float64)[..., None]
-    dot = (q0 * q1).sum(-1, keepdims=True)
-    q1 = np.where(dot < 0, -q1, q1)
-    dot = np.clip(np.abs(dot), 0.0, 1.0)
-    theta = np.arccos(dot)
-    sin = np.sin(theta)
-    small = sin < 1e-6
-    safe = np.where(small, 1.0, sin)
-    w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
-    w1 = np.where(small, t, np.sin(t * theta) / safe)
-    q = w0 * q0 + w1 * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def sample_times(num_keyframes: int, keyframe_fps: float, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -48,7 +30,10 @@ def sample_times(num_keyframes: int, keyframe_fps: float, fps: float) -> tuple[n
 
 
 def interpolate_motion(motion: Motion, fps: float) -> Motion:
-    """A keyframe motion (at motion.fps) resampled at `fps`."""
+    """A keyframe motion (at motion.fps) resampled at `fps` (the service's and the exporters' one
+    resampler)."""
+    if not fps > 0:
+        raise ValueError(f"fps must be positive; got {fps}")
     n = motion.num_frames
     if n < 2 or abs(fps - motion.fps) < 1e-9:
         return replace(motion, fps=float(fps))
@@ -60,11 +45,11 @@ def interpolate_motion(motion: Motion, fps: float) -> Motion:
         return ((1 - ww) * a[i0] + ww * a[i1]).astype(np.float32)
 
     w_joint = np.broadcast_to(w[:, None], (len(w), motion.rotations.shape[1]))
-    rot = slerp(motion.rotations[i0], motion.rotations[i1], w_joint)
+    rot = slerp_np(motion.rotations[i0], motion.rotations[i1], w_joint)
     nearest = np.where(w < 0.5, i0, i1)
     return replace(
         motion, fps=float(fps), rotations=rot.astype(np.float32),
         root_translation=lerp(motion.root_translation), object_translation=lerp(motion.object_translation),
-        object_rotation=slerp(motion.object_rotation[i0], motion.object_rotation[i1], w).astype(np.float32),
+        object_rotation=slerp_np(motion.object_rotation[i0], motion.object_rotation[i1], w).astype(np.float32),
         holding=np.asarray(motion.holding)[nearest].copy(),
     )

@@ -20,8 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from service.body.rotations import matrix_to_quat_np, slerp_np
 from service.motion import HOLD_LEFT, HOLD_RIGHT
-from service.runtime.interpolate import sample_times, slerp
+from service.runtime.interpolate import sample_times
 
 
 class StreamCancelled(Exception):
@@ -67,8 +68,6 @@ class FrameAssembler:
 
     def add(self, t: int, rotations, root, object_pose, holding) -> FrameBatch | None:
         """Keyframe t (they come in order, from 0); the output frames now ready, if any."""
-        from service.runtime.synthesizer import matrix_to_quat_np
-
         if t != self._have:
             raise ValueError(f"keyframe {t} came after {self._have} keyframes")
         root = np.asarray(root, np.float32)
@@ -122,8 +121,8 @@ class FrameAssembler:
             return ((1 - ww) * a[:, i0] + ww * a[:, i1]).astype(np.float32)
 
         w_joint = np.broadcast_to(w[None, :, None], (b, n, joints))
-        rot = slerp(stack["quats"][:, i0], stack["quats"][:, i1], w_joint).astype(np.float32)
-        obj_q = slerp(stack["obj_q"][:, i0], stack["obj_q"][:, i1], np.broadcast_to(w[None], (b, n)))
+        rot = slerp_np(stack["quats"][:, i0], stack["quats"][:, i1], w_joint).astype(np.float32)
+        obj_q = slerp_np(stack["obj_q"][:, i0], stack["obj_q"][:, i1], np.broadcast_to(w[None], (b, n)))
         nearest = np.where(w < 0.5, i0, self._i1[frames])
         return FrameBatch(frames, rot, lerp(stack["root"]), lerp(stack["obj_t"]), obj_q.astype(np.float32),
                           stack["code"][:, nearest].copy())
