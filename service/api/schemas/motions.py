@@ -1,98 +1,28 @@
-"""Pydantic schemas of the HTTP API: the request, the responses (for the OpenAPI document), the
-limits. Conventions (docs/ARCHITECTURE.md, "Coordinate frames and rotations"): the public frame
-is glTF's (right-handed, +Y up,
-metres, the character facing +Z, its left at +X); rotations are unit quaternions [x, y, z, w]
-local to the parent joint."""
+"""The motion resource's schemas: the request (POST /v1/motions, chained intents), its normalised
+form that determines the motion's id, and the JSON response."""
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
 from typing import Annotated, Any, Literal
 
-from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, StrictBool, StrictFloat, create_model,
-                      field_validator, model_validator)
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, StrictBool, create_model, field_validator,
+                      model_validator)
 from pydantic_core import PydanticCustomError
 
+from service.api.schemas.common import (CONVENTION_DOC, FPS_DECIMALS, INTENT_SCHEMA, MOTION_ID_PATTERN,
+                                        OBJECT_SCHEMA, POSITION_DECIMALS, SHAPE_DECIMALS, UPLOAD_ID_RE, Convention,
+                                        Coordinate, ModelInfo, Quat, Skeleton, StrictInt, Vec3, _json_integer)
 from service.body.shape import DEFAULT_SHAPE, PHENOTYPES, SHAPE_DOC, SHAPE_RANGE
 from service.limits import (CHAIN_KEYFRAMES_MAX, FPS_DEFAULT, FPS_MAX, FPS_MIN, KEYFRAMES_DEFAULT, KEYFRAMES_MAX,
-                            KEYFRAMES_MIN, POSITION_BOUND, SAMPLES_MAX, SAMPLES_MIN, SEED_MAX, SEGMENT_KEYFRAMES_MAX,
+                            KEYFRAMES_MIN, SAMPLES_MAX, SAMPLES_MIN, SEED_MAX, SEGMENT_KEYFRAMES_MAX,
                             SEGMENT_KEYFRAMES_MIN, SEGMENTS_MAX, SEGMENTS_MIN, WORK_MAX, PLACE, Hands, Holding,
                             chain_keyframes)
-from service.objects.ids import ID_PATTERN, ID_SCHEMA_PATTERN
 from service.vocabulary import INTENTS, OBJECTS, nearest
-
-# ---- limits (service/limits.py; also in GET /v1/vocabulary and in the OpenAPI document) ------
-FORMATS = ("json", "glb", "gltf", "fbx", "bvh")
-# The skeleton a file is written on: the networks' own (Anny game_engine, Unreal-mannequin names), or
-# the same motion mapped onto Anny's Mixamo rig of the same body (service/body/mixamo.py).
-SKELETONS = ("game_engine", "mixamo")
-SHAPE_DECIMALS, POSITION_DECIMALS, FPS_DECIMALS = 6, 4, 6
-# object_position in a query string: three numbers in [-2.5, 2.5], comma-separated (the schema's pattern).
-_COORD = r"-?(?:[01](?:\.[0-9]{1,6})?|2(?:\.(?:[0-4][0-9]{0,5}|50{0,5}))?)"
-POSITION_QUERY_PATTERN = rf"^{_COORD},{_COORD},{_COORD}$"
-assert POSITION_BOUND == 2.5  # the pattern spells it out
-
-CONVENTION_DOC = (
-    "Public frame: glTF's, right-handed, +Y up, metres, the character facing +Z, its left at +X. "
-    "Rotations are unit quaternions [x, y, z, w], local to the parent joint (node-local = bind "
-    "rotation composed with the motion's rotation, exactly what the glTF animates)."
-)
-
-def _json_integer(v: Any) -> Any:
-    """JSON Schema's integer: a number with no fractional part (3 or 3.0), never a boolean or a string."""
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise PydanticCustomError("int_type", "Input should be a valid integer")
-    if isinstance(v, float):
-        if not (math.isfinite(v) and v.is_integer()):
-            raise PydanticCustomError("int_from_float", "Input should be a valid integer, got a number with a "
-                                      "fractional part")
-        return int(v)
-    return v
-
-
-# Strict types (the request model is strict): booleans are JSON booleans, numbers JSON numbers, and
-# integers JSON Schema integers (3 or 3.0, not true, not "3").
-StrictInt = Annotated[int, BeforeValidator(_json_integer)]
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Coordinate = Annotated[StrictFloat, Field(ge=-POSITION_BOUND, le=POSITION_BOUND)]
-Quat = Annotated[list[float], Field(min_length=4, max_length=4, description="unit quaternion [x, y, z, w]")]
-
-
-def limits() -> dict[str, Any]:
-    return {
-        "keyframes": {"min": KEYFRAMES_MIN, "max": KEYFRAMES_MAX, "default": KEYFRAMES_DEFAULT},
-        "fps": {"min": FPS_MIN, "max": FPS_MAX, "default": FPS_DEFAULT},
-        "num_samples": {"min": SAMPLES_MIN, "max": SAMPLES_MAX, "default": 1},
-        "num_samples_x_keyframes": {"max": WORK_MAX},
-        "seed": {"min": 0, "max": SEED_MAX},
-        "frames": {"note": "output frames per sample = floor((keyframes - 1) * fps / keyframe_fps) + 1, "
-                   "keyframe_fps being the model's (8 for the default model; GET /readyz)"},
-        "object_position": {"length": 3, "min": -POSITION_BOUND, "max": POSITION_BOUND,
-                            "note": "metres, relative to the character; must also be within reach"},
-        "output_frames": {"note": "frames x num_samples of one response <= IMOS_MAX_OUTPUT_FRAMES "
-                          "(1000 by default; GET /readyz gives keyframe_fps)"},
-        **chain_limits(),
-    }
-
-
-def output_frames(keyframes: int, fps: float, keyframe_fps: float) -> int:
-    """Frames per sample of the output (service.runtime.interpolate.sample_times counts the same)."""
-    if keyframe_fps <= 0 or abs(fps - keyframe_fps) < 1e-9:
-        return int(keyframes)
-    return int(math.floor((keyframes - 1) / keyframe_fps * fps + 1e-6)) + 1
 
 
 # ---- chained intents (`segments`; service/runtime/chain.py; limits in service/limits.py) ------------
-def chain_limits() -> dict[str, Any]:
-    return {"segments": {"min": SEGMENTS_MIN, "max": SEGMENTS_MAX},
-            "segment_keyframes": {"min": SEGMENT_KEYFRAMES_MIN, "max": SEGMENT_KEYFRAMES_MAX,
-                                  "default": "the request's keyframes (15 by default)"},
-            "chain_keyframes": {"max": CHAIN_KEYFRAMES_MAX, "note": "1 + the sum of (keyframes - 1) over the "
-                                "segments: each segment's first keyframe is the previous one's last"}}
-
-
 class SegmentCreate(BaseModel):
     """One intent of a chain: it continues from where the previous segment left the body."""
 
@@ -139,16 +69,6 @@ Shape = create_model(
     **{name: (float, Field(DEFAULT_SHAPE[name], ge=SHAPE_RANGE[0], le=SHAPE_RANGE[1], description=SHAPE_DOC[name]))
        for name in PHENOTYPES},
 )
-
-
-# object: a library name, or an uploaded object's id (service.objects.upload.ID_PATTERN)
-UPLOAD_ID_RE, UPLOAD_ID_PATTERN = ID_PATTERN, ID_SCHEMA_PATTERN
-OBJECT_SCHEMA = {"anyOf": [{"type": "string", "enum": list(OBJECTS)}, {"type": "string", "pattern": UPLOAD_ID_PATTERN}]}
-
-
-# intent: a vocabulary word, or free text (resolved by meaning; 422 intent_unresolved when near none)
-INTENT_SCHEMA = {"anyOf": [{"type": "string", "enum": list(INTENTS)}, {"type": "string", "minLength": 1,
-                                                                        "maxLength": 64}]}
 
 
 def _vocab_check(kind: str, value: str, choices: tuple[str, ...]) -> str:
@@ -327,26 +247,7 @@ class MotionSpec(BaseModel):
         return hashlib.sha256(canon.encode("utf-8")).hexdigest()[:32]
 
 
-MOTION_ID_PATTERN = r"^[0-9a-f]{32}$"  # matched with re.fullmatch (a "$" alone would pass a final newline)
-
-
-# ---- responses (documentation; handlers return pre-serialised bytes) -------------------------
-class Convention(BaseModel):
-    handedness: str = Field(description="right")
-    up: str = Field(description="+Y")
-    forward: str = Field(description="+Z (the character faces +Z)")
-    left: str = Field(description="+X (the character's left hand side)")
-    units: str = Field(description="metres")
-    rotations: str = Field(description="unit quaternions [x, y, z, w], local to the parent joint")
-
-
-class Skeleton(BaseModel):
-    joints: list[str] = Field(description="joint names; joint j is glTF node j")
-    parents: list[int] = Field(description="parent index per joint, -1 for the root")
-    bind_translations: list[Vec3] = Field(description="rest (bind) local translation of each joint in its parent, metres")
-    bind_rotations: list[Quat] = Field(description="rest (bind) local rotation of each joint in its parent")
-
-
+# ---- the response (documentation; handlers return pre-serialised bytes) --------------------------
 class ObjectTrack(BaseModel):
     name: str
     mesh: str = Field(description="URL of the object's mesh (glb, object frame: origin at the base centre, +Y up)")
@@ -364,15 +265,6 @@ class Sample(BaseModel):
     object: ObjectTrack
     holding: list[Holding] = Field(description="per frame: the hand(s) holding the object")
     flags: list[str] = Field(description="flags from the object optimizer and the runtime")
-
-
-class ModelInfo(BaseModel):
-    name: str
-    version: str
-    fingerprint: str = Field(description="hash of the model bundle's manifest")
-    body_model: str
-    rig: str
-    keyframe_fps: float = Field(description="the rate of the model's keyframes (output frames are interpolated)")
 
 
 class MotionResponse(BaseModel):
@@ -398,186 +290,3 @@ class MotionResponse(BaseModel):
     links: dict[str, str] = Field(description="URLs of this motion as json, glb and gltf")
     segments: list[SegmentRange] | None = Field(None, description="chained intents: each segment's intent and "
                                                 "its keyframes and output frames on the motion's one time line")
-
-
-# ---- stream messages (POST /v1/motions/stream, one a line; the WebSocket, one a message) -----------
-class StreamObject(BaseModel):
-    name: str
-    mesh: str = Field(description="URL of the object's mesh (glb)")
-
-
-class StreamHeaderMessage(BaseModel):
-    """The first message: what the frames need and what the motion is."""
-
-    type: Literal["header"]
-    id: str = Field(pattern=MOTION_ID_PATTERN)
-    seed: int
-    resolved_intent: str
-    intent_similarity: float
-    intent_text: str | None = None
-    model: ModelInfo
-    fps: float
-    num_frames: int
-    duration_s: float
-    convention: Convention = Field(description=CONVENTION_DOC)
-    request: MotionSpec
-    skeleton: Skeleton
-    object: StreamObject
-    num_samples: int
-
-
-class StreamFrameSample(BaseModel):
-    root_translation: Vec3 = Field(description="world position of the root joint")
-    rotations: list[Quat] = Field(description="per joint: node-local rotation")
-    positions: list[Vec3] | None = Field(None, description="per joint: world position (only with include_positions)")
-    object: dict[str, list[float]] = Field(description="translation [3] and rotation [4] of the object frame")
-    holding: Holding
-
-
-class StreamFrameMessage(BaseModel):
-    """One output frame of every sample, sent as soon as it exists; frames come in order."""
-
-    type: Literal["frame"]
-    frame: int = Field(description="the frame's number, from 0")
-    time_s: float
-    samples: list[StreamFrameSample]
-
-
-class StreamEndMessage(BaseModel):
-    """The last message: the motion is stored; the links fetch what POST /v1/motions returns."""
-
-    type: Literal["end"]
-    id: str = Field(pattern=MOTION_ID_PATTERN)
-    links: dict[str, str] = Field(description="URLs of this motion as json, glb and gltf")
-    flags: list[list[str]] = Field(description="per sample: flags from the object optimizer and the runtime")
-    cached: bool = Field(description="streamed from the motion store (not generated for this request)")
-    timings_ms: dict[str, float] = Field(description="server time per stage; first_frame: from the request's "
-                                         "arrival to the first frame's bytes handed to the socket")
-
-
-class ErrorItem(BaseModel):
-    loc: list[str | int] = Field(description="where: e.g. [\"body\", \"fps\"]")
-    msg: str
-    type: str
-    accepted: Any | None = Field(None, description="what is accepted there")
-    nearest: list[str] | None = Field(None, description="nearest valid names")
-    scores: list[dict[str, Any]] | None = Field(None, description="intent_unresolved: the nearest intents with their "
-                                                "cosine similarity to the text ([{intent, similarity}])")
-
-
-class ErrorResponse(BaseModel):
-    error: str = Field(description="a short code: invalid_request, unknown_motion, not_ready, ...")
-    message: str
-    details: list[ErrorItem] = Field(default_factory=list)
-    accepted: dict[str, Any] | None = Field(None, description="what the endpoint accepts")
-
-
-class Health(BaseModel):
-    status: Literal["ok"]
-
-
-class Readiness(BaseModel):
-    ready: bool
-    state: Literal["starting", "loading", "warming", "ready", "failed"]
-    error: str | None = None
-    model: ModelInfo | None = None
-    load_s: float | None = None
-
-
-class ShapeParam(BaseModel):
-    min: float
-    max: float
-    default: float
-    description: str
-
-
-class ObjectInfo(BaseModel):
-    name: str
-    category: str
-    grasp_type: str
-    two_handed: bool
-    extents: Vec3 = Field(description="x, y, z size, metres")
-    vertices: int
-    faces: int
-    sites: list[dict[str, str]]
-    points: list[str]
-    intents: list[str]
-    mesh: str = Field(description="URL of the mesh (glb)")
-
-
-class IntentInfo(BaseModel):
-    name: str
-    objects: list[str]
-    two_handed_objects: list[str]
-
-
-class BodyInfo(BaseModel):
-    model: str
-    rig: str
-    shape: dict[str, ShapeParam]
-
-
-class Vocabulary(BaseModel):
-    intents: list[IntentInfo]
-    objects: list[ObjectInfo]
-    pairs: list[list[str]]
-    body: BodyInfo
-    hands: list[str]
-    formats: dict[str, str]
-    limits: dict[str, Any]
-
-
-# ---- uploaded objects (POST /v1/objects, GET /v1/objects/{id}; service/api/routers/objects.py) -----
-class UploadedSite(BaseModel):
-    name: str
-    hand: Literal["left", "right", "any"]
-    position: Vec3 = Field(description="palm centre target, object frame, metres")
-    palm_normal: Vec3 = Field(description="unit, from the palm into the object")
-    thumb_dir: Vec3 = Field(description="unit, across the palm from the little finger to the thumb")
-
-
-class ConditionWeight(BaseModel):
-    object: str = Field(description="a library object")
-    weight: float
-
-
-class ConditionNearest(BaseModel):
-    object: str
-    distance: float = Field(description="shape-descriptor distance (0: the same shape and size)")
-
-
-class ObjectCondition(BaseModel):
-    descriptor: str
-    nearest: list[ConditionNearest] = Field(description="the library objects it resembles most, nearest first")
-    by_intent: dict[str, list[ConditionWeight]] = Field(description="per supported intent: the blend of library "
-                                                        "one-hots the networks are conditioned on")
-
-
-class MeshCounts(BaseModel):
-    vertices: int
-    faces: int
-
-
-class ObjectUpload(BaseModel):
-    """An uploaded object: its id (use it as `object` in POST /v1/motions) and what was inferred."""
-
-    id: str = Field(pattern=UPLOAD_ID_PATTERN, description="content-addressed: the same file and options give "
-                    "the same id")
-    name: str
-    created: bool = Field(description="false when this file was already stored (the stored object is returned)")
-    kind: Literal["mug", "vessel", "bottle", "tool", "stick", "ball", "box"]
-    intents: list[str] = Field(description="the intents it supports (given, or inferred from its kind)")
-    grasp: Literal["one_hand", "two_hands"]
-    extents: Vec3 = Field(description="x, y, z size in the object frame, metres")
-    mesh: MeshCounts = Field(description="the full mesh the outputs show")
-    decimated: MeshCounts = Field(description="the mesh the grasp and the optimizer use (~300 vertices)")
-    sites: list[UploadedSite]
-    points: dict[str, Vec3] = Field(description="functional points, object frame: use (what the intent brings to "
-                                    "the body), top, ...")
-    condition: ObjectCondition
-    inferred: dict[str, Any] = Field(description="units, up axis, orientation, size check, kind and how each was "
-                                     "found; rotation and translation take the file's coordinates (times "
-                                     "metres_per_unit) to the object frame")
-    source: dict[str, Any] = Field(description="the file as uploaded: format, bytes, vertices, faces, repair")
-    links: dict[str, str] = Field(description="self (this document) and mesh (glb)")
-    timings_ms: dict[str, float] | None = Field(None, description="POST: server time per stage")
