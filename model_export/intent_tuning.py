@@ -1,11 +1,12 @@
-"""Tuning the free-text intents (service.intents) on a paraphrase table: per row the best intent
-and its similarity, accuracy at a threshold, and a sweep of thresholds.
+"""Tuning the free-text intents (service.intents) on paraphrase tables: per row (text, the
+request's object, the intent it should resolve to) the resolver's answer, the best intent for the
+object and the runner-up, the accuracy, and a sweep of thresholds.
 
-    python -m model_export.intent_tuning tests/data/paraphrases_tuning.json [--encoder DIR] [--rows]
+    python -m model_export.intent_tuning tests/data/paraphrases_tuning.json tests/data/paraphrases_tuning2.json [--rows]
 
-A row is right when its expected intent is the best and reaches the threshold, or, for an
-unrelated text (intent null), when nothing does. Only the tuning table is for tuning; the
-held-back table is scored once, with the settings chosen here.
+A row is right when the resolver answers its expected intent, or, for an unrelated text (intent
+null), when it refuses (IntentUnresolved). Only the tuning tables are for tuning; the held-back
+table (tests/data/paraphrases_heldout2.json) is scored once, with the settings chosen here.
 """
 
 from __future__ import annotations
@@ -21,53 +22,79 @@ def load_table(path: Path) -> list[dict]:
     return json.loads(Path(path).read_text())["items"]
 
 
+def resolved(resolver, text: str, obj: str | None) -> tuple[str | None, str]:
+    """(the intent the resolver answers or None for a refusal, why it refused)."""
+    from service.intents import IntentUnresolved
+
+    try:
+        return resolver.resolve(text, obj).intent, ""
+    except IntentUnresolved as e:
+        return None, e.reason or "below the threshold"
+
+
 def score_rows(resolver, rows: list[dict]) -> list[dict]:
-    """Each row with the best intent, its similarity and the runner-up."""
+    """Each row with the resolver's answer ("got"), the best intent for its object, its
+    similarity and the runner-up."""
     out = []
     for row in rows:
-        scores = resolver.scores(row["text"])
+        scores = resolver.scores(row["text"], row.get("object"))
         order = np.argsort(-scores, kind="stable")
-        out.append({**row, "best": resolver.intents[order[0]], "score": float(scores[order[0]]),
+        got, why = resolved(resolver, row["text"], row.get("object"))
+        out.append({**row, "got": got, "why": why, "best": resolver.intents[order[0]], "score": float(scores[order[0]]),
                     "second": resolver.intents[order[1]], "second_score": float(scores[order[1]])})
     return out
 
 
-def correct(row: dict, threshold: float) -> bool:
-    if row["intent"] is None:
-        return row["score"] < threshold
-    return row["best"] == row["intent"] and row["score"] >= threshold
+def correct(row: dict) -> bool:
+    return row["got"] == row["intent"]
 
 
-def accuracy(scored: list[dict], threshold: float) -> float:
-    return sum(correct(r, threshold) for r in scored) / len(scored)
+def accuracy(scored: list[dict]) -> float:
+    return sum(correct(r) for r in scored) / len(scored)
 
 
-def sweep(scored: list[dict], lo: float = 0.3, hi: float = 0.8, step: float = 0.01) -> list[tuple[float, float]]:
-    return [(round(t, 2), accuracy(scored, t)) for t in np.arange(lo, hi + 1e-9, step)]
+def sweep(resolver, rows: list[dict], lo: float = 0.3, hi: float = 0.6, step: float = 0.01) -> list[tuple[float, float]]:
+    """The accuracy at each threshold (the resolver's other settings as they are)."""
+    kept, out = resolver.threshold, []
+    try:
+        for t in np.arange(lo, hi + 1e-9, step):
+            resolver.threshold = float(t)
+            resolver._cache.clear()
+            out.append((round(float(t), 2), accuracy(score_rows(resolver, rows))))
+    finally:
+        resolver.threshold = kept
+        resolver._cache.clear()
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     from service.config import get_settings
-    from service.intents import IntentResolver, TextEncoder
+    from service.intents import DOMINANCE, IntentResolver, TextEncoder
 
     p = argparse.ArgumentParser(prog="python -m model_export.intent_tuning")
-    p.add_argument("table", type=Path)
+    p.add_argument("tables", type=Path, nargs="+")
     p.add_argument("--encoder", type=Path, default=None, help="text encoder folder (default: the shipped one)")
     p.add_argument("--threshold", type=float, default=None, help="default: IMOS_INTENT_MIN_SIMILARITY")
+    p.add_argument("--dominance", type=float, default=DOMINANCE, help="refusal of another object's action")
     p.add_argument("--rows", action="store_true", help="print every row")
+    p.add_argument("--sweep", action="store_true", help="the accuracy at thresholds 0.30-0.60 too")
     args = p.parse_args(argv)
     settings = get_settings()
     threshold = settings.intent_min_similarity if args.threshold is None else args.threshold
-    resolver = IntentResolver(TextEncoder(args.encoder or settings.text_encoder_dir), threshold)
-    scored = score_rows(resolver, load_table(args.table))
+    resolver = IntentResolver(TextEncoder(args.encoder or settings.text_encoder_dir), threshold, args.dominance)
+    rows = [row for table in args.tables for row in load_table(table)]
+    scored = score_rows(resolver, rows)
     if args.rows:
         for r in scored:
-            mark = "ok " if correct(r, threshold) else "BAD"
-            print(f"{mark} {r['text']!r:45} want {r['intent']!s:12} got {r['best']:12} {r['score']:.3f} "
-                  f"(then {r['second']} {r['second_score']:.3f})")
-    best = max(sweep(scored), key=lambda x: x[1])
-    print(json.dumps({"rows": len(scored), "threshold": threshold, "accuracy": round(accuracy(scored, threshold), 4),
-                      "best_threshold": best[0], "best_accuracy": round(best[1], 4)}))
+            mark = "ok " if correct(r) else "BAD"
+            print(f"{mark} {r['text']!r:45} {r.get('object')!s:13} want {r['intent']!s:12} got {r['got']!s:12} "
+                  f"best {r['best']} {r['score']:.3f} (then {r['second']} {r['second_score']:.3f}) {r['why']}")
+    out = {"rows": len(scored), "threshold": threshold, "dominance": args.dominance,
+           "accuracy": round(accuracy(scored), 4), "right": sum(map(correct, scored))}
+    if args.sweep:
+        best = max(sweep(resolver, rows), key=lambda x: x[1])
+        out.update(best_threshold=best[0], best_accuracy=round(best[1], 4))
+    print(json.dumps(out))
     return 0
 
 

@@ -76,7 +76,7 @@ class Settings:
     text_encoder_dir: Path = field(
         default_factory=lambda: Path(_env("IMOS_TEXT_ENCODER_DIR", str(PACKAGE_DIR / "models" / "text_encoder")))
     )
-    intent_min_similarity: float = field(default_factory=lambda: float(_env("IMOS_INTENT_MIN_SIMILARITY", "0.45")))
+    intent_min_similarity: float = field(default_factory=lambda: float(_env("IMOS_INTENT_MIN_SIMILARITY", "0.40")))
 
     def __post_init__(self) -> None:
         problems = [f"{name} = {value!r} must be {what}" for name, value, what in (

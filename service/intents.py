@@ -2,18 +2,23 @@
 
     encoder = TextEncoder(settings.text_encoder_dir)   # onnxruntime + tokenizers, no torch, no train extra
     resolver = IntentResolver(encoder, threshold=settings.intent_min_similarity)
-    resolver.resolve("take a sip")  # -> Resolution(intent="drink", similarity=0.71, ...)
-    resolver.resolve("asdf")        # -> raises IntentUnresolved (the nearest intents and their scores)
+    resolver.resolve("take a sip", "mug")       # -> Resolution(intent="drink", similarity=0.71, ...)
+    resolver.resolve("asdf", "mug")             # -> raises IntentUnresolved (the nearest intents and their scores)
+    resolver.resolve("fly to the moon", "mug")  # -> raises IntentUnresolved (fly is the toy airplane's)
 
 The encoder is the training text encoder (all-MiniLM-L6-v2, model_export.text_encoder) exported
 once to ONNX with int8 weights (`imos export-text-encoder`, service/models/text_encoder/: graph,
-tokenizer, manifest with checksums). Each intent is embedded in several phrasings: the word as the
-model was trained on it (model_export.text_encoder.INTENT_PHRASES spelled out, e.g. "take a
-picture") and the short descriptions of service.vocabulary.INTENT_TEMPLATES. A text's score for
-an intent is its best cosine similarity with those phrasings; the best intent is taken when its
-score reaches the threshold (IMOS_INTENT_MIN_SIMILARITY), else the text is refused with the nearest
-intents and their scores, never guessed. A vocabulary word is itself (no encoder call).
-The model is then conditioned on the resolved intent's own embedding from the bundle.
+tokenizer, manifest with checksums). The text is compared only with the intents that make sense
+for the request's object (service.vocabulary.object_intents: the basic intents, which fit every
+object, and the object's own GRAB use-actions; every intent for an uploaded object). Each intent is
+embedded in several phrasings: the word as the model was trained on it (INTENT_PHRASES spelled out,
+e.g. "take a picture"), the basic intents' descriptions, and each use-action's templates with that
+object (service.vocabulary.PAIR_PHRASES). A text's score for an intent is its best cosine similarity
+with those phrasings; the best intent is taken when its score reaches the threshold
+(IMOS_INTENT_MIN_SIMILARITY), else the text is refused with the nearest intents and their scores,
+never guessed; it is refused too when it reads as another object's action far better (DOMINANCE).
+A vocabulary word is itself (no encoder call). The model is then conditioned on the resolved
+intent's own embedding from the bundle.
 """
 
 from __future__ import annotations
@@ -26,10 +31,23 @@ from pathlib import Path
 
 import numpy as np
 
-from service.vocabulary import INTENT_PHRASES, INTENT_TEMPLATES, INTENTS
+from service.vocabulary import (
+    BASIC_TEMPLATES,
+    INTENT_PHRASES,
+    INTENTS,
+    OBJECTS,
+    PAIR_PHRASES,
+    USE_ACTIONS,
+    object_intents,
+)
 
 CACHE_SIZE = 1024  # resolved texts kept (the encoder costs a few ms a text)
 NEAREST = 3
+# A text whose best phrasing is another object's use-action, this much above every intent of the
+# request's object, asks for what the object is not used for: refused (chosen on
+# tests/data/paraphrases_tuning*.json, where 0.3 cost no row; 0.1 and 0.2 cost 8 and 3 of 194
+# action-with-its-objects pairs).
+DOMINANCE = 0.3
 
 
 class TextEncoderError(RuntimeError):
@@ -39,11 +57,11 @@ class TextEncoderError(RuntimeError):
 class IntentUnresolved(ValueError):
     """No intent is near enough the text: `nearest` are [(intent, similarity)], best first."""
 
-    def __init__(self, text: str, nearest: list[tuple[str, float]], threshold: float) -> None:
-        self.text, self.nearest, self.threshold = text, nearest, threshold
+    def __init__(self, text: str, nearest: list[tuple[str, float]], threshold: float, reason: str = "") -> None:
+        self.text, self.nearest, self.threshold, self.reason = text, nearest, threshold, reason
         near = ", ".join(f"{i} ({s:.2f})" for i, s in nearest) or "none"
         super().__init__(f"no intent is near enough {text[:64]!r} (a cosine similarity of at least {threshold:.2f} "
-                         f"is needed); nearest: {near}")
+                         f"is needed); nearest: {near}" + (f"; {reason}" if reason else ""))
 
 
 @dataclass(frozen=True)
@@ -113,12 +131,14 @@ class TextEncoder:
             return np.asarray(self._session.run(["embedding"], feeds)[0], np.float32)
 
 
-def intent_phrasings(intents: tuple[str, ...] = INTENTS) -> list[tuple[str, str]]:
-    """(intent, phrase) pairs: the word as trained (spelled out) and its templates."""
+def intent_phrasings() -> list[tuple[str, str | None, str]]:
+    """(intent, object, phrase): the word as trained (spelled out) and the basic intents'
+    descriptions for any object (None), and each use-action's phrasings with each of its objects."""
     out = []
-    for intent in intents:
-        for phrase in (INTENT_PHRASES.get(intent, intent), *INTENT_TEMPLATES.get(intent, ())):
-            out.append((intent, phrase))
+    for intent in INTENTS:
+        out += [(intent, None, p) for p in (INTENT_PHRASES.get(intent, intent), *BASIC_TEMPLATES.get(intent, ()))]
+    for (action, obj), phrases in PAIR_PHRASES.items():
+        out += [(action, obj, p) for p in phrases]
     return out
 
 
@@ -127,38 +147,63 @@ def clean(text: str) -> str:
 
 
 class IntentResolver:
-    def __init__(self, encoder: TextEncoder, threshold: float, intents: tuple[str, ...] = INTENTS) -> None:
-        self.encoder, self.threshold, self.intents = encoder, float(threshold), tuple(intents)
-        pairs = intent_phrasings(self.intents)
-        self._owner = np.array([self.intents.index(i) for i, _ in pairs])
-        self._phrases = encoder.encode([p for _, p in pairs])  # (P, 384), unit rows
-        self._cache: OrderedDict[str, Resolution | IntentUnresolved] = OrderedDict()
+    """Free text -> one of the intents that make sense for the request's object
+    (service.vocabulary.object_intents: the basic intents and the object's own use-actions), compared
+    with the phrasings for that object; a text that reads as another object's action, by `dominance`
+    more than as any of these, is refused too ("fly to the moon" with a mug)."""
+
+    def __init__(self, encoder: TextEncoder, threshold: float, dominance: float = DOMINANCE) -> None:
+        self.encoder, self.threshold, self.dominance, self.intents = encoder, float(threshold), float(dominance), INTENTS
+        rows = intent_phrasings()
+        # One phrase at a time, as a request's text is encoded: the int8 graph quantises its
+        # activations per batch, so a phrase's embedding would depend on the batch it is in.
+        embedded = {p: encoder.encode([p])[0] for p in dict.fromkeys(p for _, _, p in rows)}
+        self._phrases = np.stack([embedded[p] for _, _, p in rows])  # (P, 384), unit rows
+        self._owner = np.array([INTENTS.index(i) for i, _, _ in rows])
+        self._for = [o for _, o, _ in rows]
+        self._masks: dict[str | None, tuple[np.ndarray, np.ndarray]] = {}
+        self._cache: OrderedDict[tuple[str, str | None], Resolution | IntentUnresolved] = OrderedDict()
         self._lock = threading.Lock()
 
-    def scores(self, text: str) -> np.ndarray:
-        """Per intent, the best cosine similarity of the text with its phrasings."""
-        sims = self._phrases @ self.encoder.encode([clean(text)])[0]
-        best = np.full(len(self.intents), -1.0, np.float32)
-        np.maximum.at(best, self._owner, sims)
+    def _object_masks(self, obj: str | None) -> tuple[np.ndarray, np.ndarray]:
+        """(phrases of the intents fitting the object, with it; phrases of the other intents)."""
+        key = obj if obj in OBJECTS else None
+        if key not in self._masks:
+            fits = np.isin(self._owner, [INTENTS.index(i) for i in object_intents(key)])
+            said = np.array([o is None or key is None or o == key for o in self._for])
+            self._masks[key] = (fits & said, ~fits)
+        return self._masks[key]
+
+    def _sims(self, text: str) -> np.ndarray:
+        return self._phrases @ self.encoder.encode([clean(text)])[0]
+
+    def _best(self, sims: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        best = np.full(len(self.intents), -np.inf, np.float32)
+        np.maximum.at(best, self._owner[mask], sims[mask])
         return best
 
-    def cached(self, text: str) -> Resolution | None:
-        """A resolution without the encoder: a vocabulary word, or a text seen before (raises
-        IntentUnresolved for a text refused before); None when the encoder must run."""
+    def scores(self, text: str, obj: str | None = None) -> np.ndarray:
+        """Per intent, the best cosine similarity of the text with its phrasings for the object;
+        -inf for an intent that does not fit it. Any object outside the vocabulary: all intents."""
+        return self._best(self._sims(text), self._object_masks(obj)[0])
+
+    def cached(self, text: str, obj: str | None = None) -> Resolution | None:
+        """A resolution without the encoder: a vocabulary word, or a text seen before with such an
+        object (raises IntentUnresolved for a text refused before); None when the encoder must run."""
         if text in self.intents:
             return Resolution(text, text, 1.0, True)
         with self._lock:
-            hit = self._cache.get(clean(text))
+            hit = self._cache.get((clean(text), obj if obj in OBJECTS else None))
         if isinstance(hit, IntentUnresolved):
             raise hit
         return hit
 
-    def resolve(self, text: str) -> Resolution:
-        hit = self.cached(text)
+    def resolve(self, text: str, obj: str | None = None) -> Resolution:
+        hit = self.cached(text, obj)
         if hit is not None:
             return hit
-        key = clean(text)
-        outcome = self._decide(key)
+        key = (clean(text), obj if obj in OBJECTS else None)
+        outcome = self._decide(*key)
         with self._lock:
             self._cache[key] = outcome
             while len(self._cache) > CACHE_SIZE:
@@ -167,12 +212,21 @@ class IntentResolver:
             raise outcome
         return outcome
 
-    def _decide(self, key: str) -> Resolution | IntentUnresolved:
+    def _decide(self, key: str, obj: str | None) -> Resolution | IntentUnresolved:
         if not any(c.isalnum() for c in key):
             return IntentUnresolved(key, [], self.threshold)
-        scores = self.scores(key)
-        order = np.argsort(-scores, kind="stable")[:NEAREST]
+        sims = self._sims(key)
+        fitting, others = self._object_masks(obj)
+        scores = self._best(sims, fitting)
+        order = [i for i in np.argsort(-scores, kind="stable")[:NEAREST] if np.isfinite(scores[i])]
         nearest = tuple((self.intents[i], round(float(scores[i]), 4)) for i in order)
+        if others.any():
+            j = int(np.flatnonzero(others)[np.argmax(sims[others])])
+            if float(sims[j]) - nearest[0][1] >= self.dominance:
+                other = self.intents[self._owner[j]]
+                return IntentUnresolved(key, list(nearest), self.threshold,
+                                        f"it reads as {other} ({float(sims[j]):.2f}), an action of the "
+                                        f"{' or '.join(USE_ACTIONS[other])}, not of the {obj}")
         if nearest[0][1] < self.threshold:
             return IntentUnresolved(key, list(nearest), self.threshold)
         return Resolution(key, nearest[0][0], nearest[0][1], False, nearest)

@@ -112,7 +112,24 @@ ACTION_TEMPLATES: dict[str, str] = {
 }
 # More ways to say some actions (added while tuning on tests/data/paraphrases_tuning.json).
 ACTION_TEMPLATES_MORE: dict[str, str] = {"wear": "put on the {o}", "toast": "clink the {o}"}
+# What each action does, in a sentence (issue 16 part 3, tuned on paraphrases_tuning.json and
+# paraphrases_tuning2.json: e.g. "raise a glass" and "say cheers" were taken for drink).
+ACTION_DESCRIPTIONS: dict[str, str] = {
+    "drink": "take a drink from the {o}", "pour": "pour a drink out of the {o}",
+    "toast": "raise the {o} and say cheers", "eat": "take a bite of the {o}", "peel": "peel the skin off the {o}",
+    "brush": "brush your teeth with the {o}", "squeeze": "squeeze toothpaste out of the {o}",
+    "see": "look at something far away through the {o}", "takepicture": "take a photo with the {o}",
+    "browse": "look at the photos on the {o}", "wear": "put the {o} on", "clean": "wipe the {o} clean",
+    "call": "talk to someone on the {o}", "play": "play with the {o}", "fly": "fly the {o} through the air",
+    "on": "turn on the {o}", "cook": "cook food in the {o}", "chop": "cut food with the {o}",
+    "use": "use the {o} for its job", "staple": "fasten papers together with the {o}",
+    "stamp": "press the {o} onto paper", "screw": "screw the {o} into the lamp",
+    "shake": "shake the {o} up and down", "open": "open the cap of the {o}", "set": "set the alarm on the {o}",
+}
 PAIR_TEMPLATES: dict[tuple[str, str], str] = {("see", "alarmclock"): "look at the alarm clock"}
+PAIR_DESCRIPTIONS: dict[tuple[str, str], str] = {("see", "alarmclock"): "look at the time on the alarm clock"}
+# The basic intents fit every object, so their phrasings do not name one (a phrase naming the
+# request's object matched any text that names it: 122/138 tuning rows against 131 without).
 BASIC_TEMPLATES: dict[str, tuple[str, ...]] = {
     "pass": ("give the object to another person", "hand the object over to someone"),
     "offhand": ("move the object to the other hand",),
@@ -121,16 +138,32 @@ BASIC_TEMPLATES: dict[str, tuple[str, ...]] = {
 }
 
 
-def _templates() -> dict[str, tuple[str, ...]]:
-    out = dict(BASIC_TEMPLATES)
+def _pair_phrases() -> dict[tuple[str, str], tuple[str, ...]]:
+    out = {}
     for action, objects in USE_ACTIONS.items():
-        forms = [ACTION_TEMPLATES[action]] + ([ACTION_TEMPLATES_MORE[action]] if action in ACTION_TEMPLATES_MORE else [])
-        out[action] = tuple(PAIR_TEMPLATES.get((action, o)) if (action, o) in PAIR_TEMPLATES and form is forms[0]
-                            else form.format(o=OBJECT_WORDS.get(o, o)) for form in forms for o in objects)
+        forms = [ACTION_TEMPLATES[action], *([ACTION_TEMPLATES_MORE[action]] if action in ACTION_TEMPLATES_MORE else []),
+                 ACTION_DESCRIPTIONS[action]]
+        for o in objects:
+            phrases = [form.format(o=OBJECT_WORDS.get(o, o)) for form in forms]
+            phrases[0] = PAIR_TEMPLATES.get((action, o), phrases[0])
+            phrases[-1] = PAIR_DESCRIPTIONS.get((action, o), phrases[-1])
+            out[action, o] = tuple(phrases)
     return out
 
 
-INTENT_TEMPLATES: dict[str, tuple[str, ...]] = _templates()
+# (use-action, object) -> the phrasings of the action with that object.
+PAIR_PHRASES: dict[tuple[str, str], tuple[str, ...]] = _pair_phrases()
+# intent -> all its phrasings (a use-action's with each of its objects).
+INTENT_TEMPLATES: dict[str, tuple[str, ...]] = {
+    **BASIC_TEMPLATES, **{a: tuple(p for o in objs for p in PAIR_PHRASES[a, o]) for a, objs in USE_ACTIONS.items()}}
+
+
+def object_intents(obj: str | None) -> tuple[str, ...]:
+    """The intents that make sense for an object: the basic intents and the object's own use-actions
+    (GRAB's pairs); every intent for an object outside the vocabulary (an upload) or none."""
+    if obj not in OBJECTS:
+        return INTENTS
+    return BASIC_INTENTS + tuple(a for a, objs in USE_ACTIONS.items() if obj in objs)
 
 
 def nearest(name: str, choices: tuple[str, ...], n: int = 3) -> list[str]:

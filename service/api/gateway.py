@@ -143,21 +143,21 @@ class Gateway(BackgroundLoaded):
         no intent is near enough). A vocabulary word is taken as it is, and so are chained intents."""
         if req.segments is not None:
             return self.spec_for(req)
-        return self.spec_for(req, await self._resolve_intent(req.intent, loc))
+        return self.spec_for(req, await self._resolve_intent(req.intent, loc, req.object))
 
-    async def _resolve_intent(self, text: str, loc: str):
+    async def _resolve_intent(self, text: str, loc: str, obj: str | None = None):
         from service.intents import IntentResolver, IntentUnresolved
 
         resolver = self.resolver
         if not isinstance(resolver, IntentResolver):
             return resolve_or_raise(resolver, text, loc)  # a word, or 422: free text unavailable
         try:
-            hit = resolver.cached(text)
+            hit = resolver.cached(text, obj)
         except IntentUnresolved as e:
             raise intent_unresolved_error(e, loc) from None
         if hit is not None:
             return None if hit.exact else hit
-        return await asyncio.get_running_loop().run_in_executor(self._text, resolve_or_raise, resolver, text, loc)
+        return await asyncio.get_running_loop().run_in_executor(self._text, resolve_or_raise, resolver, text, loc, obj)
 
     def motion_id(self, spec: MotionSpec) -> str:
         self._require_ready()
