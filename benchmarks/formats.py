@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import statistics
 import time
-from dataclasses import replace
 
 # (format, skeleton, include_mesh)
 COMBOS = [("json", "game_engine", True), ("glb", "game_engine", True), ("glb", "game_engine", False),
@@ -37,7 +36,7 @@ def bench_formats(repeats: int = 7, seed0: int = 2_000_000) -> dict:
     from service.export import fbx
     from benchmarks.http_api import REQUEST
 
-    engine = Engine(replace(get_settings(), store_backend="memory", warmup=False))
+    engine = Engine(get_settings().replace(store_backend="memory", warmup=False))
     engine.load()
     if not engine.ready:
         raise RuntimeError(f"the model failed to load: {engine.error}")

@@ -1,84 +1,99 @@
-"""Settings, from the environment, in one place. Every variable is documented in the README."""
+"""Settings, from the environment, in one place. Every variable is documented in the README.
+
+`Settings()` reads the IMOS_* environment (pydantic-settings; a field's variable is IMOS_ and its
+name in capitals, except IMOS_SMPLX_MODEL); keyword arguments take precedence over it, so
+`Settings(body_backend="smplx")` is that whatever the environment says. Whoever gets a Settings
+uses it and does not read the environment again (`create_app(settings)`, `Engine(settings)`,
+`load_body_model(settings=...)`); `settings.replace(**changes)` is a validated copy."""
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
+
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 
 
-def _env(name: str, default: str) -> str:
-    return os.environ.get(name, default)
+def default_workers() -> int:
+    """One generation worker per CPU core this process may use, at most 4."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover (not Linux)
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, 4))
 
 
-@dataclass(frozen=True)
-class Settings:
+def _home_cache(*parts: str) -> Path:
+    return Path.home().joinpath(".cache", "imos", *parts)
+
+
+class Settings(BaseSettings):
+    # An empty variable counts as unset (its default), as `IMOS_SMPLX_MODEL=` always did.
+    model_config = SettingsConfigDict(env_prefix="IMOS_", env_ignore_empty=True, frozen=True, extra="forbid",
+                                      validate_by_name=True, validate_by_alias=True)
+
     # Where the Anny body model cache lives (built once on first start, ~50 MB kept).
-    cache_dir: Path = field(
-        default_factory=lambda: Path(_env("IMOS_CACHE_DIR", str(Path.home() / ".cache" / "imos")))
-    )
+    cache_dir: Path = Field(default_factory=_home_cache)
     # The model bundle the service serves.
-    model_dir: Path = field(
-        default_factory=lambda: Path(_env("IMOS_MODEL_DIR", str(PACKAGE_DIR / "models" / "default")))
-    )
+    model_dir: Path = PACKAGE_DIR / "models" / "default"
     # Intra-op threads: 1 by default, since 2 OpenMP threads ran 10-20x slower on small VMs.
-    torch_threads: int = field(default_factory=lambda: int(_env("IMOS_TORCH_THREADS", "1")))
-    ort_threads: int = field(default_factory=lambda: int(_env("IMOS_ORT_THREADS", "1")))
+    torch_threads: int = 1
+    ort_threads: int = 1
     # Optional SMPL-X model file (.npz); the service never needs it, Anny is the default body.
-    smplx_model_path: Path | None = field(
-        default_factory=lambda: Path(p) if (p := os.environ.get("IMOS_SMPLX_MODEL")) else None
-    )
-    body_backend: str = field(default_factory=lambda: _env("IMOS_BODY_BACKEND", "anny"))
+    smplx_model_path: Path | None = Field(None, validation_alias="IMOS_SMPLX_MODEL")
+    body_backend: str = "anny"
     # Motion store: where generated motions are kept, and its bounds.
-    store_dir: Path = field(
-        default_factory=lambda: Path(_env("IMOS_STORE_DIR", str(Path.home() / ".cache" / "imos" / "motions")))
-    )
-    store_max_items: int = field(default_factory=lambda: int(_env("IMOS_STORE_MAX_ITEMS", "512")))
-    store_max_age_s: float = field(default_factory=lambda: float(_env("IMOS_STORE_MAX_AGE_S", "86400")))
+    store_dir: Path = Field(default_factory=lambda: _home_cache("motions"))
+    store_max_items: int = 512
+    store_max_age_s: float = 86400.0
     # Total bytes of stored motions; `disk` (default) or `memory` (per process, lost on restart).
-    store_max_bytes: int = field(default_factory=lambda: int(_env("IMOS_STORE_MAX_BYTES", str(256 * 2**20))))
-    store_backend: str = field(default_factory=lambda: _env("IMOS_STORE_BACKEND", "disk"))
+    store_max_bytes: int = 256 * 2**20
+    store_backend: str = "disk"
     # Uploaded objects (POST /v1/objects): their folder (shared by the server and its workers),
     # bounds, and the largest upload accepted (413 above).
-    object_dir: Path = field(
-        default_factory=lambda: Path(_env("IMOS_OBJECT_DIR", str(Path.home() / ".cache" / "imos" / "objects")))
-    )
-    object_max_items: int = field(default_factory=lambda: int(_env("IMOS_OBJECT_MAX_ITEMS", "256")))
-    object_max_bytes: int = field(default_factory=lambda: int(_env("IMOS_OBJECT_MAX_BYTES", str(2 * 2**30))))
-    object_max_upload_bytes: int = field(default_factory=lambda: int(_env("IMOS_OBJECT_MAX_UPLOAD_BYTES",
-                                                                          str(64 * 2**20))))
+    object_dir: Path = Field(default_factory=lambda: _home_cache("objects"))
+    object_max_items: int = 256
+    object_max_bytes: int = 2 * 2**30
+    object_max_upload_bytes: int = 64 * 2**20
     # HTTP API limits and behaviour.
-    max_body_bytes: int = field(default_factory=lambda: int(_env("IMOS_MAX_BODY_BYTES", "16384")))
-    cache_max_age_s: int = field(default_factory=lambda: int(_env("IMOS_CACHE_MAX_AGE_S", "3600")))
-    cors_origins: str = field(default_factory=lambda: _env("IMOS_CORS_ORIGINS", "*"))
+    max_body_bytes: int = 16384
+    cache_max_age_s: int = 3600
+    cors_origins: str = "*"
     # Load the model (and warm it) at start-up; readiness (/readyz) turns true after that.
-    warmup: bool = field(default_factory=lambda: _env("IMOS_WARMUP", "1").strip().lower() not in ("0", "false", "no"))
+    warmup: bool = True
     # Generation workers: `process` (default: each its own model, one intra-op thread) or `thread`
     # (in the server process; the GIL serialises their Python and numpy work).
-    workers: int = field(default_factory=lambda: int(_env("IMOS_WORKERS", str(default_workers()))))
-    worker_mode: str = field(default_factory=lambda: _env("IMOS_WORKER_MODE", "process"))
+    workers: int = Field(default_factory=default_workers)
+    worker_mode: str = "process"
     # Admission: requests waiting for a worker beyond the busy ones (503 + Retry-After when full),
     # and each request's deadline (work that cannot start before it is not started: 503).
-    queue_size: int = field(default_factory=lambda: int(_env("IMOS_QUEUE_SIZE", "32")))
-    deadline_s: float = field(default_factory=lambda: float(_env("IMOS_DEADLINE_S", "10")))
+    queue_size: int = 32
+    deadline_s: float = 10.0
     # Output bound: frames x samples of one response (422 above, before any work).
-    max_output_frames: int = field(default_factory=lambda: int(_env("IMOS_MAX_OUTPUT_FRAMES", "1000")))
+    max_output_frames: int = 1000
     # Connections: complete request headers within this after connecting (or after the first byte
     # of a request), each body chunk within body_timeout_s, idle keep-alive closed after keep_alive_s.
-    header_timeout_s: float = field(default_factory=lambda: float(_env("IMOS_HEADER_TIMEOUT_S", "5")))
-    body_timeout_s: float = field(default_factory=lambda: float(_env("IMOS_BODY_TIMEOUT_S", "10")))
-    keep_alive_s: float = field(default_factory=lambda: float(_env("IMOS_KEEP_ALIVE_S", "5")))
-    max_connections: int = field(default_factory=lambda: int(_env("IMOS_MAX_CONNECTIONS", "1024")))
+    header_timeout_s: float = 5.0
+    body_timeout_s: float = 10.0
+    keep_alive_s: float = 5.0
+    max_connections: int = 1024
     # Free-text intents (service.intents): the shipped sentence encoder, and the least cosine
     # similarity to an intent's phrasings for a text to be taken as that intent (else 422).
-    text_encoder_dir: Path = field(
-        default_factory=lambda: Path(_env("IMOS_TEXT_ENCODER_DIR", str(PACKAGE_DIR / "models" / "text_encoder")))
-    )
-    intent_min_similarity: float = field(default_factory=lambda: float(_env("IMOS_INTENT_MIN_SIMILARITY", "0.40")))
+    text_encoder_dir: Path = PACKAGE_DIR / "models" / "text_encoder"
+    intent_min_similarity: float = 0.40
 
-    def __post_init__(self) -> None:
+    @field_validator("warmup", mode="before")
+    @classmethod
+    def _warmup(cls, v: Any) -> Any:
+        """IMOS_WARMUP: off only for 0, false or no (any case), as documented; anything else is on."""
+        return v.strip().lower() not in ("0", "false", "no") if isinstance(v, str) else v
+
+    @model_validator(mode="after")
+    def _bounds(self) -> Settings:
         problems = [f"{name} = {value!r} must be {what}" for name, value, what in (
             ("IMOS_WORKERS", self.workers, ">= 1"), ("IMOS_QUEUE_SIZE", self.queue_size, ">= 0"),
             ("IMOS_DEADLINE_S", self.deadline_s, "> 0"), ("IMOS_MAX_OUTPUT_FRAMES", self.max_output_frames, ">= 1"),
@@ -89,19 +104,15 @@ class Settings:
             problems.append(f"IMOS_WORKER_MODE = {self.worker_mode!r} must be process or thread")
         if problems:
             raise ValueError("; ".join(problems))
+        return self
 
     @property
     def anny_cache_dir(self) -> Path:
         return self.cache_dir / "anny"
 
-
-def default_workers() -> int:
-    """One generation worker per CPU core this process may use, at most 4."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover (not Linux)
-        cores = os.cpu_count() or 1
-    return max(1, min(cores, 4))
+    def replace(self, **changes: Any) -> Settings:
+        """A copy with `changes`, validated like the original (the environment is not read again)."""
+        return type(self).model_validate({**self.model_dump(), **changes})
 
 
 def _ok(value: float, what: str) -> bool:

@@ -49,7 +49,7 @@ def require_bundle() -> Path:
 @pytest.fixture(scope="module")
 def settings(tmp_path_factory) -> Settings:
     require_bundle()
-    return replace(get_settings(), store_dir=tmp_path_factory.mktemp("store"), store_backend="disk",
+    return get_settings().replace(store_dir=tmp_path_factory.mktemp("store"), store_backend="disk",
                    max_body_bytes=4096, cors_origins="*")
 
 
@@ -483,7 +483,7 @@ def test_readyz_not_ready_with_a_broken_bundle(tmp_path):
     broken = tmp_path / "bundle"
     broken.mkdir()
     (broken / "manifest.json").write_text("{not json")
-    s = replace(get_settings(), model_dir=broken, store_backend="memory", workers=1)
+    s = get_settings().replace(model_dir=broken, store_backend="memory", workers=1)
     with TestClient(create_app(s, load="sync"), raise_server_exceptions=False) as c:
         assert c.get("/healthz").status_code == 200
         r = c.get("/readyz")
@@ -494,7 +494,7 @@ def test_readyz_not_ready_with_a_broken_bundle(tmp_path):
         assert p.status_code == 503 and p.json()["error"] == "not_ready" and "Retry-After" in p.headers
         assert c.get("/v1/vocabulary").status_code == 200  # the vocabulary needs no model
         assert "imos_ready 0.0" in c.get("/metrics").text
-    missing = replace(s, model_dir=tmp_path / "nowhere", worker_mode="thread")
+    missing = s.replace(model_dir=tmp_path / "nowhere", worker_mode="thread")
     with TestClient(create_app(missing, load="sync")) as c:
         assert c.get("/readyz").status_code == 503 and "not found" in c.get("/readyz").json()["error"]
 

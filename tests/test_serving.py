@@ -22,7 +22,6 @@ import sys
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -82,7 +81,7 @@ def gated_server(**overrides):
 
     options = {"store_backend": "memory", "workers": 1, "queue_size": 2, "deadline_s": 10.0, "keep_alive_s": 1.0,
                "body_timeout_s": 1.0, "header_timeout_s": 0.5, **overrides}
-    settings = replace(get_settings(), **options)
+    settings = get_settings().replace(**options)
     pools: list[GatedPool] = []
 
     def factory(s):

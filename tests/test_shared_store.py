@@ -107,7 +107,7 @@ def test_make_store_names_the_backends(tmp_path):
     from service.api.store import make_store
     from service.config import get_settings
 
-    settings = replace(get_settings(), store_dir=tmp_path, store_backend="shared")
+    settings = get_settings().replace(store_dir=tmp_path, store_backend="shared")
     assert isinstance(make_store(settings), SharedDirStore)
     with pytest.raises(ValueError, match="disk, memory, shared"):
-        make_store(replace(settings, store_backend="s3"))
+        make_store(settings.replace(store_backend="s3"))

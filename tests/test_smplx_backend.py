@@ -378,12 +378,46 @@ def test_too_few_vertices_for_smplx_ids(tmp_path):
 
 
 def test_backend_selection(monkeypatch, model_file):
-    """service.body.load_body_model picks this backend from IMOS_SMPLX_MODEL (cache bypassed)."""
+    """service.body.load_body_model takes the backend and the model file from the Settings it is
+    given, whatever the environment says, and from the environment without one (cache bypassed)."""
     import service.body as body_pkg
+    from service.config import Settings
 
-    monkeypatch.setenv("IMOS_SMPLX_MODEL", model_file)
-    model = body_pkg.load_body_model.__wrapped__("smplx")
+    monkeypatch.setattr(body_pkg, "_load", body_pkg._load.__wrapped__)
+    monkeypatch.delenv("IMOS_BODY_BACKEND", raising=False)  # the environment: anny, no SMPL-X file
+    monkeypatch.delenv("IMOS_SMPLX_MODEL", raising=False)
+    model = body_pkg.load_body_model(settings=Settings(body_backend="smplx", smplx_model_path=model_file))
     assert model.name == "smplx" and model.num_joints == 53
-    monkeypatch.delenv("IMOS_SMPLX_MODEL")
-    with pytest.raises(RuntimeError, match="IMOS_SMPLX_MODEL"):
-        body_pkg.load_body_model.__wrapped__("smplx")
+    monkeypatch.setenv("IMOS_BODY_BACKEND", "smplx")
+    monkeypatch.setenv("IMOS_SMPLX_MODEL", model_file)
+    assert body_pkg.load_body_model().name == "smplx"
+    with pytest.raises(RuntimeError, match="IMOS_SMPLX_MODEL"):  # the given file (none) wins over the environment's
+        body_pkg.load_body_model(settings=Settings(smplx_model_path=None))
+    with pytest.raises(ValueError, match="unknown body backend 'nope'"):
+        body_pkg.load_body_model(settings=Settings(body_backend="nope"))
+
+
+def test_an_engine_serves_the_body_of_its_settings(monkeypatch, model_file, tmp_path):
+    """Engine(Settings(body_backend="smplx", ...)) loads SMPL-X though the environment says anny."""
+    import service.body as body_pkg
+    from service.api.engine import Engine
+    from service.config import Settings
+
+    monkeypatch.setattr(body_pkg, "_load", body_pkg._load.__wrapped__)
+    monkeypatch.delenv("IMOS_BODY_BACKEND", raising=False)
+    monkeypatch.delenv("IMOS_SMPLX_MODEL", raising=False)
+    seen = []
+
+    class Synth:  # the networks are not what this checks
+        name, version, manifest, keyframe_fps = "fake", "0", {"manifest_sha256": "0" * 16}, 8.0
+
+    def factory(bundle_dir, body, landmarks, *, ort_threads=1):
+        seen.append(body)
+        return Synth()
+
+    settings = Settings(body_backend="smplx", smplx_model_path=model_file, warmup=False, store_backend="memory",
+                        object_dir=tmp_path)
+    engine = Engine(settings, synthesizer_factory=factory)
+    engine.load()
+    assert engine.ready, engine.error
+    assert [b.name for b in seen] == ["smplx"] and engine.identity.body_model == "smplx"

@@ -6,7 +6,6 @@ real server in test_stream_http.py."""
 
 from __future__ import annotations
 
-from dataclasses import replace
 
 import numpy as np
 import orjson
@@ -33,7 +32,7 @@ def engine():
     settings = get_settings()
     if not (settings.model_dir / "manifest.json").is_file():
         pytest.xfail(f"no model bundle at {settings.model_dir}")
-    e = Engine(replace(settings, store_backend="memory", warmup=False))
+    e = Engine(settings.replace(store_backend="memory", warmup=False))
     e.load()
     assert e.ready, e.error
     return e

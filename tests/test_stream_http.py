@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import socket
 import threading
-from dataclasses import replace
 from functools import partial
 
 import httpx
@@ -36,7 +35,7 @@ def url():
     settings = get_settings()
     if not (settings.model_dir / "manifest.json").is_file():
         pytest.xfail(f"no model bundle at {settings.model_dir}")
-    settings = replace(settings, store_backend="memory", workers=1, worker_mode="process", queue_size=1)
+    settings = settings.replace(store_backend="memory", workers=1, worker_mode="process", queue_size=1)
     app = create_app(settings, load="sync")
     assert app.state.engine.ready, app.state.engine.error
     port = free_port()

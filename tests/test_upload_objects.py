@@ -6,7 +6,6 @@ from __future__ import annotations
 import io
 import json
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -196,7 +195,7 @@ def client(tmp_path_factory):
     base = get_settings()
     if not (base.model_dir / "manifest.json").is_file():
         pytest.skip(f"no model bundle at {base.model_dir}")
-    settings = replace(base, store_dir=tmp_path_factory.mktemp("store"), object_dir=tmp_path_factory.mktemp("objects"),
+    settings = base.replace(store_dir=tmp_path_factory.mktemp("store"), object_dir=tmp_path_factory.mktemp("objects"),
                        worker_mode="thread", workers=1, warmup=False, object_max_upload_bytes=2_000_000)
     with TestClient(create_app(settings, load="sync"), raise_server_exceptions=False) as c:
         yield c

@@ -13,7 +13,6 @@ import subprocess
 import tempfile
 import threading
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import httpx
@@ -42,7 +41,7 @@ def server(tmp_path_factory):
     settings = get_settings()
     if not (settings.model_dir / "manifest.json").is_file():
         pytest.xfail(f"no model bundle at {settings.model_dir}: the bundled default model has not landed")
-    settings = replace(settings, store_backend="memory", object_dir=tmp_path_factory.mktemp("objects"))
+    settings = settings.replace(store_backend="memory", object_dir=tmp_path_factory.mktemp("objects"))
     app = create_app(settings, load="sync")
     assert app.state.engine.ready, app.state.engine.error
     port = free_port()

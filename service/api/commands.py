@@ -88,7 +88,6 @@ def generate_to_file(args: argparse.Namespace) -> dict:
     """Generate as POST /v1/motions would and write the file; returns a summary (id, seed, ...).
     Raises ApiError (with the API's status and JSON body) for a request the service rejects."""
     import time
-    from dataclasses import replace
 
     from service.api.engine import Engine, chain_fields, intent_fields
     from service.api.errors import ApiError, request_validation_error
@@ -112,7 +111,7 @@ def generate_to_file(args: argparse.Namespace) -> dict:
     except ValidationError as e:
         raise request_validation_error(e, prefix=("args",)) from None
     started = time.perf_counter()
-    engine = Engine(replace(get_settings(), store_backend="memory", warmup=False))
+    engine = Engine(get_settings().replace(store_backend="memory", warmup=False))
     engine.load()
     if not engine.ready:
         raise ApiError(503, "not_ready", f"the model failed to load: {engine.error}")

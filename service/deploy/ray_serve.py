@@ -28,7 +28,6 @@ import asyncio
 import logging
 import os
 import re
-from dataclasses import replace
 
 from ray import serve
 from ray.serve.config import AutoscalingConfig, BackpressureConfig
@@ -53,7 +52,7 @@ _AUTOSCALE = re.compile(r"^(\d+):(\d+)$")
 
 def replica_settings(settings: Settings) -> Settings:
     """One model runtime per replica, in the replica's process, with one intra-op thread."""
-    return replace(settings, workers=1, worker_mode="thread", torch_threads=1, ort_threads=1)
+    return settings.replace(workers=1, worker_mode="thread", torch_threads=1, ort_threads=1)
 
 
 def parse_autoscale(text: str) -> tuple[int, int]:
