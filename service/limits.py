@@ -1,6 +1,6 @@
 """Request limits and a request's closed choices, defined once.
 
-Imported by the HTTP schemas (`service/api/schemas.py`, which also publishes them in
+Imported by the HTTP schemas (`service/api/schemas/`, which also publishes them in
 GET /v1/vocabulary and the OpenAPI document), the runtime's own request validation
 (`service/runtime/synthesizer.py`), the CLI and the evaluation.
 """

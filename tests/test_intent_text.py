@@ -1,5 +1,6 @@
 """Intents in the user's own words (service.intents): the shipped int8 ONNX sentence encoder,
-the accuracy on the paraphrase tables (tuning, and held back), refusals with the nearest intents,
+the accuracy on the paraphrase tables (tuning, and held back), the request's object choosing among
+the intents that fit it, refusals with the nearest intents,
 vocabulary words untouched (no encoder call, ids as before), and the API saying what it understood
 (POST, GET by id, the query URL, the stream's header)."""
 
@@ -17,13 +18,19 @@ from fastapi.testclient import TestClient
 from model_export.intent_tuning import accuracy, load_table, score_rows
 from service.api.schemas import MotionCreate, MotionSpec
 from service.config import get_settings
-from service.intents import IntentResolver, IntentUnresolved, TextEncoder, TextEncoderError, read_manifest
+from service.intents import (
+    IntentResolver,
+    IntentUnresolved,
+    TextEncoder,
+    TextEncoderError,
+    read_manifest,
+)
 
 DATA = Path(__file__).resolve().parent / "data"
 BODY = {"object": "mug", "seed": 3, "keyframes": 4}
-# Measured with the shipped encoder and the default threshold (README, "Intents in your own words");
-# a change that loses accuracy fails here.
-FLOORS = {"paraphrases_tuning.json": 0.95, "paraphrases_heldout.json": 0.84}
+# Measured with the shipped encoder and the default settings (README, "Intents in your own words":
+# 72/72, 65/66 and, held back, 68/81); a change that loses accuracy fails here.
+FLOORS = {"paraphrases_tuning.json": 0.98, "paraphrases_tuning2.json": 0.95, "paraphrases_heldout2.json": 0.83}
 
 
 @pytest.fixture(scope="module")
@@ -35,12 +42,13 @@ def resolver() -> IntentResolver:
 @pytest.mark.parametrize("table", sorted(FLOORS))
 def test_paraphrase_accuracy(resolver, table, capsys):
     rows = load_table(DATA / table)
-    assert len(rows) >= 40 and sum(r["intent"] is None for r in rows) >= 5
+    assert len(rows) >= 40 and sum(r["intent"] is None for r in rows) >= 5 and all(r.get("object") for r in rows)
     scored = score_rows(resolver, rows)
-    acc = accuracy(scored, resolver.threshold)
+    acc = accuracy(scored)
     with capsys.disabled():
         print(f"\n{table}: accuracy {acc:.3f} ({round(acc * len(rows))}/{len(rows)}) at {resolver.threshold}")
     assert acc >= FLOORS[table]
+    assert all(r["got"] is None for r in scored if r["intent"] is None)  # unrelated text: never a guess
 
 
 def test_vocabulary_words_are_themselves_without_the_encoder(resolver, monkeypatch):
@@ -54,12 +62,14 @@ def test_vocabulary_words_are_themselves_without_the_encoder(resolver, monkeypat
 
 def test_unrelated_text_is_refused_with_the_nearest_and_their_scores(resolver):
     for text in ("asdf", "write an essay about history", "   ", "?!"):
-        with pytest.raises(IntentUnresolved) as info:
-            resolver.resolve(text)
-        assert all(s < resolver.threshold for _, s in info.value.nearest)
+        for obj in (None, "mug", "camera"):
+            with pytest.raises(IntentUnresolved) as info:
+                resolver.resolve(text, obj)
+            assert all(s < resolver.threshold for _, s in info.value.nearest)
     with pytest.raises(IntentUnresolved) as info:
-        resolver.resolve("asdf")
+        resolver.resolve("asdf", "mug")
     assert len(info.value.nearest) == 3 and info.value.nearest[0][1] >= info.value.nearest[1][1]
+    assert {i for i, _ in info.value.nearest} <= {"pass", "offhand", "lift", "inspect", "drink", "toast"}
 
 
 def test_the_briefs_examples(resolver):
@@ -68,12 +78,37 @@ def test_the_briefs_examples(resolver):
     assert {t: resolver.resolve(t).intent for t in want} == want
 
 
-def test_fly_to_the_moon_is_taken_as_fly_and_the_answer_says_so(resolver):
-    """A known miss (README): "fly" is GRAB's toy-airplane intent and the encoder puts the phrase
-    near "fly the toy airplane" (0.63, over the 0.45 threshold); no threshold that rejects it keeps
-    the tuning table's paraphrases. The response reports the resolution, so a client sees it."""
-    r = resolver.resolve("fly to the moon")
-    assert r.intent == "fly" and resolver.threshold < r.similarity < 0.7
+def test_the_object_chooses_among_its_intents(resolver):
+    """ "fly" is GRAB's toy-airplane intent: with a mug, "fly to the moon" is compared with the
+    mug's intents only and refused; with the airplane "fly it around" is fly. A use-action of
+    another object is refused with the reason; the cache keeps the object apart."""
+    with pytest.raises(IntentUnresolved) as info:
+        resolver.resolve("fly to the moon", "mug")
+    assert "fly" not in {i for i, _ in info.value.nearest}
+    assert resolver.resolve("fly it around", "airplane").intent == "fly"
+    assert resolver.resolve("fly to the moon", "airplane").intent == "fly"  # the same text, cached per object
+    with pytest.raises(IntentUnresolved) as info:
+        resolver.resolve("eat the apple", "hammer")
+    assert "eat" in info.value.reason and "apple" in info.value.reason and "hammer" in info.value.reason
+    assert resolver.resolve("eat the apple", "apple").intent == "eat"
+    scores = resolver.scores("take a sip", "mug")
+    assert np.isneginf(scores[resolver.intents.index("fly")]) and resolver.intents[int(scores.argmax())] == "drink"
+
+
+def test_a_basic_intent_resolves_with_every_object(resolver):
+    """The basic intents fit every object, also pairs no table holds."""
+    from service.vocabulary import OBJECTS
+
+    for text, intent in (("hand it over", "pass"), ("pick it up", "lift"), ("examine it closely", "inspect"),
+                         ("move it to the other hand", "offhand")):
+        got = {o: resolver.resolve(text, o).intent for o in OBJECTS}
+        assert got == dict.fromkeys(OBJECTS, intent), {o: i for o, i in got.items() if i != intent}
+
+
+def test_an_uploaded_object_takes_every_intent(resolver):
+    """An object outside the vocabulary (an upload's id) is compared with every intent."""
+    assert resolver.resolve("take a sip", "0123456789abcdef0123456789abcdef").intent == "drink"
+    assert resolver.resolve("fly it around", "0123456789abcdef0123456789abcdef").intent == "fly"
 
 
 def test_the_shipped_encoder_is_checked(tmp_path):
@@ -104,7 +139,8 @@ def test_int8_resolves_as_the_fp32_model_does(resolver):
     ref = reference.encode(texts)
     assert float((got * ref).sum(-1).min()) > 0.95  # per-tensor int8 fell to 0.89 here, per channel stays > 0.97
     ref_resolver = IntentResolver(reference, resolver.threshold)
-    same = np.mean([ref_resolver.scores(t).argmax() == resolver.scores(t).argmax() for t in texts])
+    same = np.mean([ref_resolver.scores(r["text"], r["object"]).argmax() == resolver.scores(r["text"], r["object"]).argmax()
+                    for r in rows])
     assert same >= 0.9
 
 
@@ -153,9 +189,22 @@ def test_unrelated_text_gets_422_with_the_nearest_intents(client):
     (item,) = r.json()["details"]
     assert item["type"] == "intent_unresolved" and item["loc"] == ["body", "intent"]
     assert len(item["scores"]) == 3 and item["nearest"] == [s["intent"] for s in item["scores"]]
-    assert all(s["similarity"] < 0.45 for s in item["scores"])
+    threshold = get_settings().intent_min_similarity
+    assert all(s["similarity"] < threshold for s in item["scores"])
     typo = client.post("/v1/motions", json={**BODY, "intent": "drnk"}).json()["details"][0]
     assert typo["nearest"][0] == "drink" and {s["intent"] for s in typo["scores"]} <= set(typo["nearest"])
+
+
+def test_fly_to_the_moon_with_a_mug_gets_422_and_with_the_airplane_flies(client):
+    r = client.post("/v1/motions", json={**BODY, "intent": "fly to the moon"})
+    assert r.status_code == 422, r.text
+    (item,) = r.json()["details"]
+    assert item["type"] == "intent_unresolved" and "fly" not in item["nearest"]
+    other = client.post("/v1/motions", json={**BODY, "intent": "eat the apple"})
+    assert other.status_code == 422 and "an action of the apple, not of the mug" in other.json()["details"][0]["msg"]
+    r = client.post("/v1/motions", json={**BODY, "intent": "fly it around", "object": "airplane"})
+    assert r.status_code == 200, r.text
+    assert r.json()["resolved_intent"] == "fly" and r.json()["intent_text"] == "fly it around"
 
 
 def test_the_query_url_and_the_stream_take_free_text(client):

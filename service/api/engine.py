@@ -231,7 +231,7 @@ class Engine(BackgroundLoaded):
             return MotionSpec.from_request(req, seed)
         if self._resolver is None and not _is_intent(req.intent):
             self._resolver = load_resolver(self.settings)
-        resolution = resolve_or_raise(self._resolver, req.intent)
+        resolution = resolve_or_raise(self._resolver, req.intent, obj=req.object)
         seed = req.seed if req.seed is not None else secrets.randbelow(SEED_MAX + 1)
         return MotionSpec.from_request(req, seed, None if resolution is None else
                                        (resolution.intent, resolution.similarity))
@@ -481,9 +481,10 @@ def load_resolver(settings: Settings):
         return f"{type(e).__name__}: {e}"
 
 
-def resolve_or_raise(resolver, text: str, loc: str = "body"):
-    """None for a vocabulary word (as it is: no encoder call); the Resolution of free text; a 422
-    ApiError when no intent is near enough, or free text is unavailable (`resolver` is the reason)."""
+def resolve_or_raise(resolver, text: str, loc: str = "body", obj: str | None = None):
+    """None for a vocabulary word (as it is: no encoder call); the Resolution of free text (among the
+    intents that fit the object); a 422 ApiError when no intent is near enough, or free text is
+    unavailable (`resolver` is the reason)."""
     from service.intents import IntentUnresolved
 
     if _is_intent(text):
@@ -491,7 +492,7 @@ def resolve_or_raise(resolver, text: str, loc: str = "body"):
     if resolver is None or isinstance(resolver, str):
         raise intent_unavailable_error(text, resolver or "the text encoder is not loaded", loc)
     try:
-        return resolver.resolve(text)
+        return resolver.resolve(text, obj)
     except IntentUnresolved as e:
         raise intent_unresolved_error(e, loc) from None
 
@@ -508,6 +509,7 @@ def intent_unresolved_error(e, loc: str = "body") -> ApiError:
     msg = (f"no intent is near enough {short(e.text)!r}: the nearest is "
            + (f"{e.nearest[0][0]} at a cosine similarity of {e.nearest[0][1]:.2f}" if e.nearest else "none")
            + f", {e.threshold:.2f} is needed (IMOS_INTENT_MIN_SIMILARITY)"
+           + (f"; {e.reason}" if getattr(e, "reason", "") else "")
            + (f"; spelled alike: {', '.join(spelled)}" if spelled else "")
            + "; say it another way, or use a word of GET /v1/vocabulary")
     nearest = spelled + [i for i, _ in e.nearest if i not in spelled]
