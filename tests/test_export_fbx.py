@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_export_gltf import NUM_JOINTS, object_mesh, require_tool
 
 from service.export import fbx
 from service.export.names import clip_name
 from service.export.rig import PROP_BONE
-from test_export_gltf import NUM_JOINTS, object_mesh, require_tool
 
 FRAMES = [0, 6, 12, 18, 24]  # 5 frames within every test motion (30 frames at 30 fps, 25 at 25)
 MM = 1e-3
@@ -81,14 +81,14 @@ def test_fbx_round_trip(blender, body, rest, motions, tmp_path):
 
 def test_fbx_at_another_rate_and_without_the_mesh(blender, body, rest, motions, tmp_path):
     """include_mesh=False still gives a rig (the object bound to the prop); 25 fps is written as 25."""
-    from service.export import resample_motion
+    from service.runtime.interpolate import interpolate_motion
 
     clips = names(1)
     data = fbx.motion_to_fbx(motions[:1], body, rest, fps=25.0, include_mesh=False, object_mesh=object_mesh(),
                              clip_names=clips)
     r = read_back(blender, data, tmp_path, ".fbx")
     assert r["fps"] == 25.0 and len(r["bones"]) == NUM_JOINTS + 1
-    check_takes(r, [resample_motion(motions[0], 25.0)], clips, prefix="Armature|")
+    check_takes(r, [interpolate_motion(motions[0], 25.0)], clips, prefix="Armature|")
     check_skinned(r, meshes=1)
 
 
@@ -110,3 +110,47 @@ def test_without_blender_fbx_is_refused_with_the_way_to_install_it(monkeypatch, 
     monkeypatch.setattr(fbx, "blender_python", lambda: None)
     with pytest.raises(fbx.FbxUnavailable, match="make blender"):
         fbx.motion_to_fbx(motions[:1], body, rest, fps=30.0, object_mesh=object_mesh())
+
+
+def test_blender_dies_with_the_process_that_started_it(body, rest, motions, tmp_path):
+    """A generation worker killed mid-export (hung job, stopped server) must not leave Blender
+    converting on as an orphan (a fuzzing run once piled up seven): the worker's Blender gets
+    SIGKILL when its starter dies (PR_SET_PDEATHSIG), even while busy. Without it, the busy
+    Blender below reads its closed stdin only after the long request."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from service.export import motion_to_gltf
+
+    require_tool(fbx.available(), f"Blender's Python (bpy): {fbx.INSTALL_HINT}")
+    glb = tmp_path / "long.glb"
+    glb.write_bytes(motion_to_gltf(motions[:1], body, rest, include_mesh=False, object_mesh=object_mesh(),
+                                  clip_names=names(1)))
+    busy = f"w.call('inspect', path={str(glb)!r}, frames=list(range(10**6)), bones=[{PROP_BONE!r}], fps=30.0)"
+    starter = subprocess.Popen(
+        [sys.executable, "-c", f"from service.export import fbx\nw = fbx.worker()\nw._start()\n"
+         f"print(w._proc.pid, flush=True)\n{busy}\n"],
+        stdout=subprocess.PIPE, text=True, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    blender_pid = int(starter.stdout.readline())
+    time.sleep(6.0)  # Blender has started, imported the file and is stepping through the frames
+    assert _alive(blender_pid), "Blender should run while its starter lives"
+    starter.kill()
+    starter.wait(10)
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and _alive(blender_pid):
+        time.sleep(0.1)
+    alive = _alive(blender_pid)
+    if alive:
+        os.kill(blender_pid, 9)
+    assert not alive, f"Blender (pid {blender_pid}) outlived the process that started it"
+
+
+def _alive(pid: int) -> bool:
+    """Running, not a zombie waiting for init to reap it."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False

@@ -149,8 +149,27 @@ def inspect(path: str, frames: list[int], bones: list[str], fps: float = 24.0) -
 COMMANDS = {"glb_to_fbx": glb_to_fbx, "inspect": inspect}
 
 
+def die_with_parent() -> None:
+    """Ask Linux to kill this process when the thread that started it ends (PR_SET_PDEATHSIG).
+
+    Its stdin closing would stop it too, but only between requests: a generation worker killed
+    mid-export (a hung job, a stopped server) otherwise left Blender converting for minutes as
+    an orphan, and a fuzzing run piled up seven such orphans on two cores. IMOS_BLENDER_PARENT
+    is the starter's pid: a parent gone before the prctl is caught by comparing it."""
+    import ctypes
+    import os
+    import signal
+
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1: PR_SET_PDEATHSIG
+    parent = os.environ.get("IMOS_BLENDER_PARENT")
+    if parent and os.getppid() != int(parent):
+        os._exit(1)
+
+
 def main() -> None:
     global bpy
+    die_with_parent()
     import bpy as blender
 
     bpy = blender

@@ -9,7 +9,9 @@ it can import bpy. Without one, `FbxUnavailable` (the API answers 501, saying ho
 
 One worker per process, started on first use (~2 s), kept for later files; requests are
 serialised on it (Blender is single-threaded), and a worker that dies or hangs past
-`timeout_s` is killed and started again on the next request.
+`timeout_s` is killed and started again on the next request. It dies with the thread that
+started it (PR_SET_PDEATHSIG, blender_worker.die_with_parent): a killed generation worker leaves
+no Blender behind.
 """
 
 from __future__ import annotations
@@ -62,7 +64,8 @@ class BlenderWorker:
     def _start(self) -> None:
         self._proc = subprocess.Popen(
             [self.python, str(WORKER)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL, text=True, bufsize=1)
+            stderr=subprocess.DEVNULL, text=True, bufsize=1,
+            env={**os.environ, "IMOS_BLENDER_PARENT": str(os.getpid())})  # it dies with us (die_with_parent)
         lines = self._lines = queue.Queue()
 
         def pump(stream) -> None:  # Blender's own prints interleave with replies: keep them apart
