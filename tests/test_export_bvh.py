@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 import roma
 import torch
-
-from service.export import fbx, motion_to_bvh, resample_motion
-from service.export.rig import PROP_BONE
 from test_export_gltf import NUM_JOINTS, require_tool
+
+from service.export import fbx, motion_to_bvh
+from service.export.rig import PROP_BONE
+from service.runtime.interpolate import interpolate_motion
 
 FRAMES = [0, 6, 12, 18, 24]
 
@@ -57,7 +58,7 @@ def test_bvh_in_blender(body, rest, motions, tmp_path):
     require_tool(fbx.available(), f"Blender's Python (bpy): {fbx.INSTALL_HINT}")
     path = tmp_path / "m.bvh"  # at 25 fps: a rate Blender takes from the file (the scene starts at 24)
     path.write_bytes(motion_to_bvh([motions[0]], body, rest, fps=25.0))
-    m = resample_motion(motions[0], 25.0)
+    m = interpolate_motion(motions[0], 25.0)
     r = fbx.worker().call("inspect", path=str(path), frames=FRAMES, bones=[PROP_BONE, "hand_r"])
     assert r["fps"] == 25.0 and r["armatures"] == 1 and len(r["bones"]) == NUM_JOINTS + 1
     (take,) = r["takes"]

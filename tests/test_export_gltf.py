@@ -17,9 +17,10 @@ import roma
 import torch
 import trimesh
 
-from service.export import motion_to_gltf, motion_to_json, resample_motion
+from service.export import motion_to_gltf, motion_to_json
 from service.export.gltf import body_uv_layout
 from service.motion import HOLD_NAMES, Motion
+from service.runtime.interpolate import interpolate_motion
 
 JS_DIR = Path(__file__).resolve().parent / "js"
 NUM_JOINTS = 53
@@ -396,7 +397,7 @@ def test_resampling(body, rest, motions):
     assert np.allclose(s["rotations"][3], f["rotations"][6], atol=1e-5)  # t = 0.2 s
     assert np.allclose(s["root_translation"][5], f["root_translation"][10], atol=1e-6)
     assert s["holding"][7] == f["holding"][14]
-    m = resample_motion(motions[0], 60.0)
+    m = interpolate_motion(motions[0], 60.0)
     assert m.num_frames == 2 * F - 1 and m.fps == 60.0
     mid = roma.unitquat_slerp(torch.as_tensor(motions[0].rotations[4], dtype=torch.float64),
                               torch.as_tensor(motions[0].rotations[5], dtype=torch.float64),

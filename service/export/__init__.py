@@ -14,7 +14,7 @@ relative rotation), so the JSON and the glTF animate identically.
 from service.export.bvh import motion_to_bvh
 from service.export.fbx import FbxUnavailable, motion_to_fbx
 from service.export.gltf import BODY_COLOUR, OBJECT_COLOUR, motion_to_gltf
-from service.export.motion_json import motion_to_json, node_local_rotations, resample_motion
+from service.export.motion_json import motion_to_json, node_local_rotations
 
 FILE_FORMATS = ("glb", "gltf", "fbx", "bvh")
 
@@ -58,5 +58,4 @@ __all__ = [
     "motion_to_gltf",
     "motion_to_json",
     "node_local_rotations",
-    "resample_motion",
 ]

@@ -25,9 +25,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from service.export.motion_json import check_motions, resample_motion
+from service.export.motion_json import check_motions
 from service.export.rig import PROP_BONE
 from service.motion import Motion
+from service.runtime.interpolate import interpolate_motion
 
 ROTATION_CHANNELS = ["Zrotation", "Xrotation", "Yrotation"]
 POSITION_CHANNELS = ["Xposition", "Yposition", "Zposition"]
@@ -80,7 +81,7 @@ def motion_to_bvh(motions: Sequence[Motion], body, rest, *, sample: int = 0, fps
     check_motions(motions, body.num_joints)
     if not 0 <= sample < len(motions):
         raise ValueError(f"sample must be in 0 .. {len(motions) - 1}; got {sample}")
-    m = motions[sample] if fps is None else resample_motion(motions[sample], fps)
+    m = motions[sample] if fps is None else interpolate_motion(motions[sample], fps)
     offsets, local, root_pos, prop_pos = bvh_channels(m, body, rest)
     quats = _quat_wxyz(local)  # (F, J+1, 4)
     names = list(body.joint_names) + [PROP_BONE]  # the rig's own names (no spaces), e.g. mixamorig:Hips

@@ -59,11 +59,11 @@ from service.export.motion_json import (
     check_motions,
     node_local_rotations,
     quat_continuity,
-    resample_motion,
 )
 from service.export.names import safe_name
 from service.export.rig import ARMATURE, PROP_BONE, inverse_pose, relative_pose
 from service.motion import HOLD_NAMES, Motion
+from service.runtime.interpolate import interpolate_motion
 
 GENERATOR = f"imos-service {__version__} (pygltflib {G.__version__})"
 BODY_COLOUR = (0.80, 0.52, 0.40, 1.0)  # linear RGBA, a skin tone
@@ -189,7 +189,9 @@ def _material(name: str, colour) -> G.Material:
 def _object_mesh(name: str, object_mesh):
     if object_mesh is not None:
         return object_mesh
-    from service.objects import get_object  # the object library (lazy: optional at import time)
+    from service.objects import (
+        get_object,  # the object library (lazy: optional at import time)
+    )
 
     return get_object(name).mesh
 
@@ -239,7 +241,7 @@ def motion_to_gltf(
     """
     check_motions(motions, body.num_joints)
     if fps is not None:
-        motions = [resample_motion(m, fps) for m in motions]
+        motions = [interpolate_motion(m, fps) for m in motions]
     names = {m.object_name for m in motions}
     if len(names) != 1:
         raise ValueError(f"all samples must handle one object; got {sorted(names)}")

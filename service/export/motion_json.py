@@ -9,14 +9,15 @@ export animates, so node-local rotations, bind translations and the root transla
 world joints by plain forward kinematics:
     W_root = [R(q_node[root]) | root_translation],  W_c = W_parent @ [R(q_node[c]) | t_bind[c]].
 
-Shared helpers here (`bind_local`, `node_local_rotations`, `quat_continuity`, `resample_motion`)
-are used by the glTF exporter too.
+Shared helpers here (`bind_local`, `node_local_rotations`, `quat_continuity`) are used by the glTF
+exporter too. A motion at another frame rate is the runtime's own interpolation
+(`service.runtime.interpolate.interpolate_motion`), so an exported file resampled here and a
+request served at that rate hold the same frames.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
 
 import numpy as np
 import roma
@@ -24,6 +25,7 @@ import torch
 
 from service.body.frame import CONVENTION
 from service.motion import HOLD_NAMES, Motion
+from service.runtime.interpolate import interpolate_motion
 
 
 # ---- shared helpers -------------------------------------------------------------------------
@@ -61,47 +63,6 @@ def node_local_rotations(motion: Motion, bind_quat: np.ndarray) -> np.ndarray:
     bind = torch.as_tensor(bind_quat, dtype=torch.float64).expand_as(rel)
     q = roma.quat_product(bind, roma.quat_normalize(rel))
     return quat_continuity(q.numpy())
-
-
-def resample_motion(motion: Motion, fps: float) -> Motion:
-    """The motion at another frame rate: slerp for rotations, linear for translations, the
-    nearest source frame for the holding hand. Frames at k / fps for as long as the source lasts."""
-    fps = float(fps)
-    if not fps > 0:
-        raise ValueError(f"fps must be positive; got {fps}")
-    if motion.num_frames <= 1:
-        return replace(motion, fps=fps)
-    if abs(fps - float(motion.fps)) < 1e-9:
-        return motion
-    from service.body.rotations import slerp_quat
-
-    f = motion.num_frames
-    n = int(np.floor((f - 1) * fps / motion.fps + 1e-9)) + 1
-    s = np.minimum(np.arange(n) * (motion.fps / fps), f - 1)  # source frame coordinate
-    i0 = np.minimum(np.floor(s).astype(int), f - 2)
-    a = s - i0
-    i1 = i0 + 1
-
-    def lerp(x):
-        x = np.asarray(x, dtype=np.float64)
-        w = a.reshape(-1, *([1] * (x.ndim - 1)))
-        return ((1 - w) * x[i0] + w * x[i1]).astype(np.float32)
-
-    def slerp(q):
-        q = torch.as_tensor(np.asarray(q), dtype=torch.float64)
-        t = torch.as_tensor(a, dtype=torch.float64).reshape(-1, *([1] * (q.dim() - 2))).expand(q[i0].shape[:-1])
-        return slerp_quat(q[i0], q[i1], t).float().numpy()
-
-    nearest = np.rint(s).astype(int)
-    return replace(
-        motion,
-        fps=fps,
-        rotations=slerp(motion.rotations),
-        root_translation=lerp(motion.root_translation),
-        object_translation=lerp(motion.object_translation),
-        object_rotation=slerp(motion.object_rotation),
-        holding=np.asarray(motion.holding)[nearest].copy(),
-    )
 
 
 def check_motions(motions: Sequence[Motion], num_joints: int) -> None:
@@ -149,7 +110,7 @@ def motion_to_json(
     """
     check_motions(motions, body.num_joints)
     if fps is not None:
-        motions = [resample_motion(m, fps) for m in motions]
+        motions = [interpolate_motion(m, fps) for m in motions]
     out_fps = float(motions[0].fps)
     if any(abs(float(m.fps) - out_fps) > 1e-9 for m in motions):
         raise ValueError("all samples must share one frame rate (pass fps= to resample)")
