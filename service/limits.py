@@ -15,6 +15,12 @@ SAMPLES_MIN, SAMPLES_MAX = 1, 16
 SEED_MAX = 2**31 - 1  # JSON clients (JavaScript numbers) and the noise generator's seed both take it
 # samples x keyframes: the work one request may ask for (16 samples of 15 keyframes, or 8 of 30).
 WORK_MAX = 240
+# frames x samples of one FBX file. Blender converts FBX (service/export/fbx.py) at roughly 0.5 s plus
+# 5-10 ms per frame x sample on this 2-core VM, one file at a time per worker: at the general
+# IMOS_MAX_OUTPUT_FRAMES (1000) one file took 9-18 s of a worker and pushed every queued request
+# past its deadline. 600 keeps a file within ~3-6 s (4 samples of 15 keyframes at 60 fps, or one
+# sample of 60 keyframes at 60 fps); the lower of this and IMOS_MAX_OUTPUT_FRAMES applies.
+FBX_MAX_OUTPUT_FRAMES = 600
 # object_position: a coarse box (metres, around the character's root on the floor); the runtime
 # then checks that the point is within the hands' reach for the body shape.
 POSITION_BOUND = 2.5

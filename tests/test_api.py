@@ -385,6 +385,21 @@ def test_the_response_is_bounded(client, app):
     assert ok.status_code == 200 and ok.json()["num_frames"] <= limit
 
 
+def test_an_fbx_file_has_its_own_lower_bound(client):
+    """Blender is slow per frame: an FBX over FBX_MAX_OUTPUT_FRAMES is a 422 before any work, by
+    POST, by query and by id, while the same motion as JSON is served."""
+    from service.limits import FBX_MAX_OUTPUT_FRAMES
+
+    big = dict(seed=1, keyframes=60, fps=120)  # 886 frames: under IMOS_MAX_OUTPUT_FRAMES, over the FBX limit
+    ok = post(client, **big)
+    assert ok.status_code == 200 and FBX_MAX_OUTPUT_FRAMES < ok.json()["num_frames"], ok.text
+    for r in (post(client, **big, format="fbx"),
+              client.get("/v1/motions.fbx?intent=drink&object=mug&seed=1&keyframes=60&fps=120"),
+              client.get(f"/v1/motions/{ok.json()['id']}.fbx")):
+        b = _err(r, 422)
+        assert b["details"][0]["type"] == "output_limit" and f"limit of {FBX_MAX_OUTPUT_FRAMES}" in b["message"]
+
+
 def test_output_frames_counts_what_the_runtime_makes(client):
     from service.api.schemas import output_frames
 

@@ -24,15 +24,17 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from service.api.admission import Admission, ClientGone
-from service.api.engine import (BackgroundLoaded, ModelIdentity, intent_unresolved_error, links, load_resolver, now_ms,
-                                resolve_or_raise)
+from service.api.documents import links, now_ms
+from service.api.engine import intent_unresolved_error, load_resolver, resolve_or_raise
 from service.api.errors import ApiError, short
+from service.api.loading import BackgroundLoaded, ModelIdentity
 from service.api.metrics import Metrics
 from service.api.schemas import SEED_MAX, MotionCreate, MotionSpec, output_frames
 from service.api.store import MotionStore, StoredMotion
 from service.api.streaming import MotionStream, StreamEnd
 from service.api.workers import STREAM, Job, JobResult, WorkerCrashed, WorkerStartError, make_pool
 from service.config import Settings
+from service.limits import FBX_MAX_OUTPUT_FRAMES
 
 log = logging.getLogger("service.api")
 
@@ -164,14 +166,17 @@ class Gateway(BackgroundLoaded):
         i = self.identity
         return spec.motion_id(i.name, i.version, i.fingerprint)
 
-    def check_output(self, spec: MotionSpec, loc: str = "body") -> None:
-        """422 when frames x samples of the response would pass IMOS_MAX_OUTPUT_FRAMES."""
+    def check_output(self, spec: MotionSpec, loc: str = "body", fmt: str | None = None) -> None:
+        """422 when frames x samples of the response would pass IMOS_MAX_OUTPUT_FRAMES (for an FBX
+        file, the lower FBX_MAX_OUTPUT_FRAMES of service/limits.py: Blender is slow per frame)."""
         self._require_ready()
-        limit = self.settings.max_output_frames
+        limit, name = self.settings.max_output_frames, "IMOS_MAX_OUTPUT_FRAMES"
+        if fmt == "fbx" and FBX_MAX_OUTPUT_FRAMES < limit:
+            limit, name = FBX_MAX_OUTPUT_FRAMES, "the FBX limit"
         frames = output_frames(spec.keyframes, spec.fps, self.identity.keyframe_fps)
         if frames * spec.num_samples > limit:
             msg = (f"the response would hold {frames} frames x {spec.num_samples} samples = "
-                   f"{frames * spec.num_samples} frames, over the limit of {limit} (IMOS_MAX_OUTPUT_FRAMES); "
+                   f"{frames * spec.num_samples} frames, over the limit of {limit} ({name}); "
                    "ask for fewer samples, keyframes or a lower fps")
             raise ApiError(422, "output_too_large", msg, details=[{
                 "loc": [loc], "msg": msg, "type": "output_limit",
@@ -200,12 +205,16 @@ class Gateway(BackgroundLoaded):
         item, store_ms = await self._lookup(motion_id)
         if item is not None:
             self._require_ready()
+            if options.fmt == "fbx":  # a motion made for JSON may be over the FBX limit
+                self.check_output(MotionSpec.model_validate(item.spec), loc="path", fmt="fbx")
             return await self._serve(motion_id, item.spec, item, options, store_ms, started, gone)
         record = await self._run_io(self.store.get_record, motion_id)
         if record is None:
             raise ApiError(404, "unknown_motion", f"no motion with id {motion_id} is known here; create one with "
                            "POST /v1/motions (ids are kept for a bounded time)")
         spec = self._regenerable(motion_id, record)
+        if options.fmt == "fbx":
+            self.check_output(spec, loc="path", fmt="fbx")
         return await self._serve(motion_id, spec.model_dump(), None, options, store_ms, started, gone)
 
     def _regenerable(self, motion_id: str, record: dict) -> MotionSpec:

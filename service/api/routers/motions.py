@@ -13,7 +13,7 @@ from pydantic import ValidationError
 from service import __version__
 from service.api.admission import ClientGone
 from service.api.deps import client_watch, get_engine, url_prefix
-from service.api.engine import MEDIA_TYPES, intent_fields, now_ms
+from service.api.documents import MEDIA_TYPES, intent_fields, now_ms
 from service.api.errors import ApiError, request_validation_error, short
 from service.api.gateway import Gateway, RenderOptions, Served
 from service.api.schemas import (
@@ -209,7 +209,7 @@ async def create_motion(request: Request, body: MotionCreate = Body(...),
     started = _started(request)
     fmt = negotiate(request.headers.get("accept"), body.format)
     spec = await engine.resolve(body)
-    engine.check_output(spec)
+    engine.check_output(spec, fmt=fmt)
     options = RenderOptions(fmt, body.include_mesh, body.include_positions, url_prefix(request), body.skeleton,
                             body.sample)
     served = await _serve(request, lambda gone: engine.obtain(spec, options, started=started, gone=gone))
@@ -276,7 +276,7 @@ def _get_by_query(fmt: str):
         started = _started(request)
         spec = await engine.resolve(req, loc="query")
         motion_id = engine.motion_id(spec)
-        engine.check_output(spec, loc="query")
+        engine.check_output(spec, loc="query", fmt=fmt)
         cache = f"public, max-age={engine.settings.cache_max_age_s}"
         etag = etag_for(motion_id, fmt, req.include_mesh, req.include_positions, req.skeleton, req.sample)
         if _matches(request.headers.get("if-none-match"), etag):  # the URL's motion always exists
