@@ -9,7 +9,7 @@ torch-vs-onnxruntime benchmark and re-export; the service never loads it) and `m
 
 The noise z is a graph input (unit noise, scaled by the prior inside the graph), so the service
 draws it from a seeded generator. Parity: the torch model (`unroll`) and the ONNX graphs (through
-the service's own numpy rollout, `service.runtime.synthesizer.Networks`) roll out the same
+the service's own numpy rollout, `service.runtime.networks.Networks`) roll out the same
 conditions, seed frames, object trajectory and noise over a whole sequence; if the largest absolute
 difference of any output exceeds `tolerance` (1e-4) the export fails and leaves no bundle behind.
 """
@@ -235,7 +235,7 @@ def onnx_rollout(networks, x: dict) -> dict[str, np.ndarray]:
 def parity(model: IMoS, bundle_dir: Path, n_frames: int, batch: int = 8, seed: int = 0) -> dict[str, float]:
     """Largest absolute difference per output between torch and the exported graphs, at batch
     `batch` and batch 1; 'max_abs' is the largest of all."""
-    from service.runtime.synthesizer import Networks
+    from service.runtime.networks import Networks
 
     bundle = load_bundle(bundle_dir, ort_threads=1)
     networks = Networks(bundle)

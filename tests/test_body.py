@@ -89,6 +89,14 @@ def test_rotation_round_trips():
     # slerp halfway between identity and 90 degrees is 45 degrees
     half = R.slerp_quat(R.matrix_to_quat(torch.eye(3)), R.matrix_to_quat(ry), torch.tensor(0.5))
     assert torch.allclose(R.matrix_to_axis_angle(R.quat_to_matrix(half)), torch.tensor([0, torch.pi / 4, 0]), atol=1e-5)
+    # one t per pair, the shortest arc, and the numpy fast path (the served one) agrees
+    q0, q1 = (roma.quat_normalize(roma.random_unitquat(200, generator=gen).double()) for _ in range(2))
+    t = torch.rand(200, generator=gen, dtype=torch.float64)
+    q = R.slerp_quat(q0, q1, t)
+    assert torch.allclose(R.slerp_quat(q0, -q1, t), q, atol=1e-12)
+    assert torch.allclose(q, torch.from_numpy(R.slerp_np(q0.numpy(), q1.numpy(), t.numpy())), atol=1e-12)
+    angle = lambda a, b: 2 * torch.acos((a * b).sum(-1).abs().clamp(max=1.0))  # noqa: E731
+    assert torch.allclose(angle(q0, q), t * angle(q0, q1), atol=1e-6)
 
 
 def test_public_frame(body):

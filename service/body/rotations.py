@@ -42,17 +42,11 @@ def identity_6d(*shape: int, dtype=torch.float32) -> torch.Tensor:  # (*shape, 6
 
 
 def slerp_quat(q0: torch.Tensor, q1: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    """Spherical interpolation along the shortest arc; q0, q1 (..., 4), t (...,) in [0, 1]."""
-    dot = (q0 * q1).sum(-1, keepdim=True)
-    q1 = torch.where(dot < 0, -q1, q1)
-    dot = dot.abs().clamp(max=1.0)
-    theta = torch.acos(dot)
-    sin = torch.sin(theta)
-    t = t[..., None]
-    small = sin < 1e-6
-    w0 = torch.where(small, 1 - t, torch.sin((1 - t) * theta) / torch.where(small, 1.0, sin))
-    w1 = torch.where(small, t, torch.sin(t * theta) / torch.where(small, 1.0, sin))
-    return roma.quat_normalize(w0 * q0 + w1 * q1)
+    """Spherical interpolation along the shortest arc; q0, q1 (..., 4), t (...,) in [0, 1], one t per
+    pair (roma.unitquat_slerp takes one set of steps for the whole batch): q0 * exp(t log(q0^-1 q1))."""
+    q1 = torch.where((q0 * q1).sum(-1, keepdim=True) < 0, -q1, q1)
+    rel = roma.unitquat_to_rotvec(roma.quat_product(roma.quat_conjugation(q0), q1))
+    return roma.quat_normalize(roma.quat_product(q0, roma.rotvec_to_unitquat(t[..., None] * rel)))
 
 
 # ---- numpy fast path -------------------------------------------------------------------------------
@@ -99,7 +93,9 @@ def matrix_to_quat_np(r: np.ndarray) -> np.ndarray:
 def slerp_np(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Shortest-arc spherical interpolation of unit quaternions [x, y, z, w]: q0, q1 (..., 4),
     t (...,) in [0, 1] -> (..., 4) float64, unit length. The served motions' interpolation
-    (service/runtime/interpolate.py, stream.py, chain.py)."""
+    (service/runtime/interpolate.py, stream.py, chain.py). It agrees with slerp_quat to ~1e-7 but
+    not bit for bit (about half the float32 results differ in the last bit), so it stays: the
+    served bytes are this arithmetic's."""
     q0 = np.asarray(q0, dtype=np.float64)
     q1 = np.asarray(q1, dtype=np.float64)
     t = np.asarray(t, dtype=np.float64)[..., None]
