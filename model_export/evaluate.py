@@ -697,7 +697,7 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
                         help="contact and penetration every n-th full-rate frame (3: 10 of 30 fps)")
     parser.add_argument("--rows", default=",".join(ROW_ORDER), help="comma-separated rows to evaluate")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes")
-    parser.add_argument("--cache", type=Path, default=Path("runs/eval-cache"),
+    parser.add_argument("--cache", default="runs/eval-cache",  # a str: Path('') would be '.', a cache here
                         help="per-sequence results and the default classifier ('' for none)")
     parser.add_argument("--limit", type=int, default=None, help="only the first N sequences of the split")
     parser.add_argument("--seed", type=int, default=0)
@@ -717,7 +717,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     cfg = EvalConfig(data=args.data, split=args.split, repeats=args.repeats, physical_repeats=args.physical_repeats,
                      frame_step=args.frame_step, seed=args.seed, limit=args.limit, fps=args.fps, rows=rows)
     bundles = find_bundles(args.model, args.ablation)
-    cache = Path(args.cache) if str(args.cache) else None
+    cache = Path(args.cache) if args.cache else None
     report = evaluate(cfg, bundles, args.out, classifier=args.classifier, workers=args.workers, cache=cache,
                       progress=args.progress, classifier_epochs=args.classifier_epochs)
     summary = {row: {m: round(v["mean"], 4) for m, v in vals.items() if m in ("mpjpe", "fid", "accuracy", "contact")}
