@@ -85,7 +85,9 @@ def test_broken_input_is_refused_with_what_is_wrong():
 
 
 def test_a_mesh_over_the_face_limit_is_413(monkeypatch):
-    monkeypatch.setattr(U, "MAX_FACES", 100)
+    from service.objects import upload_mesh
+
+    monkeypatch.setattr(upload_mesh, "MAX_FACES", 100)  # read_mesh checks it
     e = _err(as_file(trimesh.creation.icosphere(3, 0.05), "glb"), format="glb")
     assert e.status == 413 and e.code == "too_many_faces"
 

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from service.objects import shapes
+from service.objects import shapes, solids
 from service.objects.ids import is_upload_id
 from service.vocabulary import OBJECTS, nearest
 
@@ -311,7 +311,7 @@ _RECIPES: dict[str, _Recipe] = {
 def build_meshes(names=OBJECTS) -> dict[str, tuple[trimesh.Trimesh, np.ndarray]]:
     """Build meshes fresh from the recipes: name -> (mesh in the object frame, offset that was
     added to the design frame). Deterministic; a few seconds for all."""
-    return {name: shapes.finish(_RECIPES[name].build) for name in names}
+    return {name: solids.finish(_RECIPES[name].build) for name in names}
 
 
 def save_meshes(meshes: dict[str, tuple[trimesh.Trimesh, np.ndarray]], path: Path = ASSET) -> None:

@@ -2,9 +2,11 @@
 
 Every builder returns a `manifold3d.Manifold` (a closed, oriented solid; unions and differences
 of parts stay watertight) in its *design frame*: +Y up, the object resting on y = 0 and roughly
-centred on x = z = 0. `finish` turns a solid into the ~300-vertex trimesh the library ships and
-moves it so that its base is exactly centred on the origin (the offset it applies is returned,
-so that grasp sites and points written in the design frame can follow).
+centred on x = z = 0. `service.objects.solids.finish` turns a solid into the ~300-vertex trimesh
+the library ships and moves it so that its base is exactly centred on the origin (the offset it
+applies is returned, so that grasp sites and points written in the design frame can follow).
+The primitives, and the basic shapes (cube, sphere, cylinder, pyramid, torus; re-exported here),
+are in service/objects/solids.py.
 
 Orientation (project convention, see `service.objects.library`): the user stands at +Z facing
 -Z, so the user's right is +X and their left -X. Handles point +X; the side a user drinks from,
@@ -14,134 +16,32 @@ and the working end (blade, head, bristles, beam, nozzle) at -X; figurines face 
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Callable, Sequence
-
 import manifold3d as mf
 import numpy as np
-import trimesh
-from scipy.spatial import ConvexHull, QhullError
 
-Solid = mf.Manifold
+from service.objects.solids import (  # noqa: F401 (the basic shapes are re-exported: library objects too)
+    Solid,
+    ball,
+    box,
+    cube,
+    cylinder,
+    ellipsoid,
+    floor_cut,
+    hull,
+    lathe,
+    n_segments,
+    pyramid,
+    ring,
+    rod,
+    rounded_box,
+    slab,
+    sphere,
+    torus,
+    tube,
+    union,
+)
 
-TARGET_VERTICES = 300  # the paper decimates every object to 300 vertices
-BASE_BAND = 0.002  # vertices within 2 mm of the lowest point form the base footprint
-_detail = 1.0  # scales every segment count; `finish` picks it to reach TARGET_VERTICES
-
-
-def _n(segments: int, least: int = 4) -> int:
-    """A segment count at the current level of detail."""
-    return max(least, round(segments * _detail))
-
-
-@contextlib.contextmanager
-def detail(level: float):
-    global _detail
-    previous, _detail = _detail, level
-    try:
-        yield
-    finally:
-        _detail = previous
-
-
-# --------------------------------------------------------------------------------------------
-# Primitives (segment counts are at detail 1)
-# --------------------------------------------------------------------------------------------
-
-def union(*solids: Solid) -> Solid:
-    return mf.Manifold.batch_boolean(list(solids), mf.OpType.Add)
-
-
-def hull(*solids: Solid) -> Solid:
-    return mf.Manifold.batch_hull(list(solids))
-
-
-def lathe(outline: Sequence[tuple[float, float]], axis: str = "y", segments: int = 24) -> Solid:
-    """Revolve an outline of (radius, height) points about an axis through the origin.
-
-    The outline runs from the bottom to the top with radius > 0; it is closed through the axis,
-    so a vessel's outline goes up the outside wall, over the rim and down the inside wall.
-    """
-    pts = np.asarray(outline, float)
-    closed = np.vstack([[0.0, pts[0, 1]], pts, [0.0, pts[-1, 1]]])
-    solid = mf.CrossSection([closed], mf.FillRule.EvenOdd).revolve(_n(segments, 8))  # about Z
-    return {"z": solid, "y": solid.rotate([-90, 0, 0]), "x": solid.rotate([0, 90, 0])}[axis]
-
-
-def ball(center, radius: float, segments: int = 16) -> Solid:
-    return mf.Manifold.sphere(radius, _n(segments)).translate(center)
-
-
-def ellipsoid(center, radii, segments: int = 20) -> Solid:
-    return mf.Manifold.sphere(1.0, _n(segments)).scale(radii).translate(center)
-
-
-def box(center, size) -> Solid:
-    return mf.Manifold.cube(size, True).translate(center)
-
-
-def rounded_box(center, size, radius: float = 0.003, segments: int = 8) -> Solid:
-    """A box with edges and corners rounded by `radius` (the hull of eight corner balls)."""
-    half = np.asarray(size, float) / 2 - radius
-    corners = [np.asarray(center) + half * s for s in np.array(np.meshgrid(*[[-1, 1]] * 3)).T.reshape(-1, 3)]
-    return hull(*(ball(c, radius, segments) for c in corners))
-
-
-def _z_to(direction) -> np.ndarray:
-    """A rotation taking +Z onto `direction`."""
-    z = np.asarray(direction, float) / np.linalg.norm(direction)
-    helper = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
-
-
-def rod(p0, p1, radius: float, radius1: float | None = None, segments: int = 12) -> Solid:
-    """A cylinder (or truncated cone to `radius1`) with flat ends from p0 to p1."""
-    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
-    r1 = radius if radius1 is None else radius1
-    cyl = mf.Manifold.cylinder(float(np.linalg.norm(p1 - p0)), radius, r1, _n(segments, 6))
-    return cyl.transform(np.column_stack([_z_to(p1 - p0), p0]))
-
-
-def tube(points, radius, segments: int = 12) -> Solid:
-    """A round-ended tube along a polyline (union of hulls of consecutive balls); `radius` may
-    be a scalar or one radius per point (for tapering)."""
-    radii = np.broadcast_to(np.asarray(radius, float), (len(points),))
-    balls = [ball(p, r, segments) for p, r in zip(points, radii)]
-    return union(*(hull(a, b) for a, b in zip(balls, balls[1:])))
-
-
-def ring(major: float, minor: float, axis: str = "y", segments: int = 24, tube_segments: int = 10,
-         degrees: float = 360.0) -> Solid:
-    """A torus (or an arc of one, starting at +X and turning about the axis) centred on the origin."""
-    solid = mf.CrossSection.circle(minor, _n(tube_segments, 6)).translate([major, 0])
-    solid = solid.revolve(_n(segments, 8), degrees)
-    return {"z": solid, "y": solid.rotate([-90, 0, 0]), "x": solid.rotate([0, 90, 0])}[axis]
-
-
-def slab(polygon, thickness: float, axis: str = "y") -> Solid:
-    """A flat plate: a polygon extruded `thickness` along an axis, centred on the origin.
-
-    axis "y": polygon points are (x, z); "z": (x, y); "x": (z, y).
-    """
-    plate = mf.CrossSection([np.asarray(polygon, float)], mf.FillRule.EvenOdd).extrude(thickness)
-    plate = plate.translate([0, 0, -thickness / 2])  # polygon (a, b) in XY, thickness along Z
-    if axis == "y":
-        return plate.transform(np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, 1, 0, 0]]))
-    if axis == "x":
-        return plate.transform(np.array([[0.0, 0, 1, 0], [0, 1, 0, 0], [1, 0, 0, 0]]))
-    return plate
-
-
-def floor_cut(solid: Solid, height: float) -> Solid:
-    """Slice a flat bottom off at `height` and set the cut on y = 0."""
-    return solid.trim_by_plane([0, 1, 0], height).translate([0, -height, 0])
-
-
-# --------------------------------------------------------------------------------------------
-# Vessels
-# --------------------------------------------------------------------------------------------
+# ---- Vessels -------------------------------------------------------------------------------------
 
 def mug(height: float = 0.095, radius: float = 0.04, wall: float = 0.006) -> Solid:
     """A straight mug with a C handle on +X.
@@ -227,9 +127,7 @@ def fryingpan() -> Solid:
     return union(pan, handle) - cavity
 
 
-# --------------------------------------------------------------------------------------------
-# Tools and toiletries (lying flat, held end at +X, working end at -X)
-# --------------------------------------------------------------------------------------------
+# ---- Tools and toiletries (lying flat, held end at +X, working end at -X) ------------------------
 
 def knife() -> Solid:
     """A kitchen knife, 28 cm, lying flat: handle x in [-0.055, 0.055], blade towards -X with
@@ -342,9 +240,7 @@ def scissors() -> Solid:
     return union(rings, shanks, lower, upper, pivot)
 
 
-# --------------------------------------------------------------------------------------------
-# Food
-# --------------------------------------------------------------------------------------------
+# ---- Food ----------------------------------------------------------------------------------------
 
 def apple() -> Solid:
     """An apple, 8.2 cm across: dimpled top and bottom and a short stem."""
@@ -369,9 +265,7 @@ def banana() -> Solid:
     return union(body, stem)
 
 
-# --------------------------------------------------------------------------------------------
-# Devices
-# --------------------------------------------------------------------------------------------
+# ---- Devices -------------------------------------------------------------------------------------
 
 def phone() -> Solid:
     """A smartphone, 14.6 x 7.1 x 0.75 cm, lying screen up, speaker end at -Z."""
@@ -450,9 +344,7 @@ def alarmclock() -> Solid:
     return union(clock, *feet, *bells, loop, key)
 
 
-# --------------------------------------------------------------------------------------------
-# Wearables and the flute
-# --------------------------------------------------------------------------------------------
+# ---- Wearables and the flute ---------------------------------------------------------------------
 
 def eyeglasses() -> Solid:
     """Glasses standing open as put down on a table: lenses in the XY plane (front at -Z, the
@@ -478,7 +370,7 @@ def headphones() -> Solid:
     cup_r, cup_x = 0.04, 0.075
     cups = [rod((s * (cup_x - 0.0125), cup_r, 0), (s * (cup_x + 0.0125), cup_r, 0), cup_r, cup_r * 0.85, 20)
             for s in (-1, 1)]
-    band = mf.CrossSection.square([0.008, 0.03], True).translate([0.085, 0]).revolve(_n(20, 8), 180)
+    band = mf.CrossSection.square([0.008, 0.03], True).translate([0.085, 0]).revolve(n_segments(20, 8), 180)
     band = band.translate([0, 2 * cup_r, 0])
     yokes = [rod((s * 0.085, 2 * cup_r + 0.002, 0), (s * 0.085, 2 * cup_r - 0.012, 0), 0.006, segments=10)
              for s in (-1, 1)]
@@ -489,7 +381,7 @@ def watch() -> Solid:
     """A wrist watch with its strap closed into a loop (axis along X, as round a forearm), the
     face on top."""
     loop_y = 0.029
-    strap = mf.CrossSection.square([0.003, 0.02]).translate([0.026, -0.01]).revolve(_n(28, 8))
+    strap = mf.CrossSection.square([0.003, 0.02]).translate([0.026, -0.01]).revolve(n_segments(28, 8))
     strap = strap.rotate([0, 90, 0]).scale([1, 1.0, 1.15]).translate([0, loop_y, 0])
     case = lathe([(0.019, loop_y + 0.02), (0.02, loop_y + 0.03), (0.017, loop_y + 0.037)], segments=24)
     crown = rod((0.019, loop_y + 0.031, 0), (0.025, loop_y + 0.031, 0), 0.0025, segments=8)
@@ -512,9 +404,7 @@ def flute() -> Solid:
     return union(body, lip_plate, *keys)
 
 
-# --------------------------------------------------------------------------------------------
-# Figurines (toy size, facing +Z)
-# --------------------------------------------------------------------------------------------
+# ---- Figurines (toy size, facing +Z) -------------------------------------------------------------
 
 def airplane() -> Solid:
     """A toy airliner, 19 cm long, 17 cm span, resting on its belly, nose at +Z."""
@@ -601,87 +491,3 @@ def piggybank() -> Solid:
     tail = tube([(0, 0.075, -0.074), (0, 0.085, -0.083), (0.004, 0.09, -0.079)], 0.003, 6)
     slot = box((0, 0.12, -0.005), (0.004, 0.012, 0.032))
     return union(body, *legs, snout, *ears, tail) - slot
-
-
-# --------------------------------------------------------------------------------------------
-# Basic shapes (small / medium / large)
-# --------------------------------------------------------------------------------------------
-
-def cube(edge: float) -> Solid:
-    return rounded_box((0, edge / 2, 0), (edge,) * 3, 0.002 + 0.02 * edge)
-
-
-def sphere(diameter: float) -> Solid:
-    return ball((0, diameter / 2, 0), diameter / 2, 24)
-
-
-def cylinder(diameter: float, height: float) -> Solid:
-    r, e = diameter / 2, 0.002 + 0.02 * diameter  # edge rounding
-    return lathe([(r - e, 0), (r - 0.3 * e, 0.3 * e), (r, e), (r, height - e), (r - 0.3 * e, height - 0.3 * e),
-                  (r - e, height)], segments=32)
-
-
-def pyramid(base: float, height: float) -> Solid:
-    """A square pyramid with slightly rounded edges."""
-    e = 0.002 + 0.02 * base
-    corners = [ball((sx * (base / 2 - e), e, sz * (base / 2 - e)), e, 12) for sx in (-1, 1) for sz in (-1, 1)]
-    return hull(*corners, ball((0, height - e, 0), e, 12))
-
-
-def torus(outer_diameter: float, tube_diameter: float) -> Solid:
-    """A ring lying flat on the table."""
-    r = tube_diameter / 2
-    return ring(outer_diameter / 2 - r, r, segments=40, tube_segments=16).translate([0, r, 0])
-
-
-# --------------------------------------------------------------------------------------------
-# From a solid to the shipped mesh
-# --------------------------------------------------------------------------------------------
-
-def base_centre(vertices: np.ndarray) -> np.ndarray:
-    """Centre of the footprint, at the lowest height: the area centroid of the convex hull of
-    the vertices within BASE_BAND of the lowest one (their mean where they are collinear)."""
-    bottom = vertices[:, 1].min()
-    feet = vertices[vertices[:, 1] <= bottom + BASE_BAND][:, [0, 2]]
-    try:
-        ring_ = feet[ConvexHull(feet).vertices]
-    except QhullError:  # a point or a line
-        x, z = feet.mean(axis=0)
-    else:
-        a, b = ring_, np.roll(ring_, -1, axis=0)
-        cross = a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]
-        x, z = ((a + b) * cross[:, None]).sum(axis=0) / (3 * cross.sum())
-    return np.array([x, bottom, z])
-
-
-def finish(build: Callable[[], Solid], target_vertices: int = TARGET_VERTICES) -> tuple[trimesh.Trimesh, np.ndarray]:
-    """Build a solid at the level of detail that gives about `target_vertices` vertices, and set
-    its base centre on the origin.
-
-    Rather than decimating a dense mesh (which folds thin walls and blades), every segment count
-    is scaled by one factor, found by bisection. Returns the watertight mesh and the offset that
-    was added to the design-frame coordinates.
-    """
-    best, lo, hi = None, np.log(0.15), np.log(6.0)
-    for _ in range(14):
-        level = float(np.exp((lo + hi) / 2))
-        with detail(level):
-            solid = build().simplify(1e-5)  # drop vertices that shape nothing (coplanar fans)
-        count = solid.num_vert()
-        if best is None or abs(count - target_vertices) < abs(best.num_vert() - target_vertices):
-            best = solid
-        if abs(count - target_vertices) <= 0.05 * target_vertices:
-            break
-        if count < target_vertices:
-            lo = np.log(level)
-        else:
-            hi = np.log(level)
-    if len(best.decompose()) != 1:
-        raise ValueError("the parts of the object do not all touch")
-    raw = best.to_mesh()
-    mesh = trimesh.Trimesh(np.array(raw.vert_properties)[:, :3], np.array(raw.tri_verts), process=True)
-    if not (mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0):
-        raise ValueError("parts touch at a point or an edge (the surface is pinched)")
-    offset = -base_centre(mesh.vertices)
-    mesh.apply_translation(offset)
-    return mesh, offset
