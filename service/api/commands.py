@@ -89,7 +89,8 @@ def generate_to_file(args: argparse.Namespace) -> dict:
     Raises ApiError (with the API's status and JSON body) for a request the service rejects."""
     import time
 
-    from service.api.engine import Engine, chain_fields, intent_fields
+    from service.api.documents import chain_fields, intent_fields
+    from service.api.engine import Engine
     from service.api.errors import ApiError, request_validation_error
     from service.api.schemas import MotionCreate
     from service.config import get_settings
@@ -134,7 +135,7 @@ def generate_to_file(args: argparse.Namespace) -> dict:
 def stream_to_file(engine, spec, out: Path, *, include_positions: bool, started: float):
     """The stream's lines (header, frames as they are made, the closing line) into `out` ("-":
     standard output), flushed line by line; returns (motion, bytes written, timings)."""
-    from service.api.engine import links, now_ms
+    from service.api.documents import links, now_ms
     from service.export.stream_json import line
 
     sink = sys.stdout.buffer if str(out) == "-" else None

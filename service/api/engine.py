@@ -15,61 +15,22 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from service.api.errors import ApiError
+from service.api.documents import MEDIA_TYPES, Rendered, dumps, intent_fields, json_document, now_ms
+from service.api.errors import ApiError, runtime_request_error, runtime_request_errors
+from service.api.loading import BackgroundLoaded, ModelIdentity
 from service.api.metrics import Metrics
 from service.api.schemas import SEED_MAX, MotionCreate, MotionSpec
-from service.api.store import MotionStore, StoredMotion, make_store
+from service.api.store import MotionStore, StoredMotion
 from service.config import Settings, apply_thread_settings
 from service.motion import InvalidMotion
 
 log = logging.getLogger("service.api")
 
-try:  # orjson serialises the motion JSON ~5x faster; the standard library is the fallback
-    import orjson
-
-    def dumps(obj: Any) -> bytes:
-        return orjson.dumps(obj)
-except ImportError:  # pragma: no cover
-    import json
-
-    def dumps(obj: Any) -> bytes:
-        return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode("utf-8")
-
-
 RENDER_CACHE_BYTES = 64 * 2**20  # rendered glTF files kept in memory (per process)
 REST_CACHE_SIZE = 64  # body shapes whose rest body a stream's header keeps
-# FBX and BVH have no registered media types; these name them apart for Accept (files go by suffix).
-MEDIA_TYPES = {"json": "application/json", "glb": "model/gltf-binary", "gltf": "model/gltf+json",
-               "fbx": "application/vnd.autodesk.fbx", "bvh": "application/x-bvh"}
-
-
-def now_ms(start: float) -> float:
-    return round((time.perf_counter() - start) * 1000.0, 3)
-
-
-@dataclass(frozen=True)
-class ModelIdentity:
-    name: str
-    version: str
-    fingerprint: str
-    body_model: str
-    rig: str
-    keyframe_fps: float = 0.0
-
-    def as_dict(self) -> dict:
-        return {"name": self.name, "version": self.version, "fingerprint": self.fingerprint,
-                "body_model": self.body_model, "rig": self.rig, "keyframe_fps": self.keyframe_fps}
-
-
-@dataclass
-class Rendered:
-    content: bytes
-    media_type: str
-    timings_ms: dict[str, float]
 
 
 def _default_synthesizer_factory(bundle_dir: Path, body, landmarks, *, ort_threads: int = 1):
@@ -97,40 +58,6 @@ def _fingerprint(manifest: dict) -> str:
 
         digest = hashlib.sha256(json.dumps(manifest, sort_keys=True, default=str).encode()).hexdigest()
     return str(digest)[:16]
-
-
-class BackgroundLoaded:
-    """What an engine and a gateway share: a lazily opened motion store, and a `load()` run once,
-    in a background thread by default, with `state` saying where it is. Subclasses set
-    `settings`, `state`, `_store`, `_load_lock`, `_thread` and `LOAD_THREAD`, and define `load`."""
-
-    LOAD_THREAD = "imos-load"
-
-    @property
-    def store(self) -> MotionStore:
-        """The motion store, made on first use (so an app that never serves touches no disk)."""
-        if self._store is None:
-            self._store = make_store(self.settings)
-        return self._store
-
-    @property
-    def ready(self) -> bool:
-        return self.state == "ready"
-
-    def start(self, background: bool = True) -> None:
-        if background:
-            self._thread = threading.Thread(target=self.load, name=self.LOAD_THREAD, daemon=True)
-            self._thread.start()
-        else:
-            self.load()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        if self._thread is not None:
-            self._thread.join(timeout)
-        return self.ready
-
-    def load(self) -> None:
-        raise NotImplementedError
 
 
 class Engine(BackgroundLoaded):
@@ -356,9 +283,9 @@ class Engine(BackgroundLoaded):
         except _stream_cancelled():
             self.metrics.generations.labels("cancelled").inc()
             raise
-        except _request_errors() as e:  # the runtime's request errors (unknown names, out of reach, ...)
+        except runtime_request_errors() as e:  # the runtime's request errors (unknown names, out of reach, ...)
             self.metrics.generations.labels("rejected").inc()
-            raise _request_error(e) from e
+            raise runtime_request_error(e) from e
         except Exception:
             self.metrics.generations.labels("failed").inc()
             raise
@@ -392,7 +319,7 @@ class Engine(BackgroundLoaded):
         this process) when the work began, for timings_ms.total (the time before serialisation),
         `before_ms` the request's time before that (another process's)."""
         from service.body.shape import body_shape_vector
-        from service.export import motion_to_gltf, motion_to_json
+        from service.export import motion_to_json
 
         t = time.perf_counter()
         rest = self.body.rest(body_shape_vector(item.spec["shape"], self.body.shape_params))
@@ -450,17 +377,6 @@ class Engine(BackgroundLoaded):
             while self._rendered and self._rendered_bytes > self.render_cache_bytes:
                 _, old = self._rendered.popitem(last=False)
                 self._rendered_bytes -= len(old)
-
-
-def _request_errors() -> tuple[type[Exception], ...]:
-    """The exceptions that mean "this request cannot be served" (422), not a server fault."""
-    from service.body.shape import ShapeError
-
-    try:
-        from service.runtime import RequestError
-    except ImportError:  # pragma: no cover
-        return (ShapeError,)
-    return (RequestError, ShapeError)
 
 
 def _is_intent(text: str) -> bool:
@@ -540,66 +456,3 @@ def _stage_name(key: str) -> str:
     """A runtime timing key ("grasp_ms", "total_ms") as a stage name ("generate.grasp")."""
     key = str(key)
     return "generate." + (key[:-3] if key.endswith("_ms") else key)
-
-
-# The runtime's refusals by the type the API documents (a combined limit: 422 for schema-valid input).
-_ERROR_TYPES = {"UnreachableError": "position_reach", "UnknownUploadError": "unknown_uploaded_object",
-                "ChainLimitError": "chain_limit", "ChainHandsError": "chain_hands", "ChainPlaceError": "chain_place"}
-
-
-def _request_error(e: ValueError) -> ApiError:
-    near = getattr(e, "nearest", None)
-    detail = {"loc": ["body"], "msg": str(e), "type": _ERROR_TYPES.get(type(e).__name__, type(e).__name__)}
-    if near:
-        detail["nearest"] = list(near)
-    accepted = getattr(e, "accepted", None)
-    if accepted is not None:
-        detail["accepted"] = accepted
-    return ApiError(422, "unprocessable", str(e), details=[detail])
-
-
-def links(prefix: str, motion_id: str) -> dict[str, str]:
-    base = f"{prefix}/v1/motions/{motion_id}"
-    return {"json": base, "glb": f"{base}.glb", "gltf": f"{base}.gltf", "fbx": f"{base}.fbx", "bvh": f"{base}.bvh"}
-
-
-def intent_fields(spec: dict) -> dict:
-    """What the response says it understood: the resolved intent, the similarity, the free text."""
-    text = spec.get("intent_text")
-    return {"resolved_intent": spec["intent"], "intent_similarity": 1.0 if text is None else spec["intent_similarity"],
-            "intent_text": text}
-
-
-def json_document(item: StoredMotion, doc: dict, *, cached: bool, prefix: str, timings: dict[str, float]) -> dict:
-    for s in doc["samples"]:
-        obj = s["object"]
-        s["object"] = {"name": obj["name"], "mesh": f"{prefix}/v1/objects/{obj['name']}.glb",
-                       "translation": obj["translation"], "rotation": obj["rotation"]}
-    return {
-        "id": item.id,
-        "seed": item.seed,
-        **intent_fields(item.spec),
-        "model": item.model,
-        "fps": doc["fps"],
-        "num_frames": doc["num_frames"],
-        "duration_s": doc["duration_s"],
-        "convention": doc["convention"],
-        "request": item.spec,
-        "skeleton": doc["skeleton"],
-        "samples": doc["samples"],
-        "timings_ms": timings,
-        "cached": cached,
-        "links": links(prefix, item.id),
-        **chain_fields(item),
-    }
-
-
-def chain_fields(item: StoredMotion) -> dict:
-    """A chain's segments on its time line (service/runtime/chain.py), or nothing for one intent."""
-    if not item.spec.get("segments"):
-        return {}
-    from service.runtime.chain import Segment, segment_ranges
-
-    keyframe_fps = float(item.keyframe_fps or item.model["keyframe_fps"])
-    return {"segments": segment_ranges([Segment(**s) for s in item.spec["segments"]], keyframe_fps,
-                                       float(item.spec["fps"]))}

@@ -133,6 +133,32 @@ def request_validation_error(exc: RequestValidationError | ValidationError, pref
     return ApiError(422, "invalid_request", message, details=items)
 
 
+# The runtime's refusals by the type the API documents (a combined limit: 422 for schema-valid input).
+RUNTIME_ERROR_TYPES = {"UnreachableError": "position_reach", "UnknownUploadError": "unknown_uploaded_object",
+                       "ChainLimitError": "chain_limit", "ChainHandsError": "chain_hands",
+                       "ChainPlaceError": "chain_place"}
+
+
+def runtime_request_errors() -> tuple[type[Exception], ...]:
+    """The runtime's exceptions that mean "this request cannot be served" (422), not a server fault."""
+    from service.body.shape import ShapeError
+    from service.runtime import RequestError
+
+    return (RequestError, ShapeError)
+
+
+def runtime_request_error(e: ValueError) -> ApiError:
+    """422 for one of runtime_request_errors(), with its type, nearest names and what is accepted."""
+    near = getattr(e, "nearest", None)
+    detail = {"loc": ["body"], "msg": str(e), "type": RUNTIME_ERROR_TYPES.get(type(e).__name__, type(e).__name__)}
+    if near:
+        detail["nearest"] = list(near)
+    accepted = getattr(e, "accepted", None)
+    if accepted is not None:
+        detail["accepted"] = accepted
+    return ApiError(422, "unprocessable", str(e), details=[detail])
+
+
 def malformed_json_response(details: list[dict]) -> JSONResponse:
     """400: the body is not JSON at all (a well-formed body that breaks the schema gets 422)."""
     return error_response(400, "malformed_json", "the request body is not well-formed JSON", details=details,

@@ -180,7 +180,7 @@ async def post_object(
     use_point: str | None = Query(None, max_length=100, pattern=POINT_PATTERN, description="x,y,z: the functional "
                                   "point in the file's coordinates (default: inferred: a rim, a cap, a working end)"),
 ) -> Response:
-    from service.api.engine import dumps
+    from service.api.documents import dumps
     from service.objects.upload import FORMATS, UploadError, UploadOptions
 
     checks = (("format", format, FORMATS), ("units", units, ("m", "cm", "mm", "in")),
@@ -218,7 +218,7 @@ async def post_object(
             responses={404: {"model": ErrorResponse, "description": "no uploaded object has this id"}})
 async def get_uploaded(request: Request, object_id: str = Path(..., pattern=UPLOAD_ID_PATTERN, max_length=28,
                                                                 examples=["obj_0123456789abcdef01234567"])) -> Response:
-    from service.api.engine import dumps
+    from service.api.documents import dumps
 
     obj = await asyncio.to_thread(object_store(request).get, object_id)
     if obj is None:

@@ -24,7 +24,7 @@ from pydantic import ValidationError
 
 from service.api.admission import ClientGone
 from service.api.deps import client_watch, get_engine, url_prefix
-from service.api.engine import now_ms
+from service.api.documents import now_ms
 from service.api.errors import ApiError, request_validation_error
 from service.api.gateway import Gateway, RenderOptions
 from service.api.routers.motions import _POST_ERRORS, _started

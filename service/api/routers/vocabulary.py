@@ -24,7 +24,7 @@ _RIGS = {"anny": "game_engine", "smplx": "smplx"}
 
 @lru_cache(maxsize=4)
 def vocabulary(prefix: str, body_model: str) -> bytes:
-    from service.api.engine import MEDIA_TYPES, dumps
+    from service.api.documents import MEDIA_TYPES, dumps
     from service.objects import object_summary
 
     by_intent: dict[str, list[str]] = {i: [] for i in INTENTS}
