@@ -24,6 +24,7 @@ intent's own embedding from the bundle.
 from __future__ import annotations
 
 import json
+import re
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -39,6 +40,7 @@ from service.vocabulary import (
     PAIR_PHRASES,
     USE_ACTIONS,
     object_intents,
+    object_names,
 )
 
 CACHE_SIZE = 1024  # resolved texts kept (the encoder costs a few ms a text)
@@ -48,6 +50,13 @@ NEAREST = 3
 # tests/data/paraphrases_tuning*.json, where 0.3 cost no row; 0.1 and 0.2 cost 8 and 3 of 194
 # action-with-its-objects pairs).
 DOMINANCE = 0.3
+# A text that names the request's object ("lift the frying pan") shares that noun with every
+# phrasing of the object's use-actions ("cook with the frying pan": 0.79, against 0.49 for "lift
+# the object up"). Its score is then NAMED_WEIGHT x the similarity as said plus the rest x the
+# similarity with the object said "it" in the text and the phrasings ("lift it" against "cook with
+# it", "lift it up"). Chosen on the three tuning tables: 212/219 against 205 without, at 0.40.
+NAMED_WEIGHT = 0.4
+_DETERMINER = r"(?:the|a|an|this|that|my|his|her|your|their|our)"
 
 
 class TextEncoderError(RuntimeError):
@@ -146,6 +155,16 @@ def clean(text: str) -> str:
     return " ".join(str(text).split())
 
 
+def without_object(text: str, obj: str | None) -> str:
+    """The text with the object, where it names it after a determiner ("the frying pan", "my
+    glasses"), said "it"; so "phone a friend" keeps its verb. As it was when it does not name it."""
+    names = object_names(obj) if obj in OBJECTS else ()
+    if not names:
+        return text
+    alternatives = "|".join(re.escape(n) for n in sorted(names, key=len, reverse=True))
+    return re.sub(rf"\b{_DETERMINER}\s+(?:{alternatives})(?:e?s)?\b", "it", text, flags=re.IGNORECASE)
+
+
 class IntentResolver:
     """Free text -> one of the intents that make sense for the request's object
     (service.vocabulary.object_intents: the basic intents and the object's own use-actions), compared
@@ -155,10 +174,13 @@ class IntentResolver:
     def __init__(self, encoder: TextEncoder, threshold: float, dominance: float = DOMINANCE) -> None:
         self.encoder, self.threshold, self.dominance, self.intents = encoder, float(threshold), float(dominance), INTENTS
         rows = intent_phrasings()
+        # Each phrasing also with its object said "it" (the basic intents': "the object" said "it").
+        neutral = [without_object(p, o) if o else p.replace("the object", "it") for _, o, p in rows]
         # One phrase at a time, as a request's text is encoded: the int8 graph quantises its
         # activations per batch, so a phrase's embedding would depend on the batch it is in.
-        embedded = {p: encoder.encode([p])[0] for p in dict.fromkeys(p for _, _, p in rows)}
+        embedded = {p: encoder.encode([p])[0] for p in dict.fromkeys([p for _, _, p in rows] + neutral)}
         self._phrases = np.stack([embedded[p] for _, _, p in rows])  # (P, 384), unit rows
+        self._neutral = np.stack([embedded[p] for p in neutral])
         self._owner = np.array([INTENTS.index(i) for i, _, _ in rows])
         self._for = [o for _, o, _ in rows]
         self._masks: dict[str | None, tuple[np.ndarray, np.ndarray]] = {}
@@ -174,8 +196,15 @@ class IntentResolver:
             self._masks[key] = (fits & said, ~fits)
         return self._masks[key]
 
-    def _sims(self, text: str) -> np.ndarray:
-        return self._phrases @ self.encoder.encode([clean(text)])[0]
+    def _sims(self, text: str, obj: str | None) -> tuple[np.ndarray, np.ndarray]:
+        """Per phrasing: the text's similarity for the object's intents (blended with the object
+        said "it" when the text names it), and as said (for other objects' actions)."""
+        text = clean(text)
+        said = self._phrases @ self.encoder.encode([text])[0]
+        neutral = without_object(text, obj)
+        if neutral == text:
+            return said, said
+        return NAMED_WEIGHT * said + (1 - NAMED_WEIGHT) * (self._neutral @ self.encoder.encode([neutral])[0]), said
 
     def _best(self, sims: np.ndarray, mask: np.ndarray) -> np.ndarray:
         best = np.full(len(self.intents), -np.inf, np.float32)
@@ -185,7 +214,7 @@ class IntentResolver:
     def scores(self, text: str, obj: str | None = None) -> np.ndarray:
         """Per intent, the best cosine similarity of the text with its phrasings for the object;
         -inf for an intent that does not fit it. Any object outside the vocabulary: all intents."""
-        return self._best(self._sims(text), self._object_masks(obj)[0])
+        return self._best(self._sims(text, obj)[0], self._object_masks(obj)[0])
 
     def cached(self, text: str, obj: str | None = None) -> Resolution | None:
         """A resolution without the encoder: a vocabulary word, or a text seen before with such an
@@ -215,17 +244,17 @@ class IntentResolver:
     def _decide(self, key: str, obj: str | None) -> Resolution | IntentUnresolved:
         if not any(c.isalnum() for c in key):
             return IntentUnresolved(key, [], self.threshold)
-        sims = self._sims(key)
+        sims, said = self._sims(key, obj)
         fitting, others = self._object_masks(obj)
         scores = self._best(sims, fitting)
         order = [i for i in np.argsort(-scores, kind="stable")[:NEAREST] if np.isfinite(scores[i])]
         nearest = tuple((self.intents[i], round(float(scores[i]), 4)) for i in order)
         if others.any():
-            j = int(np.flatnonzero(others)[np.argmax(sims[others])])
-            if float(sims[j]) - nearest[0][1] >= self.dominance:
+            j = int(np.flatnonzero(others)[np.argmax(said[others])])
+            if float(said[j]) - nearest[0][1] >= self.dominance:
                 other = self.intents[self._owner[j]]
                 return IntentUnresolved(key, list(nearest), self.threshold,
-                                        f"it reads as {other} ({float(sims[j]):.2f}), an action of the "
+                                        f"it reads as {other} ({float(said[j]):.2f}), an action of the "
                                         f"{' or '.join(USE_ACTIONS[other])}, not of the {obj}")
         if nearest[0][1] < self.threshold:
             return IntentUnresolved(key, list(nearest), self.threshold)

@@ -97,6 +97,28 @@ OBJECT_WORDS: dict[str, str] = {
     "piggybank": "piggy bank", "doorknob": "door knob", "mouse": "computer mouse", "airplane": "toy airplane",
     "train": "toy train",
 }
+# More names a user may give an object, beyond the rule of object_names (from the tuning tables).
+OBJECT_ALIASES: dict[str, tuple[str, ...]] = {
+    "airplane": ("plane", "toy plane"), "flashlight": ("torch",), "fryingpan": ("skillet",), "toothpaste": ("tube",),
+    "duck": ("rubber duck",), "cubelarge": ("box",), "cubemedium": ("box",), "cubesmall": ("box",),
+}
+_SIZES = ("large", "medium", "small")
+
+
+def object_names(obj: str) -> tuple[str, ...]:
+    """How a text may name the object: its name, its words and their last word ("alarm clock",
+    "clock"), a shape with its size ("large cube", "cube"), "bunny", and OBJECT_ALIASES. None for
+    `hand`, whose name is a basic intent's word ("hand it over")."""
+    if obj == "hand" or obj not in OBJECTS:
+        return ()
+    words = OBJECT_WORDS.get(obj, obj)
+    names = [obj, words, words.split()[-1]]
+    for size in _SIZES:
+        if obj.endswith(size):
+            names += [f"{size} {obj[:-len(size)]}", obj[:-len(size)]]
+    if obj == "stanfordbunny":
+        names += ["stanford bunny", "bunny"]
+    return tuple(dict.fromkeys(names + list(OBJECT_ALIASES.get(obj, ()))))
 
 # Each use-action said with each of its objects ({o}: the object's words), and the basic intents
 # described: with the intent's own words, the phrasings a free-text intent is compared with.

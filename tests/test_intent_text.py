@@ -29,8 +29,9 @@ from service.intents import (
 DATA = Path(__file__).resolve().parent / "data"
 BODY = {"object": "mug", "seed": 3, "keyframes": 4}
 # Measured with the shipped encoder and the default settings (README, "Intents in your own words":
-# 72/72, 65/66 and, held back, 68/81); a change that loses accuracy fails here.
-FLOORS = {"paraphrases_tuning.json": 0.98, "paraphrases_tuning2.json": 0.95, "paraphrases_heldout2.json": 0.83}
+# the tuning tables 212/219 together and, held back, 65/74); a change that loses accuracy fails here.
+FLOORS = {"paraphrases_tuning.json": 0.98, "paraphrases_tuning2.json": 0.95, "paraphrases_tuning3.json": 0.9,
+          "paraphrases_heldout3.json": 0.86}
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +94,21 @@ def test_the_object_chooses_among_its_intents(resolver):
     assert resolver.resolve("eat the apple", "apple").intent == "eat"
     scores = resolver.scores("take a sip", "mug")
     assert np.isneginf(scores[resolver.intents.index("fly")]) and resolver.intents[int(scores.argmax())] == "drink"
+
+
+def test_a_text_naming_the_object_is_also_compared_with_it_said_it(resolver):
+    """ "lift the frying pan" shares "frying pan" with "cook with the frying pan"; compared also as
+    "lift it", it is lift. Only a name after a determiner is taken: "phone a friend" keeps its verb."""
+    from service.intents import without_object
+
+    assert without_object("lift the frying pan", "fryingpan") == "lift it"
+    assert without_object("put on my glasses", "eyeglasses") == "put on it"
+    assert without_object("phone a friend", "phone") == "phone a friend"
+    assert without_object("hand it over", "hand") == "hand it over"
+    assert without_object("lift the frying pan", "mug") == "lift the frying pan"
+    assert resolver.resolve("lift the frying pan", "fryingpan").intent == "lift"
+    assert resolver.resolve("cook with the frying pan", "fryingpan").intent == "cook"
+    assert resolver.resolve("switch the mug to the left hand", "mug").intent == "offhand"
 
 
 def test_a_basic_intent_resolves_with_every_object(resolver):
@@ -201,7 +217,7 @@ def test_fly_to_the_moon_with_a_mug_gets_422_and_with_the_airplane_flies(client)
     (item,) = r.json()["details"]
     assert item["type"] == "intent_unresolved" and "fly" not in item["nearest"]
     other = client.post("/v1/motions", json={**BODY, "intent": "eat the apple"})
-    assert other.status_code == 422 and "an action of the apple, not of the mug" in other.json()["details"][0]["msg"]
+    assert other.status_code == 422 and "an action of the apple or banana, not of the mug" in other.json()["details"][0]["msg"]
     r = client.post("/v1/motions", json={**BODY, "intent": "fly it around", "object": "airplane"})
     assert r.status_code == 200, r.text
     assert r.json()["resolved_intent"] == "fly" and r.json()["intent_text"] == "fly it around"
