@@ -21,7 +21,7 @@ info:
 
     frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES (1000 by default; frames = floor((keyframes - 1) x
 
-    fps / keyframe_fps) + 1), object_position within reach, request bodies <= IMOS_MAX_BODY_BYTES
+    fps / keyframe_fps) + 1; an FBX file <= 600), object_position within reach, request bodies <= IMOS_MAX_BODY_BYTES
 
     (16 KiB by default; 413 above). The combined limits give 422 with the limit in `details[].type`
 
@@ -106,8 +106,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -221,8 +221,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -593,8 +593,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -964,8 +964,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -1337,8 +1337,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -1709,8 +1709,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -2075,8 +2075,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -2206,8 +2206,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -2336,8 +2336,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -2468,8 +2468,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -2599,8 +2599,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -2724,8 +2724,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment
@@ -2848,8 +2848,8 @@ paths:
         '422':
           description: 'invalid request: what was wrong and what is accepted (nearest valid names for
             an unknown intent or object). Also for a schema-valid request over a combined limit (details[].type):
-            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES),
-            position_reach (object_position out of reach for the body shape), unknown_uploaded_object
+            work_limit (num_samples x keyframes <= 240), output_limit (frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES;
+            <= 600 for fbx), position_reach (object_position out of reach for the body shape), unknown_uploaded_object
             (an upload id with no uploaded object: never uploaded, or evicted), sample_range (bvh: sample
             below num_samples), chain_limit (segments: a segment''s keyframes taken from the request''s
             over the segment limit, or the chain over its keyframe limit), chain_hands (an offhand segment

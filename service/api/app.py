@@ -45,7 +45,7 @@ Synthesises full-body human motion handling a hand-held object, driven by an int
 
 **Limits.** keyframes 2-60, fps 1-120, num_samples 1-16, num_samples x keyframes <= 240,
 frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES (1000 by default; frames = floor((keyframes - 1) x
-fps / keyframe_fps) + 1), object_position within reach, request bodies <= IMOS_MAX_BODY_BYTES
+fps / keyframe_fps) + 1; an FBX file <= 600), object_position within reach, request bodies <= IMOS_MAX_BODY_BYTES
 (16 KiB by default; 413 above). The combined limits give 422 with the limit in `details[].type`
 (work_limit, output_limit, position_reach).
 

@@ -46,7 +46,7 @@ _ERRORS = {
     422: {"model": ErrorResponse, "description": "invalid request: what was wrong and what is accepted "
           "(nearest valid names for an unknown intent or object). Also for a schema-valid request over a "
           "combined limit (details[].type): work_limit (num_samples x keyframes <= 240), output_limit "
-          "(frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES), position_reach (object_position out of reach "
+          "(frames x num_samples <= IMOS_MAX_OUTPUT_FRAMES; <= 600 for fbx), position_reach (object_position out of reach "
           "for the body shape), unknown_uploaded_object (an upload id with no uploaded object: never uploaded, "
           "or evicted), sample_range (bvh: sample below num_samples), chain_limit (segments: a segment's "
           "keyframes taken from the request's over the segment limit, or the chain over its keyframe limit), "

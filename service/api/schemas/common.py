@@ -12,9 +12,25 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, Field, StrictFloat
 from pydantic_core import PydanticCustomError
 
-from service.limits import (CHAIN_KEYFRAMES_MAX, FPS_DEFAULT, FPS_MAX, FPS_MIN, KEYFRAMES_DEFAULT, KEYFRAMES_MAX,
-                            KEYFRAMES_MIN, POSITION_BOUND, SAMPLES_MAX, SAMPLES_MIN, SEED_MAX, SEGMENT_KEYFRAMES_MAX,
-                            SEGMENT_KEYFRAMES_MIN, SEGMENTS_MAX, SEGMENTS_MIN, WORK_MAX)
+from service.limits import (
+    CHAIN_KEYFRAMES_MAX,
+    FBX_MAX_OUTPUT_FRAMES,
+    FPS_DEFAULT,
+    FPS_MAX,
+    FPS_MIN,
+    KEYFRAMES_DEFAULT,
+    KEYFRAMES_MAX,
+    KEYFRAMES_MIN,
+    POSITION_BOUND,
+    SAMPLES_MAX,
+    SAMPLES_MIN,
+    SEED_MAX,
+    SEGMENT_KEYFRAMES_MAX,
+    SEGMENT_KEYFRAMES_MIN,
+    SEGMENTS_MAX,
+    SEGMENTS_MIN,
+    WORK_MAX,
+)
 from service.objects.ids import ID_PATTERN, ID_SCHEMA_PATTERN
 from service.vocabulary import INTENTS, OBJECTS
 
@@ -69,6 +85,8 @@ def limits() -> dict[str, Any]:
                             "note": "metres, relative to the character; must also be within reach"},
         "output_frames": {"note": "frames x num_samples of one response <= IMOS_MAX_OUTPUT_FRAMES "
                           "(1000 by default; GET /readyz gives keyframe_fps)"},
+        "fbx_output_frames": {"max": FBX_MAX_OUTPUT_FRAMES, "note": "frames x num_samples of one FBX file "
+                              "(Blender converts it frame by frame), or IMOS_MAX_OUTPUT_FRAMES if lower"},
         **chain_limits(),
     }
 
