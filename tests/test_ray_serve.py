@@ -1,12 +1,14 @@
 """The app on Ray Serve (service/deploy/ray_serve.py): one local Ray (2 CPUs), 2 replicas for the
-whole module. Both answer (X-Replica-Id); a motion made through one is fetched through the other
-(the shared store); the same request gives the same bytes on each; /metrics through the proxy
-has every replica; the service shuts down cleanly. Skipped where the `ray` extra is not
-installed (CI installs it: .ci/run)."""
+whole module, behind the ingress that `imos serve --ray` uses (IMOS_RAY_INGRESS: HAProxy by
+default; `proxy` runs the same tests behind Serve's Python proxy). Both answer (X-Replica-Id); a
+motion made through one is fetched through the other (the shared store); the same request gives
+the same bytes on each; /metrics through the ingress has every replica; the service shuts down
+cleanly. Skipped where the `ray` extra is not installed (CI installs it: .ci/run)."""
 
 from __future__ import annotations
 
 import importlib.util
+import os
 import socket
 import sys
 import time
@@ -65,6 +67,20 @@ def test_serve_ray_refuses_what_does_not_fit(argv, message):
 
 
 @needs_ray
+def test_the_ingress_is_haproxy_or_proxy_and_a_local_one_takes_no_fixed_port(monkeypatch):
+    from service.deploy.ray_serve import ingress_env
+
+    monkeypatch.setenv("IMOS_RAY_INGRESS", "nginx")
+    with pytest.raises(ValueError, match="expected one of haproxy, proxy"):
+        ingress_env()
+    local = ingress_env("haproxy")
+    with socket.socket() as s:  # the fallback proxy's port (Ray's default: 8500 for every local Ray) is free
+        s.bind(("127.0.0.1", int(local["RAY_SERVE_FALLBACK_PROXY_HTTP_PORT"])))
+    assert "RAY_SERVE_FALLBACK_PROXY_HTTP_PORT" not in ingress_env("haproxy", local=False)
+    assert ingress_env("proxy")["RAY_SERVE_ENABLE_HA_PROXY"] == "0"
+
+
+@needs_ray
 def test_the_serve_config_is_valid_and_builds():
     import yaml
     from ray import serve
@@ -96,12 +112,14 @@ def cluster(tmp_path_factory):
     from ray import serve
 
     from service.config import get_settings
-    from service.deploy.ray_serve import APP_NAME, build_app
+    from service.deploy.ray_serve import APP_NAME, build_app, ingress_env
 
     if not (get_settings().model_dir / "manifest.json").is_file():
         pytest.xfail(f"no model bundle at {get_settings().model_dir}")
     store = tmp_path_factory.mktemp("shared-store")
     port = _free_port()
+    saved = dict(os.environ)
+    os.environ.update({k: v for k, v in ingress_env().items() if k not in os.environ})  # as serve_ray does
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
     try:
         serve.start(http_options={"host": "127.0.0.1", "port": port})
@@ -113,6 +131,8 @@ def cluster(tmp_path_factory):
         if ray.is_initialized():
             serve.shutdown()
             ray.shutdown()
+        os.environ.clear()
+        os.environ.update(saved)
 
 
 def _until_replica(send, want=lambda rid: True) -> httpx.Response:
@@ -192,7 +212,16 @@ def test_the_service_shuts_down_cleanly(cluster):
     serve.delete("imos")  # each replica's lifespan shutdown stops its model runtime
     assert "imos" not in serve.status().applications
     assert list(folder.rglob("*.prom")) == []  # both replicas ran their shutdown
-    assert client.get("/healthz").status_code == 404  # the proxy routes nothing any more
+    # The ingress routes nothing any more: no replica answers; HAProxy says 500 (no server: Serve's
+    # mapping of HAProxy's own 503) until its route table has lost the app, then 404.
+    deadline = time.monotonic() + 15
+    while True:
+        r = client.get("/healthz")
+        assert "x-replica-id" not in r.headers and r.status_code in (404, 500), (r.status_code, r.headers)
+        if r.status_code == 404 or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    assert r.status_code == 404
     serve.shutdown()
     ray.shutdown()
     assert not ray.is_initialized()

@@ -15,11 +15,18 @@ service/api/shared_store.py: a folder on one host, a shared volume across hosts)
 the metrics (service/deploy/cluster_metrics.py). Motion ids and bytes depend only on the request
 and the model, so any replica serves any id with the same bytes.
 
-Probes behind the Serve proxy: /healthz (the replica that answers is alive), /readyz (it has its
+How requests reach a replica (IMOS_RAY_INGRESS, `ingress_env`): `haproxy` (the default) is Ray
+Serve's HAProxy ingress: HAProxy (C) on the HTTP port, load-balancing (least connections) onto
+an HTTP server inside each replica (Serve's direct ingress). `proxy` is Serve's Python proxy
+actor, which hands every request to a replica as a Ray actor call: on the 2-core VM it cost
+about as much CPU per request as the model (README "Scale out" has the figures).
+
+Probes behind the ingress: /healthz (the replica that answers is alive), /readyz (it has its
 model; Serve sends nothing to a replica before that), /metrics (every replica's series, labelled
 `replica`). Admission: a replica takes MAX_ONGOING_REQUESTS requests at once (one generates, the
-rest wait in its queue, IMOS_DEADLINE_S applies); the proxy holds up to IMOS_QUEUE_SIZE more and
-refuses beyond that with 503 + Retry-After, as one server does.
+rest wait in its queue, IMOS_DEADLINE_S applies); IMOS_QUEUE_SIZE more wait (in each replica
+under `haproxy`, in the proxy under `proxy`) and beyond that the answer is 503 + Retry-After, as
+one server's.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ import asyncio
 import logging
 import os
 import re
+import socket
 
 from ray import serve
 from ray.serve.config import AutoscalingConfig, BackpressureConfig
@@ -48,11 +56,46 @@ MAX_ONGOING_REQUESTS = 4
 TARGET_ONGOING_REQUESTS = 2  # autoscaling: a replica busy with one generation and one waiting
 RETRY_AFTER_S = 1
 _AUTOSCALE = re.compile(r"^(\d+):(\d+)$")
+INGRESSES = ("haproxy", "proxy")
+# Serve's own access log (a line per request in every process it passes) off: the app logs.
+LOGGING = {"enable_access_log": False}
 
 
 def replica_settings(settings: Settings) -> Settings:
     """One model runtime per replica, in the replica's process, with one intra-op thread."""
     return settings.replace(workers=1, worker_mode="thread", torch_threads=1, ort_threads=1)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def ingress_env(ingress: str | None = None, *, local: bool = True) -> dict[str, str]:
+    """Ray settings for the Serve processes, to be in the environment of whoever starts Ray (the
+    raylet passes it to every worker): `ray start` on a cluster, `ray.init` for a local one.
+
+    `haproxy`: Serve's HAProxy ingress with its throughput settings (direct ingress into each
+    replica, no request-path logging to stderr, HAProxy's per-request metrics log off: /metrics
+    is the app's). `proxy`: Serve's Python proxy. Both: Ray's workers at the scheduling priority
+    of a plain `imos serve` (Ray starts them at nice 15, so any other program on the machine
+    comes first). `local`: one machine, possibly beside other local Rays (tests, benchmarks):
+    HAProxy's fallback proxy on a free port instead of 8500, and a short drain on shutdown (no
+    load balancer elsewhere has to learn that a replica goes)."""
+    ingress = ingress or os.environ.get("IMOS_RAY_INGRESS", "haproxy")
+    if ingress not in INGRESSES:
+        raise ValueError(f"IMOS_RAY_INGRESS={ingress!r}: expected one of {', '.join(INGRESSES)}")
+    env = {"RAY_worker_niceness": "0"}
+    if ingress == "haproxy":
+        env.update(RAY_SERVE_ENABLE_HA_PROXY="1", RAY_SERVE_THROUGHPUT_OPTIMIZED="1",
+                   RAY_SERVE_HAPROXY_METRICS_ENABLED="0")
+        if local:
+            env.update(RAY_SERVE_FALLBACK_PROXY_HTTP_PORT=str(_free_port()),
+                       RAY_SERVE_DIRECT_INGRESS_MIN_DRAINING_PERIOD_S="1")
+    else:
+        env.update(RAY_SERVE_ENABLE_HA_PROXY="0", RAY_SERVE_THROUGHPUT_OPTIMIZED="0")
+    return env
 
 
 def parse_autoscale(text: str) -> tuple[int, int]:
@@ -91,7 +134,8 @@ class ReplicaGateway(Gateway):
 
 
 @serve.deployment(name=DEPLOYMENT_NAME, ray_actor_options={"num_cpus": 1}, max_ongoing_requests=MAX_ONGOING_REQUESTS,
-                  health_check_period_s=10, health_check_timeout_s=30, graceful_shutdown_timeout_s=20)
+                  health_check_period_s=10, health_check_timeout_s=30, graceful_shutdown_timeout_s=20,
+                  logging_config=LOGGING)
 @serve.ingress()
 class ImosReplica:
     async def __init__(self, env: dict[str, str] | None = None) -> None:
@@ -164,19 +208,25 @@ def build_app(args: dict | None = None):
 
 def serve_ray(host: str = "127.0.0.1", port: int = 8000, *, replicas: int | None = None,
               autoscale: str | None = None, stop=None) -> None:
-    """`imos serve --ray`: Ray (RAY_ADDRESS's cluster, else a local one), Serve's proxy on
-    host:port, the app deployed; runs until SIGINT/SIGTERM (or `stop`, an Event), then shuts down."""
+    """`imos serve --ray`: Ray (RAY_ADDRESS's cluster, else a local one), Serve's ingress on
+    host:port, the app deployed; runs until SIGINT/SIGTERM (or `stop`, an Event), then shuts down.
+    A local Ray gets `ingress_env()` (RAY_* variables already set win); a cluster has whatever
+    its `ray start` had."""
     import signal
     import threading
 
     import ray
 
     stop = stop or threading.Event()
-    ray.init(address=os.environ.get("RAY_ADDRESS"), include_dashboard=False, log_to_driver=True)
+    address = os.environ.get("RAY_ADDRESS")
+    if not address:
+        for k, v in ingress_env().items():
+            os.environ.setdefault(k, v)
+    ray.init(address=address, include_dashboard=False, log_to_driver=True)
     for sig in (signal.SIGINT, signal.SIGTERM):  # after ray.init, which installs handlers of its own
         signal.signal(sig, lambda *_: stop.set())
     try:
-        serve.start(http_options={"host": host, "port": port})
+        serve.start(http_options={"host": host, "port": port}, logging_config=LOGGING)
         serve.run(build_app({"replicas": replicas, "autoscale": autoscale}), name=APP_NAME, route_prefix="/")
         log.warning("imos on Ray Serve: http://%s:%d (%s)", host, port,
                     f"autoscale {autoscale}" if autoscale else f"{replicas or 1} replicas")
