@@ -18,6 +18,12 @@ x-imos: &imos
     IMOS_STORE_BACKEND: shared
     IMOS_STORE_DIR: /var/lib/imos/motions
     RAY_USAGE_STATS_ENABLED: "0"
+    # Serve's HAProxy ingress (service/deploy/ray_serve.py `ingress_env`): HAProxy on :8000 straight
+    # onto an HTTP server in each replica; read by `ray start`, so head and worker both have it.
+    RAY_SERVE_ENABLE_HA_PROXY: "1"
+    RAY_SERVE_THROUGHPUT_OPTIMIZED: "1"
+    RAY_SERVE_HAPROXY_METRICS_ENABLED: "0"
+    RAY_worker_niceness: "0"
     # Ray 2.61 starts no cluster without a token; head and worker share this one.
     RAY_AUTH_TOKEN: ${RAY_AUTH_TOKEN:?export RAY_AUTH_TOKEN=$(openssl rand -hex 32) first}
   volumes:

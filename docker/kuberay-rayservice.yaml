@@ -6,6 +6,9 @@
 # The image: docker/Dockerfile built with EXTRAS=ray (docker/build-local.sh --ray), pushed where the
 # cluster pulls from. serveConfigV2 is service/deploy/serve.yaml's application. The motion store is
 # a ReadWriteMany volume mounted on the head and every worker (service/api/shared_store.py).
+# Every Ray container has Serve's HAProxy ingress on (the env below, read by `ray start`): HAProxy
+# on port 8000 of each pod, straight onto an HTTP server in each replica, no Python proxy hop
+# (service/deploy/ray_serve.py `ingress_env`; README "Scale out").
 apiVersion: v1
 kind: PersistentVolumeClaim
 metadata:
@@ -51,6 +54,10 @@ spec:
           containers:
             - name: ray-head
               image: imos-service:0.1.0-ray
+              env: &ingress
+                - {name: RAY_SERVE_ENABLE_HA_PROXY, value: "1"}
+                - {name: RAY_SERVE_THROUGHPUT_OPTIMIZED, value: "1"}
+                - {name: RAY_SERVE_HAPROXY_METRICS_ENABLED, value: "0"}
               resources:
                 requests: {cpu: "1", memory: 2Gi}
                 limits: {cpu: "1", memory: 2Gi}
@@ -76,6 +83,7 @@ spec:
             containers:
               - name: ray-worker
                 image: imos-service:0.1.0-ray
+                env: *ingress
                 resources:
                   requests: {cpu: "1", memory: 2Gi}
                   limits: {cpu: "1", memory: 2Gi}
