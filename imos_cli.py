@@ -129,11 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from service.config import apply_thread_settings
-
-    apply_thread_settings()
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+    return service_cli.main(argv, build_parser())
 
 
 if __name__ == "__main__":

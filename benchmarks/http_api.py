@@ -88,6 +88,16 @@ def start_server(port: int, env: dict[str, str] | None = None, log_path: Path | 
         env=full_env, stdout=out, stderr=subprocess.STDOUT, cwd=str(Path(__file__).resolve().parents[1]))
 
 
+def stop_server(proc: subprocess.Popen, timeout: float = 30.0) -> None:
+    """SIGTERM (uvicorn's graceful shutdown), SIGKILL after `timeout` s."""
+    proc.terminate()
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def _p50(xs: list[float]) -> float:
     return round(statistics.median(xs), 2) if xs else float("nan")
 
@@ -198,12 +208,7 @@ def run_http_benchmark(url: str | None = None, repeats: int = 21, env: dict[str,
         start_s = round(time.perf_counter() - t, 2)
         result = measure(url, repeats)
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop_server(proc, timeout=20.0)
     return {**result, "http_server": "imos serve (uvicorn, 1 server process), loopback", "http_server_start_s": start_s,
             "http_model": ready.get("model")}
 

@@ -26,8 +26,6 @@ import itertools
 import json
 import os
 import shutil
-import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -295,23 +293,6 @@ def check_loopback(url: str) -> str:
     return url.rstrip("/")
 
 
-def start_server(port: int, env: dict[str, str], log_path: Path) -> subprocess.Popen:
-    """`imos serve` (uvicorn, the service's connection bounds) on 127.0.0.1:port."""
-    cmd = [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1", "--port", str(port),
-           "--log-level", "warning", "--no-access-log"]
-    return subprocess.Popen(cmd, env={**os.environ, **env}, stdout=open(log_path, "wb"), stderr=subprocess.STDOUT,
-                            cwd=str(Path(__file__).resolve().parents[1]))
-
-
-def stop_server(proc: subprocess.Popen) -> None:
-    proc.terminate()
-    try:
-        proc.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-
-
 async def _metric(url: str, name: str) -> float:
     conn = Conn(*_host_port(url), timeout=10.0)
     try:
@@ -360,7 +341,7 @@ async def measure(url: str, args, pid: int | None) -> dict:
 
 
 def run(args) -> dict:
-    from benchmarks.http_api import free_port, wait_ready
+    from benchmarks.http_api import free_port, start_server, stop_server, wait_ready
 
     if args.url:
         url = check_loopback(args.url)

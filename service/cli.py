@@ -99,11 +99,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
+    """Run a command of `parser` (default: these alone), torch's threads pinned first."""
     from service.config import apply_thread_settings
 
     apply_thread_settings()
-    args = build_parser().parse_args(argv)
+    args = (parser or build_parser()).parse_args(argv)
     return args.func(args)
 
 
