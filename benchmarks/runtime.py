@@ -50,11 +50,15 @@ def _inputs(manifest: dict, batch: int, n_frames: int, seed: int = 0) -> dict[st
     obj = np.concatenate([np.broadcast_to([0.0, 0.8, 0.35], (batch, n_frames, 3)),
                           np.broadcast_to(ident, (batch, n_frames, 6))], -1).astype(np.float32)
     lat = manifest["latent"]["arm"] + manifest["latent"]["body"]
-    return {"onehot": onehot, "text": table[rng.integers(0, len(table), batch)],
-            "shape": np.full((batch, 6), 0.5, np.float32),
-            "pose0": np.ascontiguousarray(pose0, np.float32),
-            "root0": np.broadcast_to(np.array([0.0, 0.9, 0.0], np.float32), (batch, 3)).copy(), "obj": obj,
-            "noise": rng.standard_normal((batch, n_frames - 1, lat)).astype(np.float32)}
+    x = {"onehot": onehot, "text": table[rng.integers(0, len(table), batch)],
+         "shape": np.full((batch, 6), 0.5, np.float32),
+         "pose0": np.ascontiguousarray(pose0, np.float32),
+         "root0": np.broadcast_to(np.array([0.0, 0.9, 0.0], np.float32), (batch, 3)).copy(), "obj": obj,
+         "noise": rng.standard_normal((batch, n_frames - 1, lat)).astype(np.float32)}
+    # the holding hands at the grasp [left, right]: left, right or both (as model_export.export.parity_inputs)
+    hands = np.eye(3, 2, dtype=np.float32)[rng.integers(0, 3, batch)]
+    hands[hands.sum(-1) == 0] = 1.0
+    return {**x, "hands": hands}
 
 
 def bench_networks(bundle_dir: Path, repeats: int = 50, threads: int = 1) -> dict:
@@ -70,11 +74,11 @@ def bench_networks(bundle_dir: Path, repeats: int = 50, threads: int = 1) -> dic
     x1, x8 = _inputs(bundle.manifest, 1, n), _inputs(bundle.manifest, 8, n, seed=1)
 
     def ort_rollout(x):
-        phi = net.encode(x["onehot"], x["text"], x["shape"])
+        phi = net.encode(x["onehot"], x["text"], x["shape"], x["hands"])
         return net.rollout(phi, x["pose0"], x["root0"], x["obj"][:, 0], x["noise"], n, obj_traj=x["obj"])
 
     k = net.k
-    phi1 = net.encode(x1["onehot"], x1["text"], x1["shape"])
+    phi1 = net.encode(x1["onehot"], x1["text"], x1["shape"], x1["hands"])
     past_pose = np.repeat(x1["pose0"][:, None], k, 1)
     past_obj, past_root = x1["obj"][:, :k].copy(), x1["root0"][:, None].repeat(k, 1)
 
