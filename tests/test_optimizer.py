@@ -439,3 +439,37 @@ def test_offhand_in_a_mixed_batch(body, landmarks, rest, cube, two_hand_pose):
     hand_r = w[:, J["hand_r"]].double()
     expected = hand_r[-1] @ torch.linalg.inv(hand_r[0]) @ scene.object_pose.double()
     assert _pose_error(mixed[-1].object_pose[1], expected)[0] < 1e-3  # the second sample's cube went with the right hand
+
+
+def test_two_handed_hold_keeps_the_grasp_fingers(body, landmarks, rest, cube, two_hand_pose):
+    """Both hands on the cube, the hands disagreeing (the left arm drifts and its wrist turns against
+    the right): the object is fitted between them, but no hand's fingers move (the runtime's two-hand
+    grip puts each hand back on its grasp, where the grasp's fingers fit; fingers fitted to the
+    disagreement curled into the object by up to max_finger_offset). A one-handed sample of the same
+    batch follows its own hand, and `two_hand_fingers=True` fits the fingers of two hands too."""
+    rot0, pose = two_hand_pose
+    frames = 8
+    rots = []
+    for t in range(frames):
+        r = rot0.clone()
+        r[J["upperarm_l"]] = rot0[J["upperarm_l"]] @ _rot([0.01 * t, 0.0, 0.015 * t])
+        r[J["hand_l"]] = rot0[J["hand_l"]] @ _rot([0.0, 0.04 * t, 0.03 * t])
+        rots.append(r)
+    scene = _scene(body, landmarks, rest, cube, torch.stack(rots), torch.zeros(frames, 3), pose, [True, True])
+    opt, _, results, poses = _run(scene)
+    g = scene.grasp_fingers
+    for r in results:
+        assert r.holding[0].tolist() == [True, True]
+        assert float((r.fingers[0] - g).abs().max()) < 1e-6
+    # the object did follow the hands (between them, not left behind)
+    assert _pose_error(poses[-1:], poses[:1])[1] > 1.0
+    _, _, fitted, _ = _run(scene, two_hand_fingers=True)
+    assert float((fitted[-1].fingers[0] - g).abs().max()) > 1e-3  # the scene does pull on the fingers
+    # a mixed batch: sample 0 holds with both hands, sample 1 with the right only
+    w = scene.world
+    state = opt.start(rest, w[:1].expand(2, -1, -1, -1), g[None].expand(2, -1, -1, -1),
+                      scene.object_pose[None].expand(2, -1, -1), torch.tensor([[True, True], [False, True]]))
+    mixed = [opt.step(state, w[t:t + 1].expand(2, -1, -1, -1)) for t in range(1, frames)]
+    assert float((mixed[-1].fingers[0] - g).abs().max()) < 1e-6
+    assert float((mixed[-1].object_pose[0] - results[-1].object_pose[0]).abs().max()) < 1e-4
+    assert _pose_error(mixed[-1].object_pose[1], scene.object_pose)[0] < 1e-3  # it rides with the still right hand

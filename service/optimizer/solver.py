@@ -197,7 +197,11 @@ class ObjectOptimizer:
     grasp-frame vertex distances (m); iterations: the Gauss-Newton budget per frame; tolerance:
     early stop once the rotation step is below it (rad; the rest of the problem is linear, and the
     next step would be ~2 tolerance^2);
-    finger_dof: 'hinge' (one flexion angle per finger joint, 15 per hand) or 'full' (3 per joint).
+    finger_dof: 'hinge' (one flexion angle per finger joint, 15 per hand) or 'full' (3 per joint);
+    two_hand_fingers: also fit the fingers of a two-handed hold. Off by default: the runtime's
+    two-hand grip re-solves both arms so that each hand keeps its grasp on the fitted object, where
+    the grasp's own fingers fit; fingers fitted to the networks' disagreeing hands instead curl into
+    the object frame after frame (by up to `max_finger_offset`).
     """
 
     def __init__(self, body: BodyModel, landmarks: Landmarks, object_vertices, object_faces=None, *,
@@ -206,8 +210,9 @@ class ObjectOptimizer:
                  max_finger_offset: float | None = 0.5, relinearise_angle: float = 0.08,
                  rejacobian_angle: float = 0.05, far_distance: float = 0.05, strain_rms: float = 0.005,
                  switch_high: float = 0.6, switch_low: float = 0.4, switch_frames: int = 2,
-                 dtype: torch.dtype = torch.float64) -> None:
+                 two_hand_fingers: bool = False, dtype: torch.dtype = torch.float64) -> None:
         self.dtype = dtype
+        self.two_hand_fingers = bool(two_hand_fingers)
         self.weights = weights if isinstance(weights, Weights) else Weights(**(weights or {}))
         self.tau, self.iterations, self.tolerance = tau, max(1, int(iterations)), tolerance
         self.max_finger_step, self.max_finger_offset = max_finger_step, max_finger_offset
@@ -580,6 +585,9 @@ class ObjectOptimizer:
             d = torch.where(h_sel[..., None, None, None], d, wk.fingers)
             attach = torch.where(h_sel[..., None, None], attach, wk.attach)
             theta = theta * h_sel[..., None]
+        if n == 2:  # a two-handed hold keeps the grasp's attachments (see `_two_hand_start`)
+            both = None if wk.mask is None else hold[:, sel].all(1)
+            attach = wk.attach if both is None else torch.where(both[:, None, None, None], wk.attach, attach)
         # the state, in place (the previous frame's results are copies)
         state.object_pose = pose
         wk.fingers.copy_(d)
@@ -661,11 +669,15 @@ class ObjectOptimizer:
         self._fill_finger_rows(wk.jac, jf, wk.mask)
         state.drift = [0.0 if relinearise else state.drift[0], 0.0]
 
-    @staticmethod
-    def _fill_finger_rows(jac: torch.Tensor, jf: torch.Tensor, mask: torch.Tensor | None) -> None:
+    def _fill_finger_rows(self, jac: torch.Tensor, jf: torch.Tensor, mask: torch.Tensor | None) -> None:
         """Write each hand's whitened finger Jacobian jf (B, n, K, 3, V) into its rows and columns of
-        the joint Jacobian (B, nK + 7, n, 3, V)."""
+        the joint Jacobian (B, nK + 7, n, 3, V). Without `two_hand_fingers`, a sample that holds with
+        both hands gets no finger rows: its fingers keep the grasp's (the step's finger part is 0)."""
         n, k = jf.shape[1], jf.shape[2]
+        if n == 2 and not self.two_hand_fingers:
+            if mask is None:  # every sample holds with both hands
+                return
+            mask = mask * (mask.sum(1, keepdim=True) < 2)
         if mask is not None:
             jf = jf * mask[..., None, None, None]
         for h in range(n):

@@ -127,7 +127,9 @@ class GraspStage:
         from service.ik import PoseBuilder
 
         attach = {side: g.hands[side].hand_in_object for side in ("left", "right")}
-        arm_ids = {side: [self.body.joint(f"{n}_{side[0]}") for n in ("upperarm", "lowerarm", "hand")]
+        # the clavicle too: solve_arm lets the shoulder girdle help a short reach (without it the
+        # hand lands up to several cm off its grasp, into the object)
+        arm_ids = {side: [self.body.joint(f"{n}_{side[0]}") for n in ("clavicle", "upperarm", "lowerarm", "hand")]
                    for side in ("left", "right")}
         rest_rot = rest.bone_poses[0, :, :3, :3]
 
