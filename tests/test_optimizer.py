@@ -473,3 +473,41 @@ def test_two_handed_hold_keeps_the_grasp_fingers(body, landmarks, rest, cube, tw
     assert float((mixed[-1].fingers[0] - g).abs().max()) < 1e-6
     assert float((mixed[-1].object_pose[0] - results[-1].object_pose[0]).abs().max()) < 1e-4
     assert _pose_error(mixed[-1].object_pose[1], scene.object_pose)[0] < 1e-3  # it rides with the still right hand
+
+
+def test_offhand_receiving_fingers_are_opened_out_of_the_object(body, landmarks, rest, cube, two_hand_pose):
+    """The left hand takes the cube over with its fingers curled into it: before its grasp is taken
+    its fingers are opened just out of the cube (service/optimizer/handover.py), so the penetration
+    is not kept for the rest of the motion; without the object's faces (no signed distances) it is."""
+    rot0, pose = two_hand_pose
+    frames = 10
+    rots = []
+    for t in range(frames):
+        r = rot0.clone()
+        if t > 5:
+            r[J["upperarm_r"]] = rot0[J["upperarm_r"]] @ _rot([0.0, 0.0, -0.1 * (t - 5)])
+        rots.append(r)
+    axes = ObjectOptimizer(body, landmarks, cube[0], cube[1]).rig.prepare(rest).axes[0, :, :, 0].float()  # (2, 15, 3)
+    fingers = torch.eye(3).expand(30, 3, 3).clone()
+    fingers[:15] = roma.rotvec_to_rotmat(axes[0] * 0.9)  # the left hand's fingers curled hard
+    f = torch.arange(frames, dtype=torch.float32)
+    prob = torch.stack([torch.sigmoid(3.0 * (f - 2.5)), 1 - torch.sigmoid(3.0 * (f - 3.5))], 1)
+    scene = _scene(body, landmarks, rest, cube, torch.stack(rots), torch.zeros(frames, 3), pose, [False, True],
+                   prob, fingers=fingers)
+
+    def left_penetration(results, poses, t):
+        rot = scene.rotations[t].clone()
+        rot[FID] = results[t - 1].fingers[0]
+        w = _world(body, rest, rot[None], torch.zeros(1, 3))
+        v = body.skin(rest, w[None], landmarks.hand_vertices_sparse["left"])[0, 0]
+        return float(quality.penetration_depth(v, poses[t], cube[0], cube[1]))
+
+    v0 = body.skin(rest, scene.world[None, :1], landmarks.hand_vertices_sparse["left"])[0, 0]
+    assert float(quality.penetration_depth(v0, scene.object_pose, cube[0], cube[1])) > 0.005  # curled into it
+    _, _, results, poses = _run(scene)
+    k = next(t + 1 for t, r in enumerate(results) if r.holding[0].tolist() == [True, False])
+    assert all(left_penetration(results, poses, t) < 0.002 for t in range(k, frames))
+    opt = ObjectOptimizer(body, landmarks, cube[0], None)  # no faces: the fingers stay where they were
+    _, kept = bench.run_optimizer(scene, opt)
+    kept_poses = torch.stack([scene.object_pose] + [r.object_pose[0] for r in kept]).double()
+    assert left_penetration(kept, kept_poses, frames - 1) > 0.005

@@ -53,6 +53,7 @@ from service.body.landmarks import Landmarks
 from service.body.model import BodyModel, RestBody
 from service.optimizer.energy import GraspModel, HandRest, HandRig, _rigid_inverse, grasp_model, object_moments
 from service.optimizer.energy import bmm as _bmm
+from service.optimizer.handover import open_fingers
 
 SIDES = ("left", "right")
 
@@ -231,6 +232,7 @@ class ObjectOptimizer:
         self._rest_cache: dict[tuple, HandRest] = {}
         self._static_cache: dict[tuple, dict] = {}
         self._c = _constants(dtype)
+        self._query = None  # the object's MeshQuery, for the offhand handover (`_mesh_query`)
 
     @property
     def num_axes(self) -> int:
@@ -393,6 +395,17 @@ class ObjectOptimizer:
         state.prev_world = world
         self._grasp_flags(state, torch.ones(b, dtype=torch.bool))
         return state
+
+    def _mesh_query(self):
+        """Exact signed distances to the object (built on first use; None without faces or for
+        'full' finger DoF, whose axes are not the flexion axes the handover opens)."""
+        if self.object_faces is None or self.rig.finger_dof != "hinge":
+            return None
+        if self._query is None:
+            from service.geometry import MeshQuery
+
+            self._query = MeshQuery(self.object_vertices.float(), self.object_faces)
+        return self._query
 
     @property
     def world_joints(self) -> list[int]:
@@ -722,6 +735,14 @@ class ObjectOptimizer:
                 continue
             take, rows_t = idx[near], torch.zeros_like(rows)
             rows_t[take] = True
+            query = self._mesh_query()
+            if query is not None:  # its relaxed fingers opened out of the object first (handover.py)
+                hr_t = state.hand_rest.take(take)
+                opened = open_fingers(self.rig, query, hr_t, world[take], state.fingers[take, recv],
+                                      state.object_pose[take], recv)
+                state.fingers[take, recv] = opened
+                gm, qh, dh = self._take_grasp(hr_t, world[take], opened[:, None], state.object_pose[take], sel)
+                near = torch.ones(len(take), dtype=torch.bool)
             # the receiving hand's grasp, taken where the object is now
             grasp = GraspModel(**{f: v.clone() for f, v in vars(state.grasp).items()})
             for f, v in vars(gm).items():
