@@ -92,6 +92,22 @@ def test_fbx_at_another_rate_and_without_the_mesh(blender, body, rest, motions, 
     check_skinned(r, meshes=1)
 
 
+def test_fbx_at_a_rate_with_no_small_fraction(blender, body, rest, motions, tmp_path):
+    """Any fps in 1-120 is a valid request: 16.5076... as the fraction 15187/920 made Blender's
+    export hang past the worker's timeout (a fuzzer's request); it is written at that rate."""
+    from service.runtime.interpolate import interpolate_motion
+
+    fps, clips = 16.507608774962605, names(1)
+    data = fbx.motion_to_fbx(motions[:1], body, rest, fps=fps, include_mesh=False, object_mesh=object_mesh(),
+                             clip_names=clips)
+    r = read_back(blender, data, tmp_path, ".fbx")
+    assert abs(r["fps"] - fps) < 1e-6 * fps
+    m = interpolate_motion(motions[0], fps)
+    takes = {t["name"]: t for t in r["takes"]}
+    t = takes["Armature|" + clips[0]]
+    assert t["frame_end"] - t["frame_start"] + 1 == m.num_frames
+
+
 def test_mixamo_fbx_round_trip(blender, body, rest, motions, tmp_path):
     from service.body.mixamo import MIXAMO_SOURCE
     from service.export import export_file

@@ -24,7 +24,6 @@ from __future__ import annotations
 import json
 import sys
 import traceback
-from fractions import Fraction
 
 bpy = None  # Blender's module, imported by main(): service/export/fbx.py reads MARK without Blender
 MARK = "@@imos-blender@@ "
@@ -32,9 +31,11 @@ MARK = "@@imos-blender@@ "
 
 def _fresh(fps: float) -> None:
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    rate = Fraction(fps).limit_denominator(1001)
-    bpy.context.scene.render.fps = rate.numerator
-    bpy.context.scene.render.fps_base = rate.denominator
+    # The nearest whole rate and a base that makes it exact (Blender's own presets: 29.97 is 30
+    # over 1.001). A rate such as 16.5076 as the fraction 15187/920 made Blender's FBX export hang
+    # (over 120 s for a 4-keyframe file).
+    whole = max(1, round(fps))
+    bpy.context.scene.render.fps, bpy.context.scene.render.fps_base = whole, whole / fps
 
 
 def _scene_fps() -> float:
