@@ -248,7 +248,10 @@ def test_http_refusals(client):
     assert big.status_code == 413
     assert client.get("/v1/objects/obj_" + "0" * 24).status_code == 404
     assert client.get("/v1/objects/obj_" + "0" * 24 + ".glb").status_code == 404
-    r = client.post("/v1/motions", json={"intent": "lift", "object": "obj_" + "0" * 24, "keyframes": 3})
-    assert r.status_code == 422 and "no uploaded object" in r.json()["message"]
+    missing = {"intent": "lift", "object": "obj_" + "0" * 24, "keyframes": 3}
+    for r in (client.post("/v1/motions", json=missing), client.post("/v1/motions/stream", json=missing),
+              client.get("/v1/motions.glb?intent=lift&object=obj_" + "0" * 24)):
+        assert r.status_code == 422 and "no uploaded object" in r.json()["message"], r.text
+        assert r.json()["details"][0]["type"] == "unknown_uploaded_object"
     r = client.post("/v1/motions", json={"intent": "lift", "object": "obj_../../etc", "keyframes": 3})
     assert r.status_code == 422

@@ -26,7 +26,7 @@ from typing import Any
 from service.api.admission import Admission, ClientGone
 from service.api.documents import links, now_ms
 from service.api.engine import intent_unresolved_error, load_resolver, resolve_or_raise
-from service.api.errors import ApiError, short
+from service.api.errors import ApiError, runtime_request_error, short
 from service.api.loading import BackgroundLoaded, ModelIdentity
 from service.api.metrics import Metrics
 from service.api.schemas import SEED_MAX, MotionCreate, MotionSpec, output_frames
@@ -143,9 +143,21 @@ class Gateway(BackgroundLoaded):
     async def resolve(self, req: MotionCreate, loc: str = "body") -> MotionSpec:
         """spec_for with a free-text intent resolved (the encoder on its own thread; 422 when
         no intent is near enough). A vocabulary word is taken as it is, and so are chained intents."""
+        await self._check_upload(req.object)
         if req.segments is not None:
             return self.spec_for(req)
         return self.spec_for(req, await self._resolve_intent(req.intent, loc, req.object))
+
+    async def _check_upload(self, name: str) -> None:
+        """422 for an upload id with no uploaded object, before the queue: the workers would refuse
+        it only after waiting for a free one (26 s behind a slow file in a fuzzing run)."""
+        from service.objects.ids import is_upload_id
+        from service.objects.store import uploaded_object
+        from service.runtime.errors import UnknownUploadError
+        from service.vocabulary import OBJECTS
+
+        if is_upload_id(name) and await self._run_io(uploaded_object, name) is None:
+            raise runtime_request_error(UnknownUploadError.missing(name, OBJECTS))
 
     async def _resolve_intent(self, text: str, loc: str, obj: str | None = None):
         from service.intents import IntentResolver, IntentUnresolved

@@ -34,3 +34,8 @@ class UnreachableError(RequestError):
 
 class UnknownUploadError(UnknownObjectError):
     """An upload id (service.objects.ids) with no uploaded object behind it (never uploaded, or evicted)."""
+
+    @classmethod
+    def missing(cls, name: str, choices) -> UnknownUploadError:
+        return cls(name, tuple(choices), extra="; no uploaded object has this id (upload it with POST /v1/objects; "
+                   "uploads are evicted when the store is full)")

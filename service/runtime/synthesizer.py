@@ -150,8 +150,7 @@ class Synthesizer(GraspStage):
 
         uploaded = uploaded_object(name)
         if uploaded is None:
-            raise UnknownUploadError(name, tuple(self.objects), extra="; no uploaded object has this id "
-                                     "(upload it with POST /v1/objects; uploads are evicted when the store is full)")
+            raise UnknownUploadError.missing(name, self.objects)
         return uploaded
 
     def _onehot(self, obj, intent: str) -> tuple[np.ndarray, bool]:
