@@ -8,6 +8,7 @@
 #
 #   bash docker/build-local.sh            # the service image (imos-service:0.1.0)
 #   bash docker/build-local.sh --ray      # the Ray Serve image (EXTRAS=ray, imos-service:0.1.0-ray)
+#   bash docker/build-local.sh --ray --run-only   # step 3 only, on the image built before
 #
 # Needs root (or rootless podman), podman, mmdebstrap (apt-get install podman mmdebstrap) and PyPI
 # for the other wheels. Not run in CI: the build takes several minutes. Prints what it measured.
@@ -21,7 +22,14 @@ CA_BUNDLE=${CA_BUNDLE-$(pip config get global.cert 2>/dev/null || echo /etc/ssl/
 PORT=${PORT:-8765}
 TAG=imos-service:0.1.0
 EXTRAS=
-if [ "${1:-}" = "--ray" ]; then TAG=imos-service:0.1.0-ray; EXTRAS=ray; fi
+RUN_ONLY=
+for arg in "$@"; do
+  case $arg in
+    --ray) TAG=imos-service:0.1.0-ray; EXTRAS=ray ;;
+    --run-only) RUN_ONLY=1 ;;
+    *) echo "unknown argument $arg (expected --ray, --run-only)" >&2; exit 2 ;;
+  esac
+done
 NICE="nice -n 10"
 
 say() { printf '== %s\n' "$*"; }
@@ -36,6 +44,10 @@ if ! podman image exists "$BASE"; then
 fi
 ls "$WHEELS"/torch-2.13.0*.whl >/dev/null || { echo "no torch 2.13.0 wheel in $WHEELS" >&2; exit 1; }
 
+if [ -n "$RUN_ONLY" ]; then
+  podman image exists "$TAG" || { echo "no image $TAG: build it first (without --run-only)" >&2; exit 1; }
+  build_s=-
+else
 say "build $TAG (base $BASE, torch from $WHEELS)"
 start=$(date +%s)
 # --network host: pip in the build reaches PyPI as this machine does (no bridge network needed).
@@ -46,6 +58,7 @@ $NICE podman build --isolation "${ISOLATION:-chroot}" --format docker --network 
   --build-context wheels="$WHEELS" \
   ${CA_BUNDLE:+--build-arg BUILD_CA_BUNDLE=/certs/$(basename "$CA_BUNDLE") --build-context certs="$(dirname "$CA_BUNDLE")"} .
 build_s=$(( $(date +%s) - start ))
+fi
 size=$(podman image inspect --format '{{.Size}}' "$TAG")
 say "built in ${build_s} s, image $(( size / 1000000 )) MB"
 
@@ -53,8 +66,19 @@ say "run $TAG on 127.0.0.1:$PORT"
 name=imos-local-$$
 if [ -n "$EXTRAS" ]; then  # the Ray image: a one-node Ray, serve.yaml's application, 1 replica
   export RAY_AUTH_TOKEN=${RAY_AUTH_TOKEN:-$(python3 -c 'import secrets; print(secrets.token_hex(32))')}
-  cmd=(bash -c "ray start --head --num-cpus 1 --disable-usage-stats && sed 's/replicas: 2/replicas: 1/; s/port: 8000/port: $PORT/' /etc/imos/serve.yaml > /tmp/serve.yaml && exec serve run /tmp/serve.yaml")
+  # What a busy 2-core VM needs (each of these stopped it here before): the dashboard agent's ports
+  # given, since Ray 2.61's raylet waits only 15 s (fixed) for an agent that picks its own, and
+  # aborts; Ray's workers at nice 0, not 15, and 60 s for the Serve proxy's readiness (5 s: the
+  # controller killed a proxy whose process had not started yet); serve run on this container's Ray
+  # (with the host's network it also sees every other Ray on the machine). Serve's HAProxy ingress
+  # as in service/deploy/serve.yaml, with at most 256 connections: HAProxy wants 2 descriptors and
+  # more for each, and a container here may not raise its limit (1024) as HAProxy would for 4096.
+  ray_env=(RAY_worker_niceness=0 RAY_SERVE_PROXY_READY_CHECK_TIMEOUT_S=60 RAY_SERVE_ENABLE_HA_PROXY=1 RAY_SERVE_HAPROXY_MAXCONN=256
+           RAY_SERVE_THROUGHPUT_OPTIMIZED=1 RAY_SERVE_HAPROXY_METRICS_ENABLED=0 RAY_ADDRESS=127.0.0.1:6390)
+  agent_ports="--metrics-export-port 52368 --dashboard-agent-listen-port 52365 --dashboard-agent-grpc-port 52366 --runtime-env-agent-port 52367"
+  cmd=(bash -c "ray start --head --node-ip-address 127.0.0.1 --port 6390 --num-cpus 1 --disable-usage-stats $agent_ports && sed 's/replicas: 2/replicas: 1/; s/port: 8000/port: $PORT/' /etc/imos/serve.yaml > /tmp/serve.yaml && exec serve run /tmp/serve.yaml")
 else
+  ray_env=()
   cmd=(imos serve --host 127.0.0.1 --port "$PORT")
 fi
 # podman run where it can start containers; else (no CAP_SYS_RESOURCE: the OCI runtime cannot set its
@@ -62,7 +86,7 @@ fi
 if why=$(podman run --rm --network host "$TAG" true 2>&1); then
   runner=podman
   podman run -d --name "$name" --network host --shm-size 1g -e IMOS_PORT="$PORT" -e RAY_USAGE_STATS_ENABLED=0 \
-    ${RAY_AUTH_TOKEN:+-e RAY_AUTH_TOKEN} \
+    ${RAY_AUTH_TOKEN:+-e RAY_AUTH_TOKEN} ${ray_env[@]/#/-e } \
     "$TAG" "${cmd[@]}" >/dev/null
   running() { [ "$(podman inspect --format '{{.State.Running}}' "$name")" = true ]; }
   in_ctr() { podman exec "$name" "$@"; }
@@ -73,16 +97,23 @@ else
   say "podman run cannot start a container here (${why##*: }); running the image with $runner"
   buildah from --name "$name" "$TAG" >/dev/null
   log=$(mktemp)
+  # BUILD_LOCAL_RUN (not in this script's environment): what marks this container's processes for cleanup
   setsid buildah run --isolation chroot --network host --env IMOS_PORT="$PORT" --env RAY_USAGE_STATS_ENABLED=0 \
-    ${RAY_AUTH_TOKEN:+--env RAY_AUTH_TOKEN="$RAY_AUTH_TOKEN"} \
+    --env BUILD_LOCAL_RUN="$name" \
+    ${RAY_AUTH_TOKEN:+--env RAY_AUTH_TOKEN="$RAY_AUTH_TOKEN"} ${ray_env[@]/#/--env } \
     "$name" -- "${cmd[@]}" >"$log" 2>&1 &  # its own process group: stopped as one
   pid=$!
   running() { kill -0 "$pid" 2>/dev/null; }
   in_ctr() { buildah run --isolation chroot --network host --env IMOS_PORT="$PORT" "$name" -- "$@"; }
   logs() { tail -30 "$log"; }
-  cleanup() {  # Ray's daemons leave the process group: `ray stop` first
-    if [ -n "$EXTRAS" ]; then in_ctr ray stop --force >/dev/null 2>&1 || true; fi
-    kill -TERM -- "-$pid" 2>/dev/null || true; sleep 3; buildah rm "$name" >/dev/null 2>&1 || true
+  cleanup() {  # Ray's daemons leave the process group, and `ray stop` would stop every Ray on the
+    # machine (it finds them by name): end the processes that carry this run's BUILD_LOCAL_RUN.
+    kill -TERM -- "-$pid" 2>/dev/null || true
+    sleep 3
+    for p in $(grep -lsaF "BUILD_LOCAL_RUN=$name" /proc/[0-9]*/environ | cut -d/ -f3); do
+      kill -KILL "$p" 2>/dev/null || true
+    done
+    buildah rm "$name" >/dev/null 2>&1 || true
   }
 fi
 trap cleanup EXIT

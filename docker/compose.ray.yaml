@@ -24,6 +24,8 @@ x-imos: &imos
     RAY_SERVE_THROUGHPUT_OPTIMIZED: "1"
     RAY_SERVE_HAPROXY_METRICS_ENABLED: "0"
     RAY_worker_niceness: "0"
+    # A proxy whose process is slow to start (a busy machine) is killed after 5 s by default.
+    RAY_SERVE_PROXY_READY_CHECK_TIMEOUT_S: "60"
     # Ray 2.61 starts no cluster without a token; head and worker share this one.
     RAY_AUTH_TOKEN: ${RAY_AUTH_TOKEN:?export RAY_AUTH_TOKEN=$(openssl rand -hex 32) first}
   volumes:
@@ -38,7 +40,9 @@ services:
     ports:
       - "8000:8000"
     # ray start returns once the head is up; serve run deploys and blocks (SIGTERM: replicas shut down).
-    command: ["bash", "-c", "ray start --head --port 6379 --num-cpus 1 --dashboard-host 127.0.0.1 --disable-usage-stats && exec serve run /etc/imos/serve.yaml"]
+    # The agent's ports given: Ray 2.61's raylet waits only 15 s for an agent that
+    # picks its own and aborts (docker/build-local.sh met that on a busy 2-core VM).
+    command: ["bash", "-c", "ray start --head --port 6379 --num-cpus 1 --dashboard-host 127.0.0.1 --disable-usage-stats --metrics-export-port 52368 --dashboard-agent-listen-port 52365 --dashboard-agent-grpc-port 52366 --runtime-env-agent-port 52367 && exec serve run /etc/imos/serve.yaml"]
     stop_grace_period: 30s
     healthcheck:                      # the image's: /readyz through the proxy (a ready replica answers)
       start_period: 120s
@@ -46,7 +50,9 @@ services:
   ray-worker:
     <<: *imos
     depends_on: [ray-head]
-    command: ["ray", "start", "--address", "ray-head:6379", "--num-cpus", "1", "--block", "--disable-usage-stats"]
+    command: ["ray", "start", "--address", "ray-head:6379", "--num-cpus", "1", "--block", "--disable-usage-stats",
+              "--metrics-export-port", "52368", "--dashboard-agent-listen-port", "52365",
+              "--dashboard-agent-grpc-port", "52366", "--runtime-env-agent-port", "52367"]
     healthcheck:                      # no replica may be here yet: the node is healthy when Ray sees it
       test: ["CMD", "ray", "health-check", "--address", "ray-head:6379"]
       start_period: 60s
