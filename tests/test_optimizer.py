@@ -511,3 +511,29 @@ def test_offhand_receiving_fingers_are_opened_out_of_the_object(body, landmarks,
     _, kept = bench.run_optimizer(scene, opt)
     kept_poses = torch.stack([scene.object_pose] + [r.object_pose[0] for r in kept]).double()
     assert left_penetration(kept, kept_poses, frames - 1) > 0.005
+
+
+def test_two_handed_grasps_are_kept_within_reach(body, landmarks, rest, cube, two_hand_pose):
+    """A two-handed hold whose fitted object would put a wrist past its arm's reach (the shoulder
+    pulled 25 cm back here) is translated, not turned, until both grasps are within reach; a
+    one-handed hold is left as fitted."""
+    rot0, pose = two_hand_pose
+    world = _world(body, rest, rot0[None], torch.zeros(1, 3))
+    opt = ObjectOptimizer(body, landmarks, cube[0], cube[1])
+    state = opt.start(rest, world, torch.eye(3).expand(1, 30, 3, 3), pose[None].float(), torch.tensor([[True, True]]))
+    far = world.clone()
+    up = J["upperarm_l"]
+    far[:, up, 2, 3] -= 0.25
+    before = state.object_pose.clone()
+    opt._keep_in_reach(state, far)
+    after = state.object_pose
+    wrist = (after[:, None, :3, :3] @ torch.linalg.inv(state.attach)[..., :3, 3:])[..., 0] + after[:, None, :3, 3]
+    shoulder = far[:, [J["upperarm_l"], J["upperarm_r"]], :3, 3].double()
+    dist = (wrist - shoulder).norm(dim=-1)
+    assert bool((dist <= state.reach + 1e-4).all()), (dist, state.reach)
+    assert float((after[:, :3, 3] - before[:, :3, 3]).norm()) > 0.05
+    assert float((after[:, :3, :3] - before[:, :3, :3]).abs().max()) == 0.0
+    one = opt.start(rest, world, torch.eye(3).expand(1, 30, 3, 3), pose[None].float(), torch.tensor([[False, True]]))
+    kept = one.object_pose.clone()
+    opt._keep_in_reach(one, far)
+    assert bool((one.object_pose == kept).all())

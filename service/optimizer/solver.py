@@ -56,6 +56,9 @@ from service.optimizer.energy import bmm as _bmm
 from service.optimizer.handover import open_fingers
 
 SIDES = ("left", "right")
+# A two-handed hold keeps each wrist within this share of its arm's length (shoulder to elbow to
+# wrist) from the shoulder: the arm IK (service/ik.py) reaches 0.995 of it.
+REACH_SHARE = 0.98
 
 
 @dataclass(frozen=True)
@@ -109,6 +112,7 @@ class OptimizerState:
     version: int = 0  # bumped whenever a state tensor is replaced (the views in `work` go stale)
     shape_key: tuple = ()  # the body shape (the optimizer's caches are keyed by it)
     fingers33: torch.Tensor | None = None  # the rotation blocks of `fingers` (a view; `fingers` is updated in place)
+    reach: torch.Tensor | None = None  # (B, 2) each arm's reach, shoulder to wrist (m): `_keep_in_reach`
 
     def refresh(self) -> None:
         h = self.holding.tolist()
@@ -202,7 +206,8 @@ class ObjectOptimizer:
     two_hand_fingers: also fit the fingers of a two-handed hold. Off by default: the runtime's
     two-hand grip re-solves both arms so that each hand keeps its grasp on the fitted object, where
     the grasp's own fingers fit; fingers fitted to the networks' disagreeing hands instead curl into
-    the object frame after frame (by up to `max_finger_offset`).
+    the object frame after frame (by up to `max_finger_offset`); two_hand_reach: keep a two-handed
+    hold's grasps within both arms' reach (`_keep_in_reach`).
     """
 
     def __init__(self, body: BodyModel, landmarks: Landmarks, object_vertices, object_faces=None, *,
@@ -211,9 +216,10 @@ class ObjectOptimizer:
                  max_finger_offset: float | None = 0.5, relinearise_angle: float = 0.08,
                  rejacobian_angle: float = 0.05, far_distance: float = 0.05, strain_rms: float = 0.005,
                  switch_high: float = 0.6, switch_low: float = 0.4, switch_frames: int = 2,
-                 two_hand_fingers: bool = False, dtype: torch.dtype = torch.float64) -> None:
+                 two_hand_fingers: bool = False, two_hand_reach: bool = True,
+                 dtype: torch.dtype = torch.float64) -> None:
         self.dtype = dtype
-        self.two_hand_fingers = bool(two_hand_fingers)
+        self.two_hand_fingers, self.two_hand_reach = bool(two_hand_fingers), bool(two_hand_reach)
         self.weights = weights if isinstance(weights, Weights) else Weights(**(weights or {}))
         self.tau, self.iterations, self.tolerance = tau, max(1, int(iterations)), tolerance
         self.max_finger_step, self.max_finger_offset = max_finger_step, max_finger_offset
@@ -228,7 +234,9 @@ class ObjectOptimizer:
             raise ValueError(f"object_vertices must be a finite (N, 3) array, got {tuple(self.object_vertices.shape)}")
         self._moments = object_moments(self.object_vertices)
         self.object_faces = None if object_faces is None else torch.as_tensor(object_faces).long()
-        self._needed = torch.unique(self.rig.fixed_idx.flatten())  # joints read from `world`
+        names = body.joint_names
+        self._arms = [[names.index(f"{j}_{s}") for j in ("upperarm", "lowerarm", "hand")] for s in "lr"]
+        self._needed = torch.unique(torch.cat([self.rig.fixed_idx.flatten(), torch.tensor([a[0] for a in self._arms])]))
         self._rest_cache: dict[tuple, HandRest] = {}
         self._static_cache: dict[tuple, dict] = {}
         self._c = _constants(dtype)
@@ -393,8 +401,36 @@ class ObjectOptimizer:
         state.refresh()
         state.fingers33 = state.fingers[..., :3, :3]
         state.prev_world = world
+        bones = rest.bone_poses[:, :, :3, 3].to(dt)
+        reach = [(bones[:, lo] - bones[:, up]).norm(dim=-1) + (bones[:, hand] - bones[:, lo]).norm(dim=-1)
+                 for up, lo, hand in self._arms]
+        state.reach = (REACH_SHARE * torch.stack(reach, -1)).expand(b, 2)
         self._grasp_flags(state, torch.ones(b, dtype=torch.bool))
         return state
+
+    def _keep_in_reach(self, state: OptimizerState, world: torch.Tensor) -> None:
+        """A two-handed hold: the fitted object moved (translated) until each hand's grasp, the wrist
+        where the hand holds as at the grasp, is within its arm's reach of its shoulder. The runtime's
+        two-hand grip re-solves both arms onto their grasps; a target past an arm's reach left that
+        hand short of it, its fingers in the object (a large torus passed on: 8 cm short, 15 mm deep).
+        A few projections, each pulling the object toward every shoulder it is past the reach of."""
+        both = state.holding.all(1)
+        if not bool(both.any()):
+            return
+        dt = self.dtype
+        shoulder = world[:, [a[0] for a in self._arms], :3, 3].to(dt)  # (B, 2, 3)
+        ok = both & torch.isfinite(shoulder.flatten(1)).all(1)
+        grip = _rigid_inverse(state.attach)[..., :3, 3:]  # (B, 2, 3, 1) the wrist in the object frame
+        pose = state.object_pose.clone()
+        for _ in range(4):
+            wrist = (pose[:, None, :3, :3] @ grip)[..., 0] + pose[:, None, :3, 3]
+            d = wrist - shoulder
+            dist = d.norm(dim=-1).clamp_min(1e-9)
+            excess = torch.where(ok[:, None], (dist - state.reach).clamp_min(0.0), 0.0)  # (B, 2)
+            if float(excess.max()) < 1e-5:
+                break
+            pose[:, :3, 3] -= (excess[..., None] * d / dist[..., None]).sum(1)
+        state.object_pose = pose
 
     def _mesh_query(self):
         """Exact signed distances to the object (built on first use; None without faces or for
@@ -460,6 +496,8 @@ class ObjectOptimizer:
                     flags[i].append("solver_fallback")
             for i in state.strained:
                 flags[i].append("grasp_strained")
+            if len(state.sides) == 2 and self.two_hand_reach:
+                self._keep_in_reach(state, world)
         for i in range(b):
             if state.persistent[i]:
                 flags[i].extend(sorted(state.persistent[i]))
