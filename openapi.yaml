@@ -4637,11 +4637,8 @@ components:
     StreamHeaderMessage:
       description: 'The first message: what the frames need and what the motion is.'
       properties:
-        type:
-          const: header
-          title: Type
-          type: string
         id:
+          description: 'deterministic id: same request, seed and model give the same id'
           pattern: ^[0-9a-f]{32}$
           title: Id
           type: string
@@ -4649,9 +4646,13 @@ components:
           title: Seed
           type: integer
         resolved_intent:
+          description: the intent the motion was made for (the request's word, or what its free text was
+            resolved to)
           title: Resolved Intent
           type: string
         intent_similarity:
+          description: cosine similarity of the request's free text to resolved_intent (1 for a vocabulary
+            word)
           title: Intent Similarity
           type: number
         intent_text:
@@ -4659,6 +4660,7 @@ components:
           - type: string
           - type: 'null'
           default: null
+          description: the request's free text (null for a vocabulary word)
           title: Intent Text
         model:
           $ref: '#/components/schemas/ModelInfo'
@@ -4680,13 +4682,16 @@ components:
           $ref: '#/components/schemas/MotionSpec'
         skeleton:
           $ref: '#/components/schemas/Skeleton'
+        type:
+          const: header
+          title: Type
+          type: string
         object:
           $ref: '#/components/schemas/StreamObject'
         num_samples:
           title: Num Samples
           type: integer
       required:
-      - type
       - id
       - seed
       - resolved_intent
@@ -4698,6 +4703,7 @@ components:
       - convention
       - request
       - skeleton
+      - type
       - object
       - num_samples
       title: StreamHeaderMessage

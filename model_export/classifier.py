@@ -221,13 +221,3 @@ def run_train_classifier(args: argparse.Namespace) -> int:
                                lr=args.lr, hidden=args.hidden, progress=args.progress)
     print(json.dumps(summary))
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="imos train-classifier")
-    add_classifier_arguments(parser)
-    return run_train_classifier(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

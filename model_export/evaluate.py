@@ -724,13 +724,3 @@ def run_evaluate(args: argparse.Namespace) -> int:
                for row, vals in report["rows"].items()}
     print(json.dumps({"out": str(args.out), "rows": summary, "seconds": round(report["timings"]["total_wall_s"], 1)}))
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="imos evaluate")
-    add_evaluate_arguments(parser)
-    return run_evaluate(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

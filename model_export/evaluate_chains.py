@@ -332,13 +332,3 @@ def run(args: argparse.Namespace) -> int:
     print(json.dumps({"summary": {k: v for k, v in summary.items() if k not in ("per_intent", "chains")},
                       "wall_s": doc["wall_s"]}))
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="imos evaluate-chains")
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -403,13 +403,3 @@ def run_export(args: argparse.Namespace) -> int:
     print(json.dumps({"out": str(args.out), "name": manifest["name"], "version": manifest["version"],
                       "parity_max_abs": manifest["metrics"]["parity_max_abs"], "bytes": sizes}))
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="imos export", description=__doc__.splitlines()[0])
-    add_export_arguments(parser)
-    return run_export(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

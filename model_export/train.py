@@ -513,13 +513,3 @@ def run_train(args: argparse.Namespace) -> int:
     run = train(args.data, args.out, cfg, restart=args.restart, progress=not args.no_progress)
     print(json.dumps({k: run[k] for k in ("best_epoch", "best_val", "train_seconds", "parameters")}))
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="imos train", description=__doc__.splitlines()[0])
-    add_train_arguments(parser)
-    return run_train(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -51,52 +51,38 @@ def _plain(x: Any) -> Any:
     return str(x)
 
 
-# What a field accepts, by pydantic error type (the ctx gives the numbers).
+# What a field accepts, by pydantic error type; {name} is the error's ctx value (the numbers).
+_ACCEPTED = {
+    "finite_number": "a finite number (no NaN or infinity)",
+    "too_short": "at least {min_length} items", "too_long": "at most {max_length} items",
+    "extra_forbidden": "only the documented fields (see the OpenAPI document at /openapi.json)",
+    "unknown_intent": "a name from GET /v1/vocabulary", "unknown_object": "a name from GET /v1/vocabulary",
+    "position_range": "three finite numbers in [-{bound}, {bound}] metres, within reach",
+    "work_limit": "num_samples x keyframes <= {limit}", "string_pattern_mismatch": "a string matching {pattern}",
+    "string_too_long": "at most {max_length} characters", "string_too_short": "at least {min_length} characters",
+    "int_parsing": "an integer", "int_type": "an integer", "int_from_float": "an integer",
+    "float_parsing": "a number", "float_type": "a number", "bool_parsing": "true or false",
+    "bool_type": "true or false", "string_type": "a string", "list_type": "a list", "model_type": "an object",
+    "model_attributes_type": "an object", "dict_type": "an object", "json_invalid": "a JSON object (application/json)",
+    "missing": "a value (the field is required)",
+}
+_BOUNDS = {"greater_than_equal": ">=", "less_than_equal": "<=", "greater_than": ">", "less_than": "<"}
+
+
+class _Context(dict):
+    def __missing__(self, key: str) -> None:  # as ctx.get: an absent value reads None
+        return None
+
+
 def _accepted(err: dict) -> Any:
     ctx = err.get("ctx") or {}
     t = err.get("type", "")
-    if t in ("greater_than_equal", "less_than_equal", "greater_than", "less_than"):
-        bound = {"greater_than_equal": ">=", "less_than_equal": "<=", "greater_than": ">", "less_than": "<"}[t]
-        return f"a number {bound} {next(iter(ctx.values()), '')}".strip()
-    if t == "finite_number":
-        return "a finite number (no NaN or infinity)"
-    if t == "too_short":
-        return f"at least {ctx.get('min_length')} items"
-    if t == "too_long":
-        return f"at most {ctx.get('max_length')} items"
+    if t in _BOUNDS:
+        return f"a number {_BOUNDS[t]} {next(iter(ctx.values()), '')}".strip()
     if t == "literal_error":
         return ctx.get("expected")
-    if t == "extra_forbidden":
-        return "only the documented fields (see the OpenAPI document at /openapi.json)"
-    if t in ("unknown_intent", "unknown_object"):
-        return "a name from GET /v1/vocabulary"
-    if t == "position_range":
-        return f"three finite numbers in [-{ctx.get('bound')}, {ctx.get('bound')}] metres, within reach"
-    if t == "work_limit":
-        return f"num_samples x keyframes <= {ctx.get('limit')}"
-    if t == "string_pattern_mismatch":
-        return f"a string matching {ctx.get('pattern')}"
-    if t == "string_too_long":
-        return f"at most {ctx.get('max_length')} characters"
-    if t == "string_too_short":
-        return f"at least {ctx.get('min_length')} characters"
-    if t in ("int_parsing", "int_type", "int_from_float"):
-        return "an integer"
-    if t in ("float_parsing", "float_type"):
-        return "a number"
-    if t in ("bool_parsing", "bool_type"):
-        return "true or false"
-    if t in ("string_type",):
-        return "a string"
-    if t in ("list_type",):
-        return "a list"
-    if t in ("model_type", "model_attributes_type", "dict_type"):
-        return "an object"
-    if t == "json_invalid":
-        return "a JSON object (application/json)"
-    if t == "missing":
-        return "a value (the field is required)"
-    return None
+    template = _ACCEPTED.get(t)
+    return None if template is None else template.format_map(_Context(ctx))
 
 
 def validation_items(errors: list[dict], prefix: tuple = ()) -> list[dict]:

@@ -10,25 +10,17 @@ from fastapi import APIRouter, Body, Depends, Path, Query, Request
 from fastapi.responses import Response
 from pydantic import ValidationError
 
-from service import __version__
+from service import __version__, limits
 from service.api.admission import ClientGone
 from service.api.deps import client_watch, get_engine, url_prefix
 from service.api.documents import MEDIA_TYPES, intent_fields, now_ms
 from service.api.errors import ApiError, request_validation_error, short
 from service.api.gateway import Gateway, RenderOptions, Served
 from service.api.schemas import (
-    FPS_DEFAULT,
-    FPS_MAX,
-    FPS_MIN,
-    KEYFRAMES_DEFAULT,
-    KEYFRAMES_MAX,
-    KEYFRAMES_MIN,
-    MOTION_ID_PATTERN,
-    POSITION_QUERY_PATTERN,
-    SAMPLES_MAX,
-    SEED_MAX,
     INTENT_SCHEMA,
+    MOTION_ID_PATTERN,
     OBJECT_SCHEMA,
+    POSITION_QUERY_PATTERN,
     ErrorResponse,
     MotionCreate,
     MotionResponse,
@@ -233,16 +225,16 @@ async def _query_request(
                         json_schema_extra=INTENT_SCHEMA),
     object: str = Query(..., max_length=64, description="an object name, or an uploaded object's id",
                         examples=["mug"], json_schema_extra=OBJECT_SCHEMA),
-    seed: int = Query(0, ge=0, le=SEED_MAX, description="random seed (0 when left out, so the URL is cacheable)"),
-    num_samples: int = Query(1, ge=1, le=SAMPLES_MAX, description="independent samples (animations)"),
-    keyframes: int = Query(KEYFRAMES_DEFAULT, ge=KEYFRAMES_MIN, le=KEYFRAMES_MAX),
-    fps: float = Query(FPS_DEFAULT, ge=FPS_MIN, le=FPS_MAX),
+    seed: int = Query(0, ge=0, le=limits.SEED_MAX, description="random seed (0 when left out, so the URL is cacheable)"),
+    num_samples: int = Query(1, ge=1, le=limits.SAMPLES_MAX, description="independent samples (animations)"),
+    keyframes: int = Query(limits.KEYFRAMES_DEFAULT, ge=limits.KEYFRAMES_MIN, le=limits.KEYFRAMES_MAX),
+    fps: float = Query(limits.FPS_DEFAULT, ge=limits.FPS_MIN, le=limits.FPS_MAX),
     hands: Hands = Query("auto"),
     in_place: bool = Query(False, description="remove the root's horizontal translation"),
     include_mesh: bool = Query(True, description=_MESH_DOC),
     include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
     skeleton: Literal["game_engine", "mixamo"] = Query("game_engine", description=_SKELETON_DOC),
-    sample: int = Query(0, ge=0, lt=SAMPLES_MAX, description=_SAMPLE_DOC),
+    sample: int = Query(0, ge=0, lt=limits.SAMPLES_MAX, description=_SAMPLE_DOC),
     object_position: str | None = Query(None, max_length=100, pattern=POSITION_QUERY_PATTERN,
                                         description="x,y,z metres in the character's frame (e.g. 0.25,0.9,0.35), "
                                         "each in [-2.5, 2.5]; must be within reach"),
@@ -338,7 +330,7 @@ def _fetch_with_suffix(fmt: str):
                       include_mesh: bool = Query(True, description=_MESH_DOC),
                       include_positions: bool = Query(False, description="JSON: world joint positions per frame"),
                       skeleton: Literal["game_engine", "mixamo"] = Query("game_engine", description=_SKELETON_DOC),
-                      sample: int = Query(0, ge=0, lt=SAMPLES_MAX, description=_SAMPLE_DOC),
+                      sample: int = Query(0, ge=0, lt=limits.SAMPLES_MAX, description=_SAMPLE_DOC),
                       engine: Gateway = Depends(get_engine)) -> Response:
         return await _by_id(request, engine, motion_id, fmt, include_mesh, include_positions, vary=False,
                             skeleton=skeleton, sample=sample)

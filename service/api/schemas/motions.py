@@ -267,7 +267,9 @@ class Sample(BaseModel):
     flags: list[str] = Field(description="flags from the object optimizer and the runtime")
 
 
-class MotionResponse(BaseModel):
+class MotionSummary(BaseModel):
+    """What a motion is: the fields the JSON response and the stream's header both start with."""
+
     id: str = Field(description="deterministic id: same request, seed and model give the same id",
                     pattern=MOTION_ID_PATTERN)
     seed: int
@@ -283,6 +285,9 @@ class MotionResponse(BaseModel):
     convention: Convention = Field(description=CONVENTION_DOC)
     request: MotionSpec
     skeleton: Skeleton
+
+
+class MotionResponse(MotionSummary):
     samples: list[Sample]
     timings_ms: dict[str, float] = Field(description="server time per stage, milliseconds (generation stages "
                                          "as of when the motion was made; export and total for this response)")

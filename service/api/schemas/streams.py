@@ -6,8 +6,12 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
-from service.api.schemas.common import CONVENTION_DOC, MOTION_ID_PATTERN, Convention, ModelInfo, Quat, Skeleton, Vec3
-from service.api.schemas.motions import MotionSpec
+from service.api.schemas.common import (
+    MOTION_ID_PATTERN,
+    Quat,
+    Vec3,
+)
+from service.api.schemas.motions import MotionSummary
 from service.limits import Holding
 
 
@@ -16,22 +20,10 @@ class StreamObject(BaseModel):
     mesh: str = Field(description="URL of the object's mesh (glb)")
 
 
-class StreamHeaderMessage(BaseModel):
+class StreamHeaderMessage(MotionSummary):
     """The first message: what the frames need and what the motion is."""
 
     type: Literal["header"]
-    id: str = Field(pattern=MOTION_ID_PATTERN)
-    seed: int
-    resolved_intent: str
-    intent_similarity: float
-    intent_text: str | None = None
-    model: ModelInfo
-    fps: float
-    num_frames: int
-    duration_s: float
-    convention: Convention = Field(description=CONVENTION_DOC)
-    request: MotionSpec
-    skeleton: Skeleton
     object: StreamObject
     num_samples: int
 
