@@ -5,9 +5,11 @@ hands' fingers, fitted to the synthesised hands (IMoS, Ghosh et al. 2023), in mi
     state = opt.start(rest, grasp_world, grasp_fingers, object_pose, holding)
     for each generated frame: result = opt.step(state, world, contact_prob)
 
-`energy` holds the energy and the hands' kinematics, `solver` the optimizer, `quality` the
-measures shared with evaluation (contact distance, penetration depth, jitter), `benchmark` the
-comparison with the authors' `scipy.optimize.least_squares` formulation.
+`energy` holds the energy and the hands' kinematics, `solver` the optimizer (`ObjectOptimizer`),
+`solve` its per-frame Gauss-Newton solve, `state` the data it carries from frame to frame, `lie`
+the rotation helpers, `handover` the offhand switch, `quality` the measures shared with evaluation
+(contact distance, penetration depth, jitter). The comparison with the authors'
+`scipy.optimize.least_squares` formulation is benchmarks/optimizer.py.
 """
 
 from service.optimizer import quality

@@ -1,7 +1,8 @@
-"""The receiving hand of an offhand switch: its fingers opened out of the object.
+"""The offhand switch (`switch_hand`: hysteresis, the grasp re-taken on the receiving hand) and the
+receiving hand's fingers opened out of the object.
 
-At a switch the receiving hand's grasp is taken where the hand and the object are (solver.py,
-`ObjectOptimizer._offhand`), and from then on the optimizer keeps those hand-object distances. The
+At a switch (`switch_hand`, called by `ObjectOptimizer.step`) the receiving hand's grasp is taken
+where the hand and the object are, and from then on the optimizer keeps those hand-object distances. The
 receiving hand arrives with the free hand's relaxed fingers, and on a large object (a big cylinder,
 the teapot) they lie inside it: that penetration was then kept for the rest of the motion (up to
 34 mm). So before the grasp is taken, each finger of the receiving hand is opened about its flexion
@@ -14,6 +15,9 @@ from __future__ import annotations
 
 import roma
 import torch
+
+from service.optimizer.energy import GraspModel, _rigid_inverse
+from service.optimizer.state import HandLin, OptimizerState
 
 # Radians per finger joint, tried in order: the fingers extend; the thumb, whose flexion axis runs
 # across the palm, may have to turn either way to leave an object lying against it.
@@ -74,3 +78,77 @@ def open_fingers(rig, query, hr, world: torch.Tensor, fingers: torch.Tensor, pos
         first = torch.where(free.any(1), free.float().argmax(1), c - 1)  # the least opening that frees it, or the most
         out[:, 3 * f:3 * f + 3, :3, :3] = cand[torch.arange(b), first][:, 3 * f:3 * f + 3]
     return out
+
+
+def switch_hand(opt, state: OptimizerState, world: torch.Tensor, prob: torch.Tensor, flags: list[list[str]]) -> None:
+    """Hysteresis on the contact probabilities; a due switch re-takes the grasp on the receiving
+    hand from `world` (the previous frame's joints) at the object's current (previous-frame) pose."""
+    p_ok = torch.isfinite(prob).all(1)
+    if not bool(p_ok.all()):
+        for i in torch.nonzero(~p_ok)[:, 0].tolist():
+            flags[i].append("nan_input")
+        prob = torch.nan_to_num(prob, nan=0.0)
+    giver = state.holding
+    single = giver.sum(1) == 1
+    p_give = torch.where(giver, prob, 0.0).sum(1)
+    p_recv = torch.where(giver, 0.0, prob).sum(1)
+    cond = single & p_ok & (p_recv > opt.switch_high) & (p_give < opt.switch_low)
+    state.counter = torch.where(cond, state.counter + 1, torch.zeros_like(state.counter))
+    due = state.counter >= opt.switch_frames
+    if not bool(due.any()):
+        return
+    world = torch.as_tensor(world).to(opt.dtype)
+    finite = torch.isfinite(world.flatten(1)).all(1)
+    due = due & finite
+    if not bool(due.any()):
+        return
+    for recv in (0, 1):
+        rows = due & ~giver[:, recv]
+        if not bool(rows.any()):
+            continue
+        idx = torch.nonzero(rows)[:, 0]
+        sel = slice(recv, recv + 1)
+        gm, qh, dh = opt._take_grasp(state.hand_rest.take(idx), world[idx], state.fingers[idx, sel],
+                                      state.object_pose[idx], sel)
+        near = gm.min_distance[:, 0] <= opt.far_distance
+        for j, i in enumerate(idx.tolist()):
+            if not bool(near[j]):
+                flags[i].append("switch_deferred_far")
+        if not bool(near.any()):
+            continue
+        take, rows_t = idx[near], torch.zeros_like(rows)
+        rows_t[take] = True
+        query = opt._mesh_query()
+        if query is not None:  # its relaxed fingers opened out of the object first (handover.py)
+            hr_t = state.hand_rest.take(take)
+            opened = open_fingers(opt.rig, query, hr_t, world[take], state.fingers[take, recv],
+                                  state.object_pose[take], recv)
+            state.fingers[take, recv] = opened
+            gm, qh, dh = opt._take_grasp(hr_t, world[take], opened[:, None], state.object_pose[take], sel)
+            near = torch.ones(len(take), dtype=torch.bool)
+        # the receiving hand's grasp, taken where the object is now
+        grasp = GraspModel(**{f: v.clone() for f, v in vars(state.grasp).items()})
+        for f, v in vars(gm).items():
+            getattr(grasp, f)[take, recv] = v[near, 0]
+        state.grasp = grasp
+        hand_w = world[take, opt.rig.hand_idx[recv]]
+        attach = _rigid_inverse(hand_w) @ state.object_pose[take]
+        state.attach = state.attach.clone()
+        state.attach[take, recv] = attach
+        state.finger_offset = state.finger_offset.clone()
+        state.finger_offset[take, recv] = 0.0
+        lin = state.lin
+        state.lin = lin = HandLin(**{f: v.clone() for f, v in vars(lin).items()})
+        lin.qh[take, recv], lin.dh[take, recv], lin.theta[take, recv] = qh[near, 0], dh[near, 0], 0.0
+        lin.x[take, recv] = attach[:, :3, :3]
+        lin.jf[take, recv] = opt._whiten_fingers(dh[near], gm.whiten[near], attach[:, None, :3, :3])[:, 0]
+        new_hold = torch.zeros_like(state.holding)
+        new_hold[:, recv] = True
+        state.holding = torch.where(rows_t[:, None], new_hold, state.holding)
+        state.counter = torch.where(rows_t, torch.zeros_like(state.counter), state.counter)
+        state.drift = [0.0, 0.0]
+        state.version += 1
+        for i in take.tolist():
+            flags[i].append(f"switched_hand@{state.frame}")
+        opt._grasp_flags(state, rows_t)
+    state.refresh()
