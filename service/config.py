@@ -69,18 +69,16 @@ class Settings(BaseSettings):
     # (in the server process; the GIL serialises their Python and numpy work).
     workers: int = Field(default_factory=default_workers)
     worker_mode: str = "process"
-    # Admission: requests waiting for a worker beyond the busy ones (503 + Retry-After when full),
-    # and each request's deadline (work that cannot start before it is not started: 503).
-    queue_size: int = 32
-    deadline_s: float = 10.0
-    # Output bound: frames x samples of one response (422 above, before any work).
-    max_output_frames: int = 1000
-    # Connections: complete request headers within this after connecting (or after the first byte
-    # of a request), each body chunk within body_timeout_s, idle keep-alive closed after keep_alive_s.
-    header_timeout_s: float = 5.0
-    body_timeout_s: float = 10.0
-    keep_alive_s: float = 5.0
-    max_connections: int = 1024
+    # Admission, the output bound and connections (README "Serving under load").
+    queue_size: int = Field(32, description="requests waiting for a worker beyond the busy ones; 503 + Retry-After "
+                            "when full")
+    deadline_s: float = Field(10.0, description="work that cannot start within this of arriving is not started: 503")
+    max_output_frames: int = Field(1000, description="frames x samples of one response (422 above, before any work)")
+    header_timeout_s: float = Field(5.0, description="complete request headers within this after connecting, or "
+                                    "after the first byte of the next request on a keep-alive connection (408)")
+    body_timeout_s: float = Field(10.0, description="the most time between two chunks of a request body (408)")
+    keep_alive_s: float = Field(5.0, description="an idle keep-alive connection is closed after this")
+    max_connections: int = Field(1024, description="connections at once (beyond: 503 from uvicorn)")
     # Free-text intents (service.intents): the shipped sentence encoder, and the least cosine
     # similarity to an intent's phrasings for a text to be taken as that intent (else 422).
     text_encoder_dir: Path = PACKAGE_DIR / "models" / "text_encoder"
