@@ -255,3 +255,23 @@ def test_http_refusals(client):
         assert r.json()["details"][0]["type"] == "unknown_uploaded_object"
     r = client.post("/v1/motions", json={"intent": "lift", "object": "obj_../../etc", "keyframes": 3})
     assert r.status_code == 422
+
+
+def test_uploaded_meshes_are_held_in_contact_without_penetration():
+    """The issue's bar on >= 10 meshes not in the library (service/objects/upload_samples.py: trimesh
+    primitives, revolved profiles, booleans), one take per natural intent through the runtime,
+    measured by the evaluation's own code (`imos objects check`, benchmarks/objects.py): contact
+    >= 0.95 and penetration p95 <= 5 mm overall, two-handed objects included."""
+    from benchmarks.objects import check
+    from service.objects import store
+
+    saved = list(store._DIR)  # check() points this process's upload folder at its own
+    try:
+        out = check(samples=1)
+    finally:
+        store._DIR[:] = saved
+    assert out["meshes"] >= 10 and out["takes"] >= out["pairs"] >= 20, out
+    summary = {k: out[k] for k in ("contact", "penetration_p95_mm")}
+    assert out["contact"] >= 0.95 and out["penetration_p95_mm"] <= 5.0, summary
+    two_handed = [r for r in out["rows"] if r["object"] in ("beach_ball", "salad_bowl")]
+    assert two_handed and min(r["contact"] for r in two_handed) >= 0.9, two_handed
