@@ -150,13 +150,14 @@ class Gateway(BackgroundLoaded):
 
     async def _check_upload(self, name: str) -> None:
         """422 for an upload id with no uploaded object, before the queue: the workers would refuse
-        it only after waiting for a free one (26 s behind a slow file in a fuzzing run)."""
+        it only after waiting for a free one (26 s behind a slow file in a fuzzing run). Looked up
+        in this server's settings.object_dir, the folder its workers read (not a process global)."""
         from service.objects.ids import is_upload_id
         from service.objects.store import uploaded_object
         from service.runtime.errors import UnknownUploadError
         from service.vocabulary import OBJECTS
 
-        if is_upload_id(name) and await self._run_io(uploaded_object, name) is None:
+        if is_upload_id(name) and await self._run_io(uploaded_object, name, self.settings.object_dir) is None:
             raise runtime_request_error(UnknownUploadError.missing(name, OBJECTS))
 
     async def _resolve_intent(self, text: str, loc: str, obj: str | None = None):
