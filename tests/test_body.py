@@ -194,3 +194,24 @@ def test_body_info_cli():
     assert {k: len(v) for k, v in info["groups"].items()} == {"arms": 6, "body": 16, "fingers": 30}
     assert info["vertices"] == 13718
     assert info["shape_params"]["height"] == [0.0, 1.0, 0.5]
+
+
+def test_the_anny_cache_is_built_by_one_process_at_a_time(tmp_path):
+    """Two workers on a cold cache: the second waits for the first's build (build_lock) instead of
+    reading files the first removes afterwards."""
+    import subprocess
+    import sys
+    import time
+
+    from service.body.anny_backend import build_lock
+
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\nfrom pathlib import Path\nfrom service.body.anny_backend import "
+         f"build_lock\nwith build_lock(Path({str(tmp_path)!r})):\n    print('held', flush=True)\n    time.sleep(2.0)\n"],
+        stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "held"
+    t = time.perf_counter()
+    with build_lock(tmp_path):
+        waited = time.perf_counter() - t
+    holder.wait(10)
+    assert waited > 1.0, f"the lock was taken after {waited:.2f} s while another process held it"

@@ -7,6 +7,8 @@ data (~50 MB) that later starts load in well under a second.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import logging
 import sys
 import threading
@@ -37,21 +39,35 @@ def build_anny(cache_dir: Path, progress: bool = True, rig: str = RIG):
 
     cache_dir.mkdir(parents=True, exist_ok=True)
     anny.paths.set_anny_cache_path(cache_dir)
-    first = not is_cache_built(cache_dir)  # only the first build shows progress
-    stop = threading.Event()
-    if first and progress:
-        threading.Thread(target=_show_progress, args=(stop,), daemon=True).start()
-    try:
-        # Dense pure-torch skinning: no warp kernels needed at run time.
-        model = anny.Anny(rig=rig, skinning_method="lbs")
-    finally:
-        stop.set()
-    _remove_intermediates(cache_dir)  # a later rig's build leaves them too
+    with build_lock(cache_dir):  # one builder per cache: the others wait, then load what it wrote
+        first = not is_cache_built(cache_dir)  # only the first build shows progress
+        stop = threading.Event()
+        if first and progress:
+            threading.Thread(target=_show_progress, args=(stop,), daemon=True).start()
+        try:
+            # Dense pure-torch skinning: no warp kernels needed at run time.
+            model = anny.Anny(rig=rig, skinning_method="lbs")
+        finally:
+            stop.set()
+        _remove_intermediates(cache_dir)  # a later rig's build leaves them too
     if rig == RIG and (tuple(model.bone_labels) != JOINT_NAMES or tuple(model.bone_parents) != PARENTS):
         raise RuntimeError("anny's game_engine rig differs from service.body.skeleton")
     if tuple(model.phenotype_labels) != PHENOTYPES:
         raise RuntimeError(f"anny's phenotypes {model.phenotype_labels} differ from {PHENOTYPES}")
     return model
+
+
+@contextlib.contextmanager
+def build_lock(cache_dir: Path):
+    """An exclusive flock on the cache folder, held while anny builds or reads it. Two generation
+    workers starting on a cold cache both built it, and one removed the build's intermediates
+    while the other still read them (FileNotFoundError: no model loaded, found by a fresh CI run)."""
+    with open(cache_dir / ".build.lock", "a+") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def _show_progress(stop: threading.Event) -> None:
