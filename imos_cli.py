@@ -95,6 +95,9 @@ def _add_model_export(sub) -> None:
               "model_export.grab", "add_arguments", "run")
 
     _add_lazy(sub, "train", "train the IMoS networks", "model_export.train", "add_train_arguments", "run_train")
+    _add_lazy(sub, "validate", "serve the validation takes through the runtime (closed loop): MPJPE, semantic "
+              "check, score, per classifier-free guidance scale", "model_export.validate", "add_validate_arguments",
+              "run_validate")
     _add_lazy(sub, "export", "export a checkpoint to a model bundle (ONNX graphs + manifest)",
               "model_export.export", "add_export_arguments", "run_export")
     _add_lazy(sub, "export-text-encoder", "export the sentence encoder to ONNX (int8) for free-text intents",

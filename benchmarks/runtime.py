@@ -82,7 +82,7 @@ def bench_networks(bundle_dir: Path, repeats: int = 50, threads: int = 1) -> dic
     past_obj, past_root = x1["obj"][:, :k].copy(), x1["root0"][:, None].repeat(k, 1)
 
     def step():
-        net.step(phi1, past_pose, past_obj, past_root, x1["noise"][:, 0])
+        net.step(phi1, past_pose, past_obj, past_root, x1["noise"][:, 0], 1)
 
     torch_fn, model = None, None
     try:

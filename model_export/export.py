@@ -73,6 +73,8 @@ def graph_specs(cfg: ModelConfig) -> dict[str, dict]:
                        "past_root": ["B", k, 3], "z": ["B", cfg.body_latent]},
             "outputs": {"pose": ["B", 22, 6], "root": ["B", 3], "contact_logits": ["B", 2]}}
     for name, spec in specs.items():
+        if name != "condition_encoder" and cfg.phase_input:
+            spec["inputs"]["progress"] = ["B", 1]
         spec["file"] = f"{name}.onnx"
     return specs
 
@@ -315,9 +317,11 @@ def build_manifest(model: IMoS, meta: dict, specs: dict, *, name: str, keyframe_
 
 def export_bundle(model: IMoS, meta: dict, out: Path, *, name: str | None = None, keyframe_fps: float = 8.0,
                   run: dict | None = None, data_meta: dict | None = None, tolerance: float = PARITY_TOLERANCE,
-                  version: str | None = None, description: str = "") -> dict:
+                  version: str | None = None, description: str = "", guidance: float = 1.0) -> dict:
     """Export graphs + weights + manifest into `out` (replaced atomically); returns the manifest.
-    Raises ExportError (and leaves `out` untouched) if parity fails."""
+    Raises ExportError (and leaves `out` untouched) if parity fails. guidance != 1: the bundle is
+    served with classifier-free guidance of that scale (service/runtime/networks.py); parity is
+    checked on the graphs themselves, before it."""
     import onnx
 
     out = Path(out)
@@ -343,6 +347,9 @@ def export_bundle(model: IMoS, meta: dict, out: Path, *, name: str | None = None
                               f"(> {tolerance:g}); per output: {diffs}")
         manifest["metrics"]["parity_max_abs"] = diffs["max_abs"]
         manifest["metrics"]["parity"] = {k: v for k, v in diffs.items() if k != "max_abs"}
+        if guidance != 1.0:
+            manifest["guidance"] = {"scale": float(guidance), "unconditional": "the zero intent embedding",
+                                    "trained_text_dropout": (run or {}).get("config", {}).get("text_dropout")}
         manifest["exporter"]["onnx"] = onnx.__version__
         manifest["exporter"]["export_seconds"] = round(time.perf_counter() - t0, 2)
         manifest = write_manifest(tmp, manifest)
@@ -357,7 +364,7 @@ def export_bundle(model: IMoS, meta: dict, out: Path, *, name: str | None = None
 
 
 def export_checkpoint(checkpoint: Path, out: Path, *, name: str | None = None, keyframe_fps: float | None = None,
-                      tolerance: float = PARITY_TOLERANCE, description: str = "") -> dict:
+                      tolerance: float = PARITY_TOLERANCE, description: str = "", guidance: float = 1.0) -> dict:
     from model_export.train import load_trained
 
     checkpoint = Path(checkpoint)
@@ -368,7 +375,7 @@ def export_checkpoint(checkpoint: Path, out: Path, *, name: str | None = None, k
     if keyframe_fps is None:
         keyframe_fps = float(data_meta.get("keyframe_fps") or _default_fps())
     return export_bundle(model, meta, out, name=name, keyframe_fps=keyframe_fps, run=run, data_meta=data_meta,
-                         tolerance=tolerance, description=description)
+                         tolerance=tolerance, description=description, guidance=guidance)
 
 
 def _default_fps() -> float:
@@ -389,13 +396,17 @@ def add_export_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--description", default="", help="a line about this model, kept in the manifest")
     parser.add_argument("--tolerance", type=float, default=PARITY_TOLERANCE,
                         help="largest torch-vs-ONNX difference allowed over a whole rollout")
+    parser.add_argument("--guidance", type=float, default=1.0,
+                        help="classifier-free guidance scale to serve with (1: none; for models trained "
+                             "with --text-dropout; choose it on validation, `imos validate --guidance`)")
 
 
 def run_export(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     try:
         manifest = export_checkpoint(args.checkpoint, args.out, name=args.name, keyframe_fps=args.keyframe_fps,
-                                     tolerance=args.tolerance, description=args.description)
+                                     tolerance=args.tolerance, description=args.description,
+                                     guidance=args.guidance)
     except ExportError as e:
         print(f"imos export: {e}", file=sys.stderr)
         return 1

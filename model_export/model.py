@@ -12,10 +12,12 @@ z ~ N(0, 1) is an input and is scaled through the prior's mean and std inside th
 
     ConditionEncoder(object_onehot (B,51), text_emb (B,E), shape (B,6), hands (B,2)) -> phi (B,P)
         hands: [left, right] holding at the grasp frame (1/0); absent in configs with hands_input=False
-    ArmStep(phi, past_arm (B,k,6,6), past_obj (B,k,9), z (B,32)) -> arm (B,6,6)
-    BodyStep(phi, past_body (B,k,16,6), arm (B,6,6), past_obj (B,k,9), past_root (B,k,3), z (B,100))
-        -> body (B,16,6), root (B,3), contact_logits (B,2)
-    WholeStep(phi, past_pose (B,k,22,6), past_obj, past_root, z) -> pose (B,22,6), root, contact_logits
+    ArmStep(phi, past_arm (B,k,6,6), past_obj (B,k,9), z (B,32), progress (B,1)) -> arm (B,6,6)
+    BodyStep(phi, past_body (B,k,16,6), arm (B,6,6), past_obj (B,k,9), past_root (B,k,3), z (B,100),
+             progress (B,1)) -> body (B,16,6), root (B,3), contact_logits (B,2)
+    WholeStep(phi, past_pose (B,k,22,6), past_obj, past_root, z, progress) -> pose (B,22,6), root, contact_logits
+        progress: where frame t sits in the intent, t / (T - 1) held at 1 past the last training
+        keyframe (service.runtime.networks.keyframe_progress); absent in configs with phase_input=False
 
 Translations (root, object) are in the canonical frame: the grasp frame's root at the horizontal
 origin (x = z = 0), y up and absolute. Object pose = [translation 3, rotation 6D 6]. All rotations
@@ -34,6 +36,8 @@ from dataclasses import asdict, dataclass
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+
+from service.runtime.networks import keyframe_progress
 
 N_ARM, N_BODY = 6, 16
 N_POSE = N_ARM + N_BODY  # pose order everywhere: [arm joints (ARM_IDX) | body joints (BODY_IDX)]
@@ -67,6 +71,10 @@ class ModelConfig:
     norm: str = "layer"  # "layer" | "batch" (bundles before LayerNorm)
     hands_input: bool = True  # the holding hand(s) at the grasp are part of the condition
     zero_init_out: bool = True  # decoders' last layer starts at zero (residual steps start still)
+    # The steps see where in the intent the frame is (keyframe_progress). Without it a step knows
+    # the phase only from the past k frames, which cannot tell "arrived at the mouth, hold" from
+    # "arrived, go back": the model averaged such branches into a blur the classifier did not recognise.
+    phase_input: bool = True
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -74,7 +82,7 @@ class ModelConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "ModelConfig":
         """A stored config; fields it predates take the value they had then."""
-        legacy = {"norm": "batch", "hands_input": False, "zero_init_out": False}
+        legacy = {"norm": "batch", "hands_input": False, "zero_init_out": False, "phase_input": False}
         return cls(**{**legacy, **d})
 
 
@@ -106,6 +114,14 @@ def sinusoid_table(n: int, d: int) -> torch.Tensor:  # (n, d), Vaswani et al.
     table[:, 0::2] = torch.sin(pos * freq)
     table[:, 1::2] = torch.cos(pos * freq)[:, : d // 2]
     return table
+
+
+N_PHASE = 7  # phase features of the progress p: p, sin(pi p 2^i), cos(pi p 2^i) for i = 0, 1, 2
+
+
+def phase_features(progress: torch.Tensor) -> torch.Tensor:  # (B, 1) in [0, 1] -> (B, 7)
+    angle = progress * torch.tensor([math.pi, 2 * math.pi, 4 * math.pi])
+    return torch.cat([progress, torch.sin(angle), torch.cos(angle)], -1)
 
 
 NORMS = {"layer": nn.LayerNorm, "batch": nn.BatchNorm1d}
@@ -191,14 +207,16 @@ class ArmCVAE(nn.Module):
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
         k, h, lat = cfg.k, cfg.arm_hidden, cfg.arm_latent
-        self.cond = Block(cfg.phi_dim + k * N_ARM * 6 + k * OBJ_DIM, h, cfg.norm)
+        self.phase_input = cfg.phase_input
+        self.cond = Block(cfg.phi_dim + k * N_ARM * 6 + k * OBJ_DIM + N_PHASE * cfg.phase_input, h, cfg.norm)
         self.prior = Gaussian(h, lat)
         self.posterior = nn.Sequential(Block(h + N_ARM * 6, h, cfg.norm), Gaussian(h, lat))
         self.decoder = SkipMLP(lat + h, h, N_ARM * 6, cfg.arm_blocks, cfg.norm, zero_out=cfg.zero_init_out)
         self.residual = cfg.residual_arm
 
-    def condition(self, phi, past_arm, past_obj) -> torch.Tensor:  # -> c (B, H)
-        return self.cond(torch.cat([phi, flat(past_arm), flat(past_obj)], -1))
+    def condition(self, phi, past_arm, past_obj, progress=None) -> torch.Tensor:  # -> c (B, H)
+        parts = [phi, flat(past_arm), flat(past_obj)]
+        return self.cond(torch.cat(parts + ([phase_features(progress)] if self.phase_input else []), -1))
 
     def encode(self, c, target_arm) -> tuple[torch.Tensor, torch.Tensor]:  # posterior, training only
         return self.posterior(torch.cat([c, flat(target_arm)], -1))
@@ -261,7 +279,9 @@ class BodyCVAE(nn.Module):
         self.past = (JointAttention(self.n_joints, k, cfg.att_dim, cfg.att_heads) if cfg.attention
                      else FlattenPast(self.n_joints, k))
         d_arm = N_ARM * 6 if cfg.decoupled else 0
-        self.cond = Block(cfg.phi_dim + self.past.out_dim + d_arm + k * OBJ_DIM + k * 3, h, cfg.norm)
+        self.phase_input = cfg.phase_input
+        d_in = cfg.phi_dim + self.past.out_dim + d_arm + k * OBJ_DIM + k * 3 + N_PHASE * cfg.phase_input
+        self.cond = Block(d_in, h, cfg.norm)
         self.prior = Gaussian(h, lat)
         d_out = self.n_joints * 6 + 3 + 2
         self.posterior = nn.Sequential(Block(h + d_out, h, cfg.norm), Gaussian(h, lat))
@@ -271,9 +291,10 @@ class BodyCVAE(nn.Module):
         # Root steps are predicted in units of the training data's per-frame std (set before training).
         self.register_buffer("root_scale", torch.full((3,), 0.02))
 
-    def condition(self, phi, past_pose, arm, past_obj, past_root) -> torch.Tensor:  # -> c (B, H)
+    def condition(self, phi, past_pose, arm, past_obj, past_root, progress=None) -> torch.Tensor:  # -> c (B, H)
         parts = [phi, self.past(past_pose)] + ([flat(arm)] if self.decoupled else [])
-        return self.cond(torch.cat(parts + [flat(past_obj), flat(past_root)], -1))
+        parts += [flat(past_obj), flat(past_root)] + ([phase_features(progress)] if self.phase_input else [])
+        return self.cond(torch.cat(parts, -1))
 
     def target(self, pose, root, contact, last_root) -> torch.Tensor:  # the posterior's view of frame t
         return torch.cat([flat(pose), (root - last_root) / self.root_scale, contact], -1)
@@ -320,8 +341,8 @@ class IMoS(nn.Module):
         counts["total"] = sum(p.numel() for p in self.parameters())
         return counts
 
-    def step(self, phi, past_pose, past_obj, past_root, target=None, unit=None):
-        """One frame. past_pose (B,k,22,6); target (pose (B,22,6), root (B,3), contact (B,2)) selects
+    def step(self, phi, past_pose, past_obj, past_root, target=None, unit=None, progress=None):
+        """One frame. past_pose (B,k,22,6); progress (B,1) (phase_input configs); target (pose (B,22,6), root (B,3), contact (B,2)) selects
         the posterior (training), else z comes from the prior; `unit` (B, L_arm + L_body) is the unit
         noise (zeros if None). Returns pose (B,22,6), root (B,3), contact logits (B,2) and the KL per
         latent dimension (B, L_arm + L_body) (zeros from the prior)."""
@@ -331,15 +352,15 @@ class IMoS(nn.Module):
         last_pose, last_root = past_pose[:, -1], past_root[:, -1]
         kls = []
         if self.arm is not None:  # the arm first, then the body given the arm
-            c = self.arm.condition(phi, past_pose[:, :, :N_ARM], past_obj)
+            c = self.arm.condition(phi, past_pose[:, :, :N_ARM], past_obj, progress)
             tgt = None if target is None else target[0][:, :N_ARM]
             z, kl_a = _latent(self.arm, c, tgt, unit[:, :lat_a])
             kls.append(kl_a)
             arm = self.arm.decode(z, c, last_pose[:, :N_ARM])
-            c = self.body.condition(phi, past_pose[:, :, N_ARM:], arm, past_obj, past_root)
+            c = self.body.condition(phi, past_pose[:, :, N_ARM:], arm, past_obj, past_root, progress)
             prev = last_pose[:, N_ARM:]
         else:
-            c = self.body.condition(phi, past_pose, None, past_obj, past_root)
+            c = self.body.condition(phi, past_pose, None, past_obj, past_root, progress)
             prev = last_pose
         tgt = None
         if target is not None:
@@ -392,11 +413,14 @@ def unroll(model: IMoS, phi, pose, root, obj, contact=None, p_own: float = 1.0, 
         past_pose = torch.stack([fed_pose[i] for i in idx], 1)
         past_root = torch.stack([fed_root[i] for i in idx], 1)
         past_obj = torch.stack([fed_obj[i] for i in idx], 1)
+        progress = phi.new_full((b, 1), keyframe_progress(t, n_frames))
         if posterior:
             unit = torch.randn(b, lat, generator=generator) if noise is None else noise[:, t - 1]
-            out = model.step(phi, past_pose, past_obj, past_root, (pose[:, t], root[:, t], contact[:, t]), unit)
+            out = model.step(phi, past_pose, past_obj, past_root, (pose[:, t], root[:, t], contact[:, t]), unit,
+                             progress)
         else:
-            out = model.step(phi, past_pose, past_obj, past_root, None, None if noise is None else noise[:, t - 1])
+            out = model.step(phi, past_pose, past_obj, past_root, None, None if noise is None else noise[:, t - 1],
+                             progress)
         outs.append(out + (fed_pose[-1], fed_root[-1]))
         p_pose, p_root = out[0].detach(), out[1].detach()
         p_obj = carry(t, p_pose, p_root) if carry is not None else obj[:, t]
@@ -416,28 +440,28 @@ def unroll(model: IMoS, phi, pose, root, obj, contact=None, p_own: float = 1.0, 
 
 
 class ArmStep(nn.Module):
-    """phi (B,P), past_arm (B,k,6,6), past_obj (B,k,9), z (B,32) unit noise -> arm (B,6,6)."""
+    """phi (B,P), past_arm (B,k,6,6), past_obj (B,k,9), z (B,32) unit noise, progress (B,1) -> arm (B,6,6)."""
 
     def __init__(self, model: IMoS) -> None:
         super().__init__()
         self.arm = model.arm
 
-    def forward(self, phi, past_arm, past_obj, z):
-        c = self.arm.condition(phi, past_arm, past_obj)
+    def forward(self, phi, past_arm, past_obj, z, progress=None):
+        c = self.arm.condition(phi, past_arm, past_obj, progress)
         mu, logvar = self.arm.prior(c)
         return self.arm.decode(sample(mu, logvar, z), c, past_arm[:, -1])
 
 
 class BodyStep(nn.Module):
-    """phi, past_body (B,k,16,6), arm (B,6,6), past_obj (B,k,9), past_root (B,k,3), z (B,100)
-    -> body (B,16,6), root (B,3), contact_logits (B,2)."""
+    """phi, past_body (B,k,16,6), arm (B,6,6), past_obj (B,k,9), past_root (B,k,3), z (B,100), progress
+    (B,1) -> body (B,16,6), root (B,3), contact_logits (B,2)."""
 
     def __init__(self, model: IMoS) -> None:
         super().__init__()
         self.body = model.body
 
-    def forward(self, phi, past_body, arm, past_obj, past_root, z):
-        c = self.body.condition(phi, past_body, arm, past_obj, past_root)
+    def forward(self, phi, past_body, arm, past_obj, past_root, z, progress=None):
+        c = self.body.condition(phi, past_body, arm, past_obj, past_root, progress)
         mu, logvar = self.body.prior(c)
         return self.body.decode(sample(mu, logvar, z), c, past_body[:, -1], past_root[:, -1])
 
@@ -450,8 +474,8 @@ class WholeStep(nn.Module):
         super().__init__()
         self.body = model.body
 
-    def forward(self, phi, past_pose, past_obj, past_root, z):
-        c = self.body.condition(phi, past_pose, None, past_obj, past_root)
+    def forward(self, phi, past_pose, past_obj, past_root, z, progress=None):
+        c = self.body.condition(phi, past_pose, None, past_obj, past_root, progress)
         mu, logvar = self.body.prior(c)
         return self.body.decode(sample(mu, logvar, z), c, past_pose[:, -1], past_root[:, -1])
 

@@ -68,6 +68,9 @@ class TrainConfig:
     val_every: int = 2  # epochs between runtime validations (0: none; best.pt on the torch rollout)
     val_limit: int = 240  # validation takes served per runtime validation
     balance: float = 0.0  # draw takes with weight count(intent)^-balance (0: each take once an epoch)
+    # The fraction of training takes whose intent embedding is the zero vector, the "no intent"
+    # condition that classifier-free guidance contrasts with the intent at serving (0: none).
+    text_dropout: float = 0.0
 
     def resume_key(self) -> dict:  # what must match to resume (epochs and time budget may change)
         d = asdict(self)
@@ -179,14 +182,19 @@ def validation_due(epoch: int, cfg: TrainConfig) -> bool:
     return own_fraction(epoch, cfg) > 0 and (epoch + 1) % cfg.val_every == 0
 
 
-def condition(model: IMoS, batch: dict, text_table: torch.Tensor) -> torch.Tensor:  # -> phi (B, P)
+def condition(model: IMoS, batch: dict, text_table: torch.Tensor, drop=None) -> torch.Tensor:  # -> phi (B, P)
+    """drop (B,) bool: those takes get the zero intent embedding (no intent)."""
     onehot = F.one_hot(batch["object"], model.cfg.n_objects).float()
     hands = batch["contact"][:, 0]  # the hands holding at the grasp frame
-    return model.encoder(onehot, text_table[batch["intent"]], batch["shape"], hands)
+    text = text_table[batch["intent"]]
+    if drop is not None:
+        text = text * (~drop)[:, None]
+    return model.encoder(onehot, text, batch["shape"], hands)
 
 
-def train_loss(model, batch, text_table, weights, joints, p_own, gen):
-    phi = condition(model, batch, text_table)
+def train_loss(model, batch, text_table, weights, joints, p_own, gen, text_dropout: float = 0.0):
+    drop = torch.rand(len(batch["intent"]), generator=gen) < text_dropout if text_dropout > 0 else None
+    phi = condition(model, batch, text_table, drop)
     out = unroll(model, phi, batch["pose"], batch["root"], batch["obj"], batch["contact"],
                  p_own=p_own, posterior=True, generator=gen, carry=ObjectCarry(joints, batch))
     return imos_loss(out, batch, weights, joints)
@@ -244,6 +252,9 @@ def flops_per_frame(model: IMoS) -> dict[str, int]:
         "whole_step": (phi, torch.zeros(1, k, 22, 6), torch.zeros(1, k, 9), torch.zeros(1, k, 3),
                        torch.zeros(1, cfg.body_latent)),
     }
+    if cfg.phase_input:
+        for name in ("arm_step", "body_step", "whole_step"):
+            inputs[name] += (torch.zeros(1, 1),)
     out = {}
     with torch.no_grad():
         for name, module in model.steps().items():
@@ -381,7 +392,8 @@ def train(data_dir: Path, out: Path, cfg: TrainConfig, restart: bool = False, pr
         p_own = own_fraction(epoch, cfg)
         sums, n_batches = {}, 0
         for idx in batches(len(train_d["pose"]), cfg.batch_size, gen, draw_weights):
-            loss, terms = train_loss(model, subset(train_d, idx), table, cfg.weights, joints, p_own, gen)
+            loss, terms = train_loss(model, subset(train_d, idx), table, cfg.weights, joints, p_own, gen,
+                                     cfg.text_dropout)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
@@ -483,6 +495,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
                         help="draw takes with weight count(intent)^-BALANCE (0: each take once an epoch)")
     parser.add_argument("--object-weight", type=float, default=LossWeights.object,
                         help="weight of the carried-object loss (metres, 0: off)")
+    parser.add_argument("--text-dropout", type=float, default=TrainConfig.text_dropout,
+                        help="fraction of takes trained without their intent (for classifier-free guidance)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a ModelConfig field, e.g. --set residual_body=true --set body_hidden=256")
     parser.add_argument("--restart", action="store_true", help="start over even if --out holds a checkpoint")
@@ -509,7 +523,7 @@ def run_train(args: argparse.Namespace) -> int:
                       ablation=args.ablation, text_encoder=args.text_encoder, max_minutes=args.max_minutes,
                       threads=args.threads, model_overrides=parse_overrides(getattr(args, "set", [])),
                       val_every=args.val_every, val_limit=args.val_limit, balance=args.balance,
-                      weights=LossWeights(free_bits=args.free_bits, object=args.object_weight))
+                      text_dropout=args.text_dropout, weights=LossWeights(free_bits=args.free_bits, object=args.object_weight))
     run = train(args.data, args.out, cfg, restart=args.restart, progress=not args.no_progress)
     print(json.dumps({k: run[k] for k in ("best_epoch", "best_val", "train_seconds", "parameters")}))
     return 0

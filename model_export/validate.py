@@ -66,7 +66,7 @@ class RuntimeValidator:
     def __len__(self) -> int:
         return len(self.key["intent"])
 
-    def __call__(self, model, meta: dict, workdir: Path | None = None) -> dict:
+    def __call__(self, model, meta: dict, workdir: Path | None = None, guidance: float = 1.0) -> dict:
         from model_export.export import export_bundle
         from service.objects import get_object
         from service.runtime import RequestError, Synthesizer
@@ -76,6 +76,7 @@ class RuntimeValidator:
             export_bundle(model, meta, Path(tmp) / "bundle", keyframe_fps=float(self.meta.get("keyframe_fps", 8.0)))
             synth = Synthesizer(Path(tmp) / "bundle", self.body, self.landmarks)
         synth.grasp = self.grasp
+        synth.networks.guidance = guidance
         errors, first, ok, by_intent, unserved = [], [], [], {}, 0
         for i in range(len(self)):
             intent = self.meta["intents"][int(self.key["intent"][i])]
@@ -99,3 +100,33 @@ class RuntimeValidator:
                 "semantic_by_intent": {k: float(np.mean(v)) for k, v in sorted(by_intent.items())},
                 "score": mpjpe_mm + SEMANTIC_WEIGHT_MM * (1.0 - semantic), "takes": len(ok), "unserved": unserved,
                 "seconds": round(time.perf_counter() - t0, 2)}
+
+
+# ---- command line ------------------------------------------------------------------------------
+
+
+def add_validate_arguments(parser) -> None:
+    parser.add_argument("--checkpoint", required=True, type=Path, help="a training run's best.pt")
+    parser.add_argument("--data", required=True, type=Path, help="the keyframe dataset it was trained on")
+    parser.add_argument("--split", default="val", help="the split to serve (default: val; never choose on test)")
+    parser.add_argument("--limit", type=int, default=240, help="takes served, evenly spread (0: all)")
+    parser.add_argument("--guidance", default="1", help="classifier-free guidance scales, comma-separated")
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def run_validate(args) -> int:
+    """One JSON line per guidance scale: the validation measures, as training selects on them."""
+    import json
+
+    from model_export.train import load_trained
+    from service.body import load_body_model
+    from service.body.landmarks import compute_landmarks
+
+    torch.set_num_threads(1)
+    model, meta = load_trained(args.checkpoint)
+    body = load_body_model(meta.get("body_model", {}).get("name", "anny"))
+    validator = RuntimeValidator(args.data, body, compute_landmarks(body), split=args.split,
+                                 limit=args.limit or None, seed=args.seed)
+    for scale in (float(s) for s in args.guidance.split(",")):
+        print(json.dumps({"guidance": scale, **validator(model, meta, guidance=scale)}), flush=True)
+    return 0

@@ -105,9 +105,9 @@ def test_closed_loop_training_feeds_back_the_carried_object(data):
     seen = []
     original_step = model.step
 
-    def spy(phi, past_pose, past_obj, past_root, target=None, unit=None):
+    def spy(phi, past_pose, past_obj, past_root, target=None, unit=None, progress=None):
         seen.append(past_obj[:, -1].clone())
-        return original_step(phi, past_pose, past_obj, past_root, target, unit)
+        return original_step(phi, past_pose, past_obj, past_root, target, unit, progress)
 
     model.step = spy
     gen = torch.Generator().manual_seed(0)

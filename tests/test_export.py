@@ -19,6 +19,7 @@ from model_export.export import (
     export_bundle,
     load_weights,
     parity,
+    parity_inputs,
     run_export,
 )
 from model_export.model import build_model
@@ -150,3 +151,37 @@ def test_the_committed_default_bundle_verifies_and_keeps_parity():
     assert sum(f["bytes"] for f in manifest["files"].values()) < 50e6
     model = load_weights(DEFAULT_BUNDLE / WEIGHTS_FILE, manifest["model_config"])
     assert parity(model, DEFAULT_BUNDLE, n_frames=manifest["T"])["max_abs"] <= 1e-4
+
+
+def test_classifier_free_guidance_mixes_the_intent_and_the_no_intent_step(tmp_path):
+    """A bundle exported with guidance w serves none + w * (intent - none) of its step graphs."""
+    from model_export.model import SkipMLP
+    from service.body.rotations import matrix_to_rot6d_np, rot6d_to_matrix_np
+    from service.runtime.networks import Networks
+
+    model, meta = random_model(seed=3)
+    for m in model.modules():  # zero-initialised decoders ignore the condition: give them weights
+        if isinstance(m, SkipMLP):
+            torch.nn.init.normal_(m.out.weight, 0.0, 0.05)
+    manifest = export_bundle(model, meta, tmp_path / "guided", keyframe_fps=8.0, guidance=2.5)
+    assert manifest["guidance"]["scale"] == 2.5
+    net = Networks(load_bundle(tmp_path / "guided", ort_threads=1))
+    assert net.guidance == 2.5
+    x = parity_inputs(model.cfg, np.asarray(meta["intent_embeddings"], np.float32), T, batch=3)
+    cond = (x["onehot"], x["text"], x["shape"], x["hands"])
+    phi = net.encode(*cond)
+    assert phi.shape == (3, 2, model.cfg.phi_dim)
+    net.guidance = 1.0
+    phi_c, phi_u = net.encode(*cond), net.encode(x["onehot"], 0 * x["text"], x["shape"], x["hands"])
+    assert np.allclose(phi[:, 0], phi_c, atol=1e-6) and np.allclose(phi[:, 1], phi_u, atol=1e-6)
+    assert not np.allclose(phi_c, phi_u)
+
+    def first_arm(p, scale):
+        net.guidance = scale
+        out = net.rollout(p, x["pose0"], x["root0"], x["obj"][:, 0], x["noise"][:, :1], 2, obj_traj=x["obj"])
+        return out["pose"][:, 1, :6]
+
+    arm_c, arm_u = first_arm(phi_c, 1.0), first_arm(phi_u, 1.0)
+    expected = matrix_to_rot6d_np(rot6d_to_matrix_np(arm_u + 2.5 * (arm_c - arm_u)))
+    assert np.allclose(first_arm(phi, 2.5), expected, atol=1e-5)
+    assert np.abs(expected - arm_c).max() > 1e-3  # guidance changed the frame

@@ -10,6 +10,7 @@ from model_export import model as M
 from model_export.losses import CORE_IDX, JointPositions, LossWeights, imos_loss
 from model_export.text_encoder import RandomEncoder, TextEncoderUnavailable, get_text_encoder
 from service.body.rotations import matrix_to_rot6d, rot6d_to_matrix
+from service.runtime.networks import keyframe_progress
 
 B, K, T = 5, 4, 7
 
@@ -54,10 +55,11 @@ def test_step_shapes():
     assert phi.shape == (B, cfg.phi_dim)
     steps = model.steps()
     assert set(steps) == {"condition_encoder", "arm_step", "body_step"}
-    arm = steps["arm_step"](phi, x["pose"][:, :K, :6], x["obj"][:, :K], torch.randn(B, cfg.arm_latent))
+    progress = torch.full((B, 1), 0.5)
+    arm = steps["arm_step"](phi, x["pose"][:, :K, :6], x["obj"][:, :K], torch.randn(B, cfg.arm_latent), progress)
     assert arm.shape == (B, 6, 6) and is_rot6d(arm)
     body, root, contact = steps["body_step"](phi, x["pose"][:, :K, 6:], arm, x["obj"][:, :K], x["root"][:, :K],
-                                             torch.randn(B, cfg.body_latent))
+                                             torch.randn(B, cfg.body_latent), progress)
     assert body.shape == (B, 16, 6) and root.shape == (B, 3) and contact.shape == (B, 2) and is_rot6d(body)
 
 
@@ -100,16 +102,32 @@ def test_the_step_modules_reproduce_the_rollout(ablation):
             idx = M.past_index(t, K)
             past_pose, past_root = torch.stack([pose[i] for i in idx], 1), torch.stack([root[i] for i in idx], 1)
             past_obj, z = x["obj"][:, idx], noise[:, t - 1]
+            progress = torch.full((B, 1), keyframe_progress(t, T))
             if cfg.decoupled:
-                arm = steps["arm_step"](x["phi"], past_pose[:, :, :6], past_obj, z[:, :lat_a])
-                body, r, _ = steps["body_step"](x["phi"], past_pose[:, :, 6:], arm, past_obj, past_root, z[:, lat_a:])
+                arm = steps["arm_step"](x["phi"], past_pose[:, :, :6], past_obj, z[:, :lat_a], progress)
+                body, r, _ = steps["body_step"](x["phi"], past_pose[:, :, 6:], arm, past_obj, past_root, z[:, lat_a:],
+                                                progress)
                 p = torch.cat([arm, body], 1)
             else:
-                p, r, _ = steps["whole_step"](x["phi"], past_pose, past_obj, past_root, z)
+                p, r, _ = steps["whole_step"](x["phi"], past_pose, past_obj, past_root, z, progress)
             pose.append(p)
             root.append(r)
     assert torch.allclose(torch.stack(pose[1:], 1), ref["pose"], atol=1e-6)
     assert torch.allclose(torch.stack(root[1:], 1), ref["root"], atol=1e-6)
+
+
+def test_the_steps_see_the_frames_progress_through_the_intent():
+    """Same past, other progress: another frame (the phase input reaches the step's output)."""
+    assert [keyframe_progress(t, 15) for t in (0, 7, 14, 20)] == [0.0, 0.5, 1.0, 1.0]  # held at 1 past T - 1
+    model = tiny().eval()
+    x, cfg = inputs(model), model.cfg
+    past, obj, z = x["pose"][:, :K, :6], x["obj"][:, :K], torch.zeros(B, cfg.arm_latent)
+    arm = model.steps()["arm_step"]
+    with torch.no_grad():
+        early, late = (arm(x["phi"], past, obj, z, torch.full((B, 1), p)) for p in (0.1, 0.9))
+    assert (early - late).abs().max() > 1e-3
+    assert not tiny(phase_input=False).arm.phase_input  # configs before the phase input load without it
+    assert M.ModelConfig.from_dict({}).phase_input is False
 
 
 def test_past_index_repeats_the_grasp_frame():
@@ -134,22 +152,23 @@ def test_inference_samples_z_from_the_prior():
     arm_step = model.steps()["arm_step"]
     past_arm, past_obj = x["pose"][:, :K, :6], x["obj"][:, :K]
     z = torch.randn(B, model.cfg.arm_latent, generator=torch.Generator().manual_seed(3))
+    prog = torch.full((B, 1), 0.25)
     with torch.no_grad():
-        c = model.arm.condition(x["phi"], past_arm, past_obj)
+        c = model.arm.condition(x["phi"], past_arm, past_obj, prog)
         mu, logvar = model.arm.prior(c)
         expected = model.arm.decode(mu + torch.exp(0.5 * logvar) * z, c, past_arm[:, -1])
-        got = arm_step(x["phi"], past_arm, past_obj, z)
+        got = arm_step(x["phi"], past_arm, past_obj, z, prog)
         assert torch.allclose(got, expected, atol=1e-6)
-        assert not torch.allclose(got, arm_step(x["phi"], past_arm, past_obj, torch.zeros_like(z)))
+        assert not torch.allclose(got, arm_step(x["phi"], past_arm, past_obj, torch.zeros_like(z), prog))
         # the posterior takes no part in inference ...
         for p in list(model.arm.posterior.parameters()) + list(model.body.posterior.parameters()):
             p.add_(1.0)
-        assert torch.equal(arm_step(x["phi"], past_arm, past_obj, z), got)
+        assert torch.equal(arm_step(x["phi"], past_arm, past_obj, z, prog), got)
         # ... but is what training samples from
         target = (x["pose"][:, K], x["root"][:, K], x["contact"][:, K])
         unit = torch.zeros(B, model.cfg.arm_latent + model.cfg.body_latent)
-        post = model.step(x["phi"], x["pose"][:, :K], past_obj, x["root"][:, :K], target, unit)
-        prior = model.step(x["phi"], x["pose"][:, :K], past_obj, x["root"][:, :K], None, unit)
+        post = model.step(x["phi"], x["pose"][:, :K], past_obj, x["root"][:, :K], target, unit, prog)
+        prior = model.step(x["phi"], x["pose"][:, :K], past_obj, x["root"][:, :K], None, unit, prog)
         assert not torch.allclose(post[0], prior[0]) and (post[3] > 0).all() and (prior[3] == 0).all()
 
 
@@ -181,7 +200,7 @@ def test_ablation_no_attention_drops_the_self_attention():
     ablated.eval()
     x = inputs(ablated)
     out = ablated.steps()["body_step"](x["phi"], x["pose"][:, :K, 6:], x["pose"][:, K, :6], x["obj"][:, :K],
-                                       x["root"][:, :K], torch.randn(B, ablated.cfg.body_latent))
+                                       x["root"][:, :K], torch.randn(B, ablated.cfg.body_latent), torch.ones(B, 1))
     assert out[0].shape == (B, 16, 6)
 
 
@@ -192,7 +211,7 @@ def test_ablation_no_decoupling_has_one_module_for_the_whole_body():
     assert set(steps) == {"condition_encoder", "whole_step"}
     x = inputs(model)
     pose, root, contact = steps["whole_step"](x["phi"], x["pose"][:, :K], x["obj"][:, :K], x["root"][:, :K],
-                                              torch.randn(B, model.cfg.body_latent))
+                                              torch.randn(B, model.cfg.body_latent), torch.zeros(B, 1))
     assert pose.shape == (B, 22, 6) and root.shape == (B, 3) and contact.shape == (B, 2)
     out = M.unroll(model, x["phi"], x["pose"], x["root"], x["obj"])
     assert out["pose"].shape == (B, T - 1, 22, 6)

@@ -2,7 +2,15 @@
 
     condition encoder: object one-hot, intent embedding, body shape, holding hands -> phi
     per frame t >= 1: arm step -> body step (+ root and contact heads), or one whole step
-                      (past k frames of pose, object and root, phi, noise z) -> frame t
+                      (past k frames of pose, object and root, phi, noise z, the frame's progress
+                      through the intent) -> frame t
+
+Classifier-free guidance (bundles whose manifest has `guidance.scale` w != 1, trained with some
+takes' intent embedding zeroed): every step runs twice in one batch, with the intent and with the
+zero embedding ("no intent"), on the same past and noise, and takes
+    out = out_none + w * (out_intent - out_none)
+(rotations re-orthonormalised); the guided frame is the past of both. w > 1 moves each frame away
+from what the object and body alone would do, toward what the intent does.
 
 Noise: one numpy Generator (PCG64) per sample, spawned from the request's seed, draws that
 sample's unit noise for every frame; so a request and seed give the same output bit for bit, and
@@ -13,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from service.body.rotations import matrix_to_rot6d_np, rot6d_to_matrix_np
 from service.runtime.bundle import Bundle
 
 N_ARM, N_BODY = 6, 16
@@ -27,6 +36,13 @@ def unit_noise(seeds: np.random.SeedSequence, num_samples: int, frames: int, lat
 def sample_noise(seed: int, num_samples: int, frames: int, latent: int) -> np.ndarray:
     """A request's noise: (num_samples, frames, latent) from SeedSequence(seed)."""
     return unit_noise(np.random.SeedSequence(int(seed)), num_samples, frames, latent)
+
+
+def keyframe_progress(t: int, n_keyframes: int) -> float:
+    """Where keyframe t sits in an intent the networks learned over `n_keyframes` keyframes (the
+    bundle's T): 0 at the grasp frame, 1 at the last; a longer request holds 1 after it (the intent
+    is done at its learned pace, then held), and a chained segment counts from its own frame 0."""
+    return min(t, n_keyframes - 1) / (n_keyframes - 1)
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
@@ -45,6 +61,10 @@ class Networks:
         self._enc = s["condition_encoder"]
         # Bundles since the holding hands joined the condition take them as an input.
         self.hands_input = "hands" in m["graphs"]["condition_encoder"]["inputs"]
+        # Bundles since the steps see the frame's progress through the intent take it as an input.
+        step_graph = m["graphs"]["arm_step" if self.decoupled else "whole_step"]
+        self.phase_input = "progress" in step_graph["inputs"]
+        self.guidance = float(m.get("guidance", {}).get("scale", 1.0))  # 1: the intent's output alone
         if self.decoupled:
             self._arm, self._body = s["arm_step"], s["body_step"]
         else:
@@ -55,25 +75,43 @@ class Networks:
         return self.lat_arm + self.lat_body
 
     def encode(self, onehot: np.ndarray, text: np.ndarray, shape: np.ndarray, hands: np.ndarray) -> np.ndarray:
-        """(B,51), (B,E), (B,6), hands (B,2) [left, right] holding at the grasp -> phi (B, P)."""
+        """(B,51), (B,E), (B,6), hands (B,2) [left, right] holding at the grasp -> phi (B, P); with
+        guidance phi (B, 2, P): [:, 0] with the intent, [:, 1] with none (the zero embedding)."""
+        if self.guidance != 1.0:
+            both = [np.concatenate([x, x]) for x in (onehot, text, shape, hands)]
+            both[1][len(text):] = 0.0
+            phi = self.encode_one(*both)
+            return np.ascontiguousarray(np.stack([phi[:len(text)], phi[len(text):]], 1))
+        return self.encode_one(onehot, text, shape, hands)
+
+    def encode_one(self, onehot, text, shape, hands) -> np.ndarray:
         feeds = {"object_onehot": _f32(onehot), "text_emb": _f32(text), "shape": _f32(shape)}
         if self.hands_input:
             feeds["hands"] = _f32(hands)
         return self._enc.run(["phi"], feeds)[0]
 
-    def step(self, phi, past_pose, past_obj, past_root, z):
-        """One frame: past_pose (B,k,22,6) [arms | body] -> pose (B,22,6), root (B,3), contact logits (B,2)."""
+    def progress(self, t: int, batch: int) -> dict[str, np.ndarray]:
+        """The `progress` feed of frame t, (B, 1), for bundles whose steps take it; else no feed."""
+        if not self.phase_input:
+            return {}
+        return {"progress": np.full((batch, 1), keyframe_progress(t, self.T), np.float32)}
+
+    def step(self, phi, past_pose, past_obj, past_root, z, t: int):
+        """Frame t: past_pose (B,k,22,6) [arms | body] -> pose (B,22,6), root (B,3), contact logits (B,2)."""
+        prog = self.progress(t, phi.shape[0])
         if self.decoupled:
             arm = self._arm.run(["arm"], {"phi": phi, "past_arm": np.ascontiguousarray(past_pose[:, :, :N_ARM]),
-                                          "past_obj": past_obj, "z": np.ascontiguousarray(z[:, :self.lat_arm])})[0]
+                                          "past_obj": past_obj, "z": np.ascontiguousarray(z[:, :self.lat_arm]),
+                                          **prog})[0]
             body, root, logits = self._body.run(
                 ["body", "root", "contact_logits"],
                 {"phi": phi, "past_body": np.ascontiguousarray(past_pose[:, :, N_ARM:]), "arm": arm,
-                 "past_obj": past_obj, "past_root": past_root, "z": np.ascontiguousarray(z[:, self.lat_arm:])})
+                 "past_obj": past_obj, "past_root": past_root, "z": np.ascontiguousarray(z[:, self.lat_arm:]),
+                 **prog})
             return np.concatenate([arm, body], 1), root, logits
         pose, root, logits = self._whole.run(["pose", "root", "contact_logits"],
                                              {"phi": phi, "past_pose": past_pose, "past_obj": past_obj,
-                                              "past_root": past_root, "z": np.ascontiguousarray(z)})
+                                              "past_root": past_root, "z": np.ascontiguousarray(z), **prog})
         return pose, root, logits
 
     def rollout(self, phi, pose0, root0, obj0, noise, n_frames: int, obj_traj=None, object_fn=None,
@@ -97,6 +135,9 @@ class Networks:
             contact[:, 0] = contact0
         phi = _f32(phi)
         noise = _f32(noise)
+        guided = phi.ndim == 3  # (B, 2, P): classifier-free guidance (encode)
+        if guided:
+            phi = np.ascontiguousarray(np.concatenate([phi[:, 0], phi[:, 1]]))  # (2B, P)
         if self.decoupled:
             arm_h, body_h = hist(pose0[:, :N_ARM]), hist(pose0[:, N_ARM:])
             if past is not None:
@@ -104,24 +145,31 @@ class Networks:
             z_arm = np.ascontiguousarray(noise[..., :la].transpose(1, 0, 2))
             z_body = np.ascontiguousarray(noise[..., la:].transpose(1, 0, 2))
             arm_run, body_run = _runner(self._arm, ["arm"]), _runner(self._body, ["body", "root", "contact_logits"])
+            if guided:
+                arm_run, body_run = _guided(arm_run, self.guidance, (True,)), _guided(body_run, self.guidance,
+                                                                                       (True, False, False))
         else:
             pose_h = hist(pose0)
             if past is not None:
                 pose_h[:, :pad] = past[0]
             z_all = np.ascontiguousarray(noise.transpose(1, 0, 2))
             whole_run = _runner(self._whole, ["pose", "root", "contact_logits"])
+            if guided:
+                whole_run = _guided(whole_run, self.guidance, (True, False, False))
         for t in range(1, n_frames):
             past = slice(t - 1, t - 1 + k)
             now = t + pad
             past_obj, past_root = obj_h[:, past], root_h[:, past]
+            prog = self.progress(t, b)
             if self.decoupled:
-                arm = arm_run({"phi": phi, "past_arm": arm_h[:, past], "past_obj": past_obj, "z": z_arm[t - 1]})[0]
+                arm = arm_run({"phi": phi, "past_arm": arm_h[:, past], "past_obj": past_obj, "z": z_arm[t - 1],
+                               **prog})[0]
                 body, r, c = body_run({"phi": phi, "past_body": body_h[:, past], "arm": arm, "past_obj": past_obj,
-                                       "past_root": past_root, "z": z_body[t - 1]})
+                                       "past_root": past_root, "z": z_body[t - 1], **prog})
                 arm_h[:, now], body_h[:, now] = arm, body
             else:
                 p, r, c = whole_run({"phi": phi, "past_pose": pose_h[:, past], "past_obj": past_obj,
-                                     "past_root": past_root, "z": z_all[t - 1]})
+                                     "past_root": past_root, "z": z_all[t - 1], **prog})
                 pose_h[:, now] = p
             root_h[:, now], contact[:, t] = r, c
             if obj_traj is not None:
@@ -142,6 +190,22 @@ def _runner(session, outputs: list[str]):
     if inner is not None and hasattr(inner, "run"):
         return lambda feeds: inner.run(outputs, feeds, None)
     return lambda feeds: session.run(outputs, feeds)
+
+
+def _guided(run, scale: float, rotations: tuple[bool, ...]):
+    """A step runner for classifier-free guidance: feeds whose phi is (2B, P) [intent; none] and the
+    rest (B, ...) -> outputs (B, ...) = none + scale * (intent - none), 6D rotations re-orthonormalised."""
+
+    def step(feeds):
+        b = feeds["phi"].shape[0] // 2
+        both = {k: v if k == "phi" else np.concatenate([v, v]) for k, v in feeds.items()}
+        outs = []
+        for out, is_rot in zip(run(both), rotations):
+            mix = out[b:] + scale * (out[:b] - out[b:])
+            outs.append(matrix_to_rot6d_np(rot6d_to_matrix_np(mix)) if is_rot else np.ascontiguousarray(mix))
+        return outs
+
+    return step
 
 
 def _f32(x) -> np.ndarray:
