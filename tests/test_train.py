@@ -98,3 +98,21 @@ def test_cli_hooks(dataset, tmp_path, capsys):
     assert args.ablation == "none" and args.seed == 0 and args.threads == 1
     assert run_train(args) == 0
     assert "best_val" in json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def test_text_dropout_trains_those_takes_without_their_intent():
+    """The dropped takes' condition is the zero intent embedding (the guidance's "no intent")."""
+    from model_export.model import build_model
+    from model_export.train import condition
+
+    model = build_model("tiny", text_dim=12).eval()
+    g = torch.Generator().manual_seed(0)
+    batch = {"object": torch.tensor([1, 2, 3]), "intent": torch.tensor([0, 1, 2]), "shape": torch.rand(3, 6, generator=g),
+             "contact": torch.ones(3, 2, 2)}
+    table = torch.randn(len(INTENTS), 12, generator=g)
+    drop = torch.tensor([True, False, True])
+    got = condition(model, batch, table, drop)
+    none, full = condition(model, batch, table * 0), condition(model, batch, table)
+    assert torch.allclose(got, torch.stack([none[0], full[1], none[2]]))
+    assert not torch.allclose(none, full)
+    assert TrainConfig().text_dropout == 0.0  # off unless asked (--text-dropout)
