@@ -12,13 +12,16 @@ tokenizer, manifest with checksums). The text is compared only with the intents 
 for the request's object (service.vocabulary.object_intents: the basic intents, which fit every
 object, and the object's own GRAB use-actions; every intent for an uploaded object). Each intent is
 embedded in several phrasings: the word as the model was trained on it (INTENT_PHRASES spelled out,
-e.g. "take a picture"), the basic intents' descriptions, and each use-action's templates with that
-object (service.vocabulary.PAIR_PHRASES). A text's score for an intent is its best cosine similarity
-with those phrasings; the best intent is taken when its score reaches the threshold
-(IMOS_INTENT_MIN_SIMILARITY), else the text is refused with the nearest intents and their scores,
-never guessed; it is refused too when it reads as another object's action far better (DOMINANCE).
-A vocabulary word is itself (no encoder call). The model is then conditioned on the resolved
-intent's own embedding from the bundle.
+e.g. "take a picture"), the basic intents' descriptions and the verbs users say for them, and each
+use-action's templates, verbs and description with that object (service.vocabulary.PAIR_PHRASES). A
+text's score for an intent is its best cosine similarity with those phrasings (blended with the
+object said "it" when the text names the object: NAMED_WEIGHT); the best intent is taken when its
+score reaches the threshold (IMOS_INTENT_MIN_SIMILARITY), else the text is refused with the nearest
+intents and their scores, never guessed; it is refused too when it reads as another object's action
+far better (DOMINANCE). A vocabulary word is itself (no encoder call). The model is then conditioned
+on the resolved intent's own embedding from the bundle. The phrasings and settings are tuned on
+tests/data/paraphrases_tuning*.json (paraphrases_tuning4.json was round 3's held-back table); the
+held-back table, paraphrases_heldout4.json, is scored once (model_export.intent_tuning).
 """
 
 from __future__ import annotations
@@ -48,13 +51,14 @@ NEAREST = 3
 # A text whose best phrasing is another object's use-action, this much above every intent of the
 # request's object, asks for what the object is not used for: refused (chosen on
 # tests/data/paraphrases_tuning*.json, where 0.3 cost no row; 0.1 and 0.2 cost 8 and 3 of 194
-# action-with-its-objects pairs).
+# action-with-its-objects pairs; on the four tuning tables of round 4, 0.15 to 0.4 score alike).
 DOMINANCE = 0.3
 # A text that names the request's object ("lift the frying pan") shares that noun with every
 # phrasing of the object's use-actions ("cook with the frying pan": 0.79, against 0.49 for "lift
 # the object up"). Its score is then NAMED_WEIGHT x the similarity as said plus the rest x the
 # similarity with the object said "it" in the text and the phrasings ("lift it" against "cook with
-# it", "lift it up"). Chosen on the three tuning tables: 212/219 against 205 without, at 0.40.
+# it", "lift it up"). Chosen on the three tuning tables: 212/219 against 205 without, at 0.40; on
+# the four of round 4 (with its phrasings) 289/293 at 0.4, 285-287 at 0.3 and 0.5, 263 without.
 NAMED_WEIGHT = 0.4
 _DETERMINER = r"(?:the|a|an|this|that|my|his|her|your|their|our)"
 
@@ -171,8 +175,10 @@ class IntentResolver:
     with the phrasings for that object; a text that reads as another object's action, by `dominance`
     more than as any of these, is refused too ("fly to the moon" with a mug)."""
 
-    def __init__(self, encoder: TextEncoder, threshold: float, dominance: float = DOMINANCE) -> None:
+    def __init__(self, encoder: TextEncoder, threshold: float, dominance: float = DOMINANCE,
+                 named_weight: float = NAMED_WEIGHT) -> None:
         self.encoder, self.threshold, self.dominance, self.intents = encoder, float(threshold), float(dominance), INTENTS
+        self.named_weight = float(named_weight)
         rows = intent_phrasings()
         # Each phrasing also with its object said "it" (the basic intents': "the object" said "it").
         neutral = [without_object(p, o) if o else p.replace("the object", "it") for _, o, p in rows]
@@ -204,7 +210,8 @@ class IntentResolver:
         neutral = without_object(text, obj)
         if neutral == text:
             return said, said
-        return NAMED_WEIGHT * said + (1 - NAMED_WEIGHT) * (self._neutral @ self.encoder.encode([neutral])[0]), said
+        w = self.named_weight
+        return w * said + (1 - w) * (self._neutral @ self.encoder.encode([neutral])[0]), said
 
     def _best(self, sims: np.ndarray, mask: np.ndarray) -> np.ndarray:
         best = np.full(len(self.intents), -np.inf, np.float32)

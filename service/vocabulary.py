@@ -97,10 +97,13 @@ OBJECT_WORDS: dict[str, str] = {
     "piggybank": "piggy bank", "doorknob": "door knob", "mouse": "computer mouse", "airplane": "toy airplane",
     "train": "toy train",
 }
-# More names a user may give an object, beyond the rule of object_names (from the tuning tables).
+# More names a user may give an object, beyond the rule of object_names (from the tuning tables:
+# "heave the big ball up", "serve tea from the pot", "clean the spectacles").
 OBJECT_ALIASES: dict[str, tuple[str, ...]] = {
     "airplane": ("plane", "toy plane"), "flashlight": ("torch",), "fryingpan": ("skillet",), "toothpaste": ("tube",),
     "duck": ("rubber duck",), "cubelarge": ("box",), "cubemedium": ("box",), "cubesmall": ("box",),
+    "spherelarge": ("ball",), "spheremedium": ("ball",), "spheresmall": ("ball",), "teapot": ("pot",),
+    "eyeglasses": ("spectacles",),
 }
 _SIZES = ("large", "medium", "small")
 
@@ -132,8 +135,23 @@ ACTION_TEMPLATES: dict[str, str] = {
     "stamp": "stamp with the {o}", "screw": "screw in the {o}", "shake": "shake the {o}", "open": "open the {o}",
     "set": "set the {o}",
 }
-# More ways to say some actions (added while tuning on tests/data/paraphrases_tuning.json).
-ACTION_TEMPLATES_MORE: dict[str, str] = {"wear": "put on the {o}", "toast": "clink the {o}"}
+# More ways to say each action: the verbs users said for it in the tuning tables
+# (tests/data/paraphrases_tuning*.json: "take a sip", "empty it", "slip on", "fry", "slice", "do a
+# loop"...), each said with the object; round 4 added all but wear's and toast's first.
+ACTION_TEMPLATES_MORE: dict[str, tuple[str, ...]] = {
+    "drink": ("take a sip from the {o}",), "pour": ("empty the {o} out",),
+    "toast": ("clink the {o}", "say cheers with the {o}"),
+    "eat": ("bite into the {o}",), "peel": ("pull the peel off the {o}",), "brush": ("scrub the teeth with the {o}",),
+    "see": ("look into the distance through the {o}",), "takepicture": ("snap a photo with the {o}",),
+    "browse": ("scroll through the pictures on the {o}",), "wear": ("put on the {o}", "slip on the {o}"),
+    "clean": ("polish the {o}",), "play": ("play a game with the {o}",),
+    "fly": ("fly the {o} around", "make the {o} do loops in the air"), "on": ("light up the {o}",),
+    "cook": ("fry food in the {o}",), "chop": ("slice food with the {o}", "chop vegetables with the {o}"),
+    "staple": ("staple papers with the {o}",), "stamp": ("stamp a letter with the {o}",),
+    "screw": ("twist the {o} into the socket",), "shake": ("give the {o} a shake",),
+    "open": ("take the cap off the {o}",),
+    "set": ("set the wake-up time on the {o}",),
+}
 # What each action does, in a sentence (issue 16 part 3, tuned on paraphrases_tuning.json and
 # paraphrases_tuning2.json: e.g. "raise a glass" and "say cheers" were taken for drink).
 ACTION_DESCRIPTIONS: dict[str, str] = {
@@ -148,27 +166,46 @@ ACTION_DESCRIPTIONS: dict[str, str] = {
     "stamp": "press the {o} onto paper", "screw": "screw the {o} into the lamp",
     "shake": "shake the {o} up and down", "open": "open the cap of the {o}", "set": "set the alarm on the {o}",
 }
+# What each vessel holds: a user often names the drink, not the vessel ("sip the coffee", "sip some
+# wine", "pour some tea": tuning tables), so drink and pour are also said with it.
+CONTENTS: dict[str, str] = {"cup": "tea", "mug": "coffee", "wineglass": "wine", "waterbottle": "water", "bowl": "soup",
+                            "teapot": "tea"}
+CONTENT_TEMPLATES: dict[str, str] = {"drink": "drink the {c} from the {o}", "pour": "pour the {c} out of the {o}"}
 PAIR_TEMPLATES: dict[tuple[str, str], str] = {("see", "alarmclock"): "look at the alarm clock"}
-PAIR_DESCRIPTIONS: dict[tuple[str, str], str] = {("see", "alarmclock"): "look at the time on the alarm clock"}
+# `use` is GRAB's word for each tool's own job, so it is described per tool ("use the mouse for its
+# job" lost "move the cursor with the mouse" to offhand in paraphrases_tuning4.json).
+PAIR_DESCRIPTIONS: dict[tuple[str, str], str] = {
+    ("see", "alarmclock"): "look at the time on the alarm clock",
+    ("use", "hammer"): "hit a nail with the hammer", ("use", "scissors"): "cut paper with the scissors",
+    ("use", "mouse"): "click and move the computer mouse", ("use", "piggybank"): "put a coin into the piggy bank",
+    ("use", "stapler"): "press down on the stapler", ("use", "doorknob"): "turn the door knob to open the door",
+}
 # The basic intents fit every object, so their phrasings do not name one (a phrase naming the
-# request's object matched any text that names it: 122/138 tuning rows against 131 without).
+# request's object matched any text that names it: 122/138 tuning rows against 131 without). Round 4
+# added the verbs users said for them ("pass the bowl", "pick up the knife", "examine the mug", "look
+# over the headphones", "check out the stapler", "check the train for damage", "turn it and study
+# it"; and "throw it to someone"): without them "pick up the knife" was chop (and "pick up the X"
+# another action for 30 of the 50 nameable objects), 278/293 tuning rows against 285.
 BASIC_TEMPLATES: dict[str, tuple[str, ...]] = {
-    "pass": ("give the object to another person", "hand the object over to someone"),
+    "pass": ("give the object to another person", "hand the object over to someone", "pass the object to someone",
+             "throw the object to someone"),
     "offhand": ("move the object to the other hand",),
-    "lift": ("lift the object up",),
-    "inspect": ("inspect the object", "look closely at the object"),
+    "lift": ("lift the object up", "pick the object up"),
+    "inspect": ("inspect the object", "examine the object", "look closely at the object", "look the object over",
+                "check the object out", "turn the object around and study it", "check the object for damage"),
 }
 
 
 def _pair_phrases() -> dict[tuple[str, str], tuple[str, ...]]:
     out = {}
     for action, objects in USE_ACTIONS.items():
-        forms = [ACTION_TEMPLATES[action], *([ACTION_TEMPLATES_MORE[action]] if action in ACTION_TEMPLATES_MORE else []),
-                 ACTION_DESCRIPTIONS[action]]
+        forms = [ACTION_TEMPLATES[action], *ACTION_TEMPLATES_MORE.get(action, ()), ACTION_DESCRIPTIONS[action]]
         for o in objects:
             phrases = [form.format(o=OBJECT_WORDS.get(o, o)) for form in forms]
             phrases[0] = PAIR_TEMPLATES.get((action, o), phrases[0])
             phrases[-1] = PAIR_DESCRIPTIONS.get((action, o), phrases[-1])
+            if action in CONTENT_TEMPLATES and o in CONTENTS:
+                phrases.append(CONTENT_TEMPLATES[action].format(o=OBJECT_WORDS.get(o, o), c=CONTENTS[o]))
             out[action, o] = tuple(phrases)
     return out
 

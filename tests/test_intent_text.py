@@ -28,10 +28,11 @@ from service.intents import (
 
 DATA = Path(__file__).resolve().parent / "data"
 BODY = {"object": "mug", "seed": 3, "keyframes": 4}
-# Measured with the shipped encoder and the default settings (README, "Intents in your own words":
-# the tuning tables 212/219 together and, held back, 65/74); a change that loses accuracy fails here.
-FLOORS = {"paraphrases_tuning.json": 0.98, "paraphrases_tuning2.json": 0.95, "paraphrases_tuning3.json": 0.9,
-          "paraphrases_heldout3.json": 0.86}
+# Measured with the shipped encoder and the default settings, round 4: the four tuning tables 72/72,
+# 66/66, 79/81 and 72/74 (paraphrases_tuning4.json was round 3's held-back table, 65/74 when scored
+# once); each floor lets one row go, so a change that loses more fails here.
+FLOORS = {"paraphrases_tuning.json": 0.98, "paraphrases_tuning2.json": 0.98, "paraphrases_tuning3.json": 0.96,
+          "paraphrases_tuning4.json": 0.95}
 
 
 @pytest.fixture(scope="module")
@@ -119,6 +120,22 @@ def test_a_basic_intent_resolves_with_every_object(resolver):
                          ("move it to the other hand", "offhand")):
         got = {o: resolver.resolve(text, o).intent for o in OBJECTS}
         assert got == dict.fromkeys(OBJECTS, intent), {o: i for o, i in got.items() if i != intent}
+
+
+def test_a_basic_intent_said_with_the_objects_name_is_not_its_use_action(resolver):
+    """ "pick up the knife" is lift, not chop (round 3's held-back table lost it, and "pick up the X"
+    was another action for 30 of the 50 nameable objects), with every object by two of its names."""
+    from service.vocabulary import OBJECTS, object_names
+
+    wrong = {}
+    for text, intent in (("pick up the {}", "lift"), ("hand the {} to her", "pass"), ("examine the {}", "inspect"),
+                         ("move the {} to the other hand", "offhand")):
+        for obj in OBJECTS:
+            for name in dict.fromkeys(object_names(obj)[1:2] + object_names(obj)[-1:]):
+                got = resolver.resolve(text.format(name), obj).intent
+                if got != intent:
+                    wrong[text.format(name), obj] = got
+    assert wrong == {}
 
 
 def test_an_uploaded_object_takes_every_intent(resolver):
