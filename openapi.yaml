@@ -3563,7 +3563,7 @@ components:
           title: Intent
           description: 'an intent word (GET /v1/vocabulary), or free text ("take a sip"): resolved to
             the nearest intent by the shipped sentence encoder when its cosine similarity reaches IMOS_INTENT_MIN_SIMILARITY
-            (0.45), else 422 (type intent_unresolved) with the nearest intents and their scores; the response
+            (0.40), else 422 (type intent_unresolved) with the nearest intents and their scores; the response
             says what it understood (resolved_intent, intent_similarity)'
           examples:
           - drink

@@ -30,9 +30,11 @@ DATA = Path(__file__).resolve().parent / "data"
 BODY = {"object": "mug", "seed": 3, "keyframes": 4}
 # Measured with the shipped encoder and the default settings, round 4: the four tuning tables 72/72,
 # 66/66, 79/81 and 72/74 (paraphrases_tuning4.json was round 3's held-back table, 65/74 when scored
-# once); each floor lets one row go, so a change that loses more fails here.
+# once); each floor lets one row go, so a change that loses more fails here. Round 4's held-back
+# table, paraphrases_heldout4.json (111 rows, written blind before round 4's tuning), scored once
+# after it with the settings fixed: 100/111 (0.901).
 FLOORS = {"paraphrases_tuning.json": 0.98, "paraphrases_tuning2.json": 0.98, "paraphrases_tuning3.json": 0.96,
-          "paraphrases_tuning4.json": 0.95}
+          "paraphrases_tuning4.json": 0.95, "paraphrases_heldout4.json": 0.89}
 
 
 @pytest.fixture(scope="module")

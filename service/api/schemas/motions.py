@@ -103,7 +103,7 @@ class MotionCreate(BaseModel):
 
     intent: str = Field(None, min_length=1, max_length=64, description="an intent word (GET /v1/vocabulary), or "
                         "free text (\"take a sip\"): resolved to the nearest intent by the shipped sentence encoder when "
-                        "its cosine similarity reaches IMOS_INTENT_MIN_SIMILARITY (0.45), else 422 (type "
+                        "its cosine similarity reaches IMOS_INTENT_MIN_SIMILARITY (0.40), else 422 (type "
                         "intent_unresolved) with the nearest intents and their scores; the response says what it "
                         "understood (resolved_intent, intent_similarity)",
                         examples=["drink", "take a sip"], json_schema_extra=INTENT_SCHEMA)
