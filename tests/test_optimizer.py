@@ -282,6 +282,21 @@ def test_offhand_transfer_is_continuous(body, landmarks, rest, cube, two_hand_po
     assert float(poses[-1, 1, 3] - poses[0, 1, 3]) > -0.05  # not dropped with the right hand
 
 
+def test_offhand_is_taken_over_while_both_hands_hold(body, landmarks, rest, cube, two_hand_pose):
+    """The data hands over with both hands on the object for two keyframes, the holder letting go
+    after: the receiving hand takes the object once its own probability is high, within that overlap,
+    not only after the holder's falls (by then the receiving hand had moved on)."""
+    rot0, pose = two_hand_pose
+    frames = 12
+    rots = torch.stack([rot0.clone() for _ in range(frames)])
+    f = torch.arange(frames, dtype=torch.float32)
+    prob = torch.stack([torch.sigmoid(3.0 * (f - 3.5)), 1 - torch.sigmoid(3.0 * (f - 8.5))], 1)  # both high 4-8
+    scene = _scene(body, landmarks, rest, cube, rots, torch.zeros(frames, 3), pose, [False, True], prob)
+    _, _, results, _ = _run(scene)
+    switches = [t + 1 for t, r in enumerate(results) for fl in r.flags[0] if fl.startswith("switched_hand@")]
+    assert len(switches) == 1 and 4 <= switches[0] <= 6  # the holder's probability is still above 0.9
+
+
 # ---------------------------------------------------------------------------------------------
 # degenerate input
 # ---------------------------------------------------------------------------------------------

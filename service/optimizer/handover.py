@@ -92,7 +92,14 @@ def switch_hand(opt, state: OptimizerState, world: torch.Tensor, prob: torch.Ten
     single = giver.sum(1) == 1
     p_give = torch.where(giver, prob, 0.0).sum(1)
     p_recv = torch.where(giver, 0.0, prob).sum(1)
-    cond = single & p_ok & (p_recv > opt.switch_high) & (p_give < opt.switch_low)
+    # The receiving hand's probability alone: the data hands over with both hands on the object for
+    # two keyframes and the holder letting go after; waiting for the holder's probability to fall
+    # too switched 3-4 keyframes late for a model that learned that overlap, the receiving hand gone.
+    if state.gave is None:
+        state.gave = torch.zeros_like(state.holding)
+    state.gave = state.gave & (prob > opt.switch_high)  # a hand that let go may take the object again
+    recv_gave = torch.where(giver, False, state.gave).any(1)
+    cond = single & p_ok & (p_recv > opt.switch_high) & ~recv_gave
     state.counter = torch.where(cond, state.counter + 1, torch.zeros_like(state.counter))
     due = state.counter >= opt.switch_frames
     if not bool(due.any()):
@@ -144,6 +151,7 @@ def switch_hand(opt, state: OptimizerState, world: torch.Tensor, prob: torch.Ten
         lin.jf[take, recv] = opt._whiten_fingers(dh[near], gm.whiten[near], attach[:, None, :3, :3])[:, 0]
         new_hold = torch.zeros_like(state.holding)
         new_hold[:, recv] = True
+        state.gave = torch.where(rows_t[:, None], state.holding, state.gave)  # the holder just gave it
         state.holding = torch.where(rows_t[:, None], new_hold, state.holding)
         state.counter = torch.where(rows_t, torch.zeros_like(state.counter), state.counter)
         state.drift = [0.0, 0.0]

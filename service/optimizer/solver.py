@@ -17,8 +17,9 @@ Per frame and sample (batched over B):
    per frame and in total (`max_finger_step`, `max_finger_offset`, radians from the grasp), so that
    a strained grasp cannot contort the hand.
 3. Offhand: hysteresis on the model's per-hand contact probability. When the other hand's
-   probability is above `switch_high` and the holder's below `switch_low` for `switch_frames`
-   frames in a row, the grasp moves to the receiving hand: its distances and contact pairs are
+   probability is above `switch_high` for `switch_frames` frames in a row (whatever the holder's:
+   in the data both hands hold for two keyframes before the holder lets go), the grasp moves to
+   the receiving hand: its distances and contact pairs are
    re-taken from the last frame (both hands still on the object, the object where it was), and the
    frame is solved with the receiving hand, so the object's path stays continuous.
 
@@ -87,7 +88,7 @@ class ObjectOptimizer:
                  tolerance: float = 2e-2, finger_dof: str = "hinge", max_finger_step: float | None = 0.05,
                  max_finger_offset: float | None = 0.5, relinearise_angle: float = 0.08,
                  rejacobian_angle: float = 0.05, far_distance: float = 0.05, strain_rms: float = 0.005,
-                 switch_high: float = 0.6, switch_low: float = 0.4, switch_frames: int = 2,
+                 switch_high: float = 0.6, switch_frames: int = 2,
                  two_hand_fingers: bool = False, two_hand_reach: bool = True,
                  dtype: torch.dtype = torch.float64) -> None:
         self.dtype = dtype
@@ -97,7 +98,7 @@ class ObjectOptimizer:
         self.max_finger_step, self.max_finger_offset = max_finger_step, max_finger_offset
         self.relinearise_angle, self.rejacobian_angle = relinearise_angle, rejacobian_angle
         self.far_distance, self.strain_rms = far_distance, strain_rms
-        self.switch_high, self.switch_low, self.switch_frames = switch_high, switch_low, switch_frames
+        self.switch_high, self.switch_frames = switch_high, switch_frames
         self.body = body
         self.rig = HandRig(body, landmarks.hand_vertices_sparse, finger_dof=finger_dof, dtype=dtype)
         self.object_vertices = torch.as_tensor(object_vertices).to(dtype)

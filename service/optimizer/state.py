@@ -49,6 +49,9 @@ class OptimizerState:
     grasp: GraspModel  # (B, 2, ...) per hand; valid where `holding`
     lin: HandLin  # (B, 2, ...) per hand; valid where `holding`
     counter: torch.Tensor  # (B,) consecutive frames the offhand switch condition held
+    # (B, 2) bool: the hand that handed the object over and has not let go since (its probability
+    # still above switch_high); it cannot take the object back until it has
+    gave: torch.Tensor | None = None
     persistent: list[set[str]] = field(default_factory=list)  # conditions repeated every frame
     sides: tuple[int, ...] = ()  # hands held by some sample
     uniform: bool = True  # every sample holds with exactly `sides`
