@@ -12,7 +12,7 @@ import imos_cli
 from service import cli as service_cli
 
 RUNTIME = {"body", "serve", "generate", "openapi"}
-MODEL_EXPORT = {"data", "train", "export", "export-text-encoder", "train-classifier", "evaluate", "evaluate-chains"}
+MODEL_EXPORT = {"data", "train", "validate", "export", "export-text-encoder", "train-classifier", "evaluate", "evaluate-chains"}
 BENCHMARKS = {"bench", "loadtest", "objects"}
 
 
