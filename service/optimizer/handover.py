@@ -90,13 +90,10 @@ def switch_hand(opt, state: OptimizerState, world: torch.Tensor, prob: torch.Ten
         prob = torch.nan_to_num(prob, nan=0.0)
     giver = state.holding
     single = giver.sum(1) == 1
-    p_give = torch.where(giver, prob, 0.0).sum(1)
     p_recv = torch.where(giver, 0.0, prob).sum(1)
     # The receiving hand's probability alone: the data hands over with both hands on the object for
     # two keyframes and the holder letting go after; waiting for the holder's probability to fall
     # too switched 3-4 keyframes late for a model that learned that overlap, the receiving hand gone.
-    if state.gave is None:
-        state.gave = torch.zeros_like(state.holding)
     state.gave = state.gave & (prob > opt.switch_high)  # a hand that let go may take the object again
     recv_gave = torch.where(giver, False, state.gave).any(1)
     cond = single & p_ok & (p_recv > opt.switch_high) & ~recv_gave

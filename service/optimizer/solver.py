@@ -269,7 +269,8 @@ class ObjectOptimizer:
             grasp, lin = GraspModel.zeros(b, 2, nv, dt), HandLin.zeros(b, nv, self.rig.num_fixed, k, dt)
         state = OptimizerState(frame=0, hand_rest=hr, object_pose=pose, fingers=fingers,
                                finger_offset=torch.zeros(b, 2, k, dtype=dt), holding=holding, attach=attach,
-                               grasp=grasp, lin=lin, counter=torch.zeros(b, dtype=torch.long), persistent=persistent,
+                               grasp=grasp, lin=lin, counter=torch.zeros(b, dtype=torch.long),
+                               gave=torch.zeros(b, 2, dtype=torch.bool), persistent=persistent,
                                shape_key=shape_key)
         state.refresh()
         state.fingers33 = state.fingers[..., :3, :3]

@@ -51,7 +51,7 @@ class OptimizerState:
     counter: torch.Tensor  # (B,) consecutive frames the offhand switch condition held
     # (B, 2) bool: the hand that handed the object over and has not let go since (its probability
     # still above switch_high); it cannot take the object back until it has
-    gave: torch.Tensor | None = None
+    gave: torch.Tensor
     persistent: list[set[str]] = field(default_factory=list)  # conditions repeated every frame
     sides: tuple[int, ...] = ()  # hands held by some sample
     uniform: bool = True  # every sample holds with exactly `sides`
