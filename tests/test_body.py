@@ -118,6 +118,16 @@ def test_taller_phenotype_is_taller(body):
     assert h[1] > h[0] + 0.1
 
 
+def test_a_single_shape_rest_body_is_kept_whole_and_equals_a_batch_row(body):
+    a = torch.tensor([0.3, 0.6, 0.5, 0.5, 0.5, 0.5])
+    first = body.rest(a)
+    assert body.rest(a.clone()) is first  # the same values: the kept RestBody
+    other = body.rest(a + 0.1)
+    assert other is not first and not torch.equal(other.local, first.local)
+    batch = body.rest(torch.stack([a + 0.1, a]))  # batches are assembled, their rows equal
+    assert torch.equal(batch.local[1], first.local[0]) and torch.equal(batch.vertices[0], other.vertices[0])
+
+
 def test_shape_validation():
     assert torch.equal(shape_vector({}), torch.full((6,), 0.5))
     with pytest.raises(ShapeError, match="accepted"):

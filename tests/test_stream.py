@@ -115,3 +115,46 @@ def test_a_cancelled_stream_stops_at_the_next_keyframe(engine):
     with pytest.raises(StreamCancelled):
         engine.stream(spec, engine.motion_id(spec), chunks.append, cancelled=lambda: len(chunks) >= 2)
     assert len(chunks) == 2  # the header with the grasp frame, one more keyframe's frames, no more
+
+
+def _assembled_equals_generated(engine, spec, chunks, item) -> None:
+    fresh = engine.generate(spec, engine.motion_id(spec))
+    doc = orjson.loads(engine.render(fresh, "json").content)
+    got = assemble([*_messages(chunks), {"type": "end", "flags": [list(m.flags) for m in item.motions]}])
+    assert orjson.dumps(got["samples"]) == orjson.dumps(doc["samples"])
+    assert got["header"]["seed"] == doc["seed"] and got["header"]["id"] == doc["id"]
+
+
+def test_a_repeated_request_sends_its_grasp_frame_from_the_cache_before_the_grasp(engine):
+    body = {"intent": "call", "object": "phone", "fps": 24, "num_samples": 2, "keyframes": 9}
+    _stream(engine, engine.spec_for(MotionCreate(**body, seed=21)))  # fills the first-frame cache
+    spec = engine.spec_for(MotionCreate(**body, seed=22))
+    calls: list[str] = []
+    real = engine.synth.cached_grasp
+
+    def grasp(*a, **kw):
+        calls.append("grasp")
+        return real(*a, **kw)
+
+    engine.synth.cached_grasp = grasp
+    chunks: list[bytes] = []
+    try:
+        item = engine.stream(spec, engine.motion_id(spec), lambda c: (chunks.append(c), calls.append("chunk")))
+    finally:
+        del engine.synth.cached_grasp
+    assert calls[:2] == ["chunk", "grasp"]  # header and grasp frame sent before the grasp was looked up
+    _assembled_equals_generated(engine, spec, chunks, item)
+
+
+def test_a_cached_grasp_frame_that_the_generation_does_not_make_again_ends_the_stream(engine):
+    body = {"intent": "lift", "object": "bowl", "keyframes": 6}
+    _stream(engine, engine.spec_for(MotionCreate(**body, seed=31)))
+    key = next(k for k in reversed(engine._first_frames) if "'bowl'" in k)
+    entry = engine._first_frames[key]
+    entry.arrays = (entry.arrays[0] * 0.5, *entry.arrays[1:])  # as if frame 0 had changed since
+    spec = engine.spec_for(MotionCreate(**body, seed=32))
+    with pytest.raises(RuntimeError, match="grasp frame differs"):
+        engine.stream(spec, engine.motion_id(spec), lambda c: None)
+    assert key not in engine._first_frames  # dropped: the next stream computes it again
+    chunks, item = _stream(engine, spec)
+    _assembled_equals_generated(engine, spec, chunks, item)

@@ -31,6 +31,18 @@ log = logging.getLogger("service.api")
 
 RENDER_CACHE_BYTES = 64 * 2**20  # rendered glTF files kept in memory (per process)
 REST_CACHE_SIZE = 64  # body shapes whose rest body a stream's header keeps
+FIRST_FRAME_CACHE_SIZE = 64  # streamed requests (less their seed) whose grasp frame line is kept
+
+
+def _first_frame_key(spec: MotionSpec, include_positions: bool) -> str | None:
+    """What a stream's grasp frame depends on: the request less its seed (and the free-text wording,
+    which only the header shows). None for an uploaded object (it may be deleted between requests)."""
+    from service.objects.ids import is_upload_id
+
+    if is_upload_id(spec.object):
+        return None
+    d = spec.model_dump(exclude={"seed", "intent_text", "intent_similarity"})
+    return repr((sorted(d.items()), include_positions))
 
 
 def _default_synthesizer_factory(bundle_dir: Path, body, landmarks, *, ort_threads: int = 1):
@@ -82,6 +94,7 @@ class Engine(BackgroundLoaded):
         self._rendered_bytes = 0
         self._rendered_lock = threading.Lock()
         self._rests: OrderedDict[tuple, tuple] = OrderedDict()
+        self._first_frames: OrderedDict[str, Any] = OrderedDict()  # key -> stream_json.FirstFrame
         self._resolver = None  # free-text intents (service.intents), loaded on the first one
         self._load_lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -207,20 +220,41 @@ class Engine(BackgroundLoaded):
         """Generate while sending: emit(bytes) gets the header line with the grasp frame (before any
         network runs), then each keyframe's output frames as soon as they exist (service.runtime.stream).
         Returns the finished motion, equal to `generate`'s; raises StreamCancelled when `cancelled()`
-        turns true (checked at every keyframe). The closing line is the caller's (it stores first)."""
-        from service.export.stream_json import FrameEncoder
+        turns true (checked at every keyframe). The closing line is the caller's (it stores first).
+
+        The grasp frame depends on the request but not its seed: after a request has been streamed
+        once, the same request with any seed sends its header and grasp frame from the first-frame
+        cache before generating, and the generation's own frame 0 is checked against it."""
+        from service.export.stream_json import FirstFrame, FrameEncoder
         from service.runtime.stream import FrameAssembler, StreamCancelled
 
-        frames = FrameAssembler(spec.keyframes, self.identity.keyframe_fps, spec.fps, spec.in_place)
-        rest, bind, head = self._stream_header(spec, motion_id, frames.num_frames, prefix)
-        encoder = FrameEncoder(self.body, rest, spec.num_samples, spec.fps, include_positions=include_positions,
-                               bind=bind)
+        key = _first_frame_key(spec, include_positions)
+        cached = self._first_frames.get(key) if key is not None else None
+        if cached is not None:
+            self._first_frames.move_to_end(key)
+            frames, encoder = cached.frames.copy(), cached.encoder.copy()
+            _, _, head = self._stream_header(spec, motion_id, frames.num_frames, prefix)
+            emit(head + cached.chunk)
+        else:
+            frames = FrameAssembler(spec.keyframes, self.identity.keyframe_fps, spec.fps, spec.in_place)
+            rest, bind, head = self._stream_header(spec, motion_id, frames.num_frames, prefix)
+            encoder = FrameEncoder(self.body, rest, spec.num_samples, spec.fps, include_positions=include_positions,
+                                   bind=bind)
 
         def on_keyframe(t, *arrays) -> None:
             if cancelled is not None and cancelled():
                 raise StreamCancelled(f"stream {motion_id} cancelled at keyframe {t}")
+            if t == 0 and cached is not None:  # sent already: the generation must have made the same frame
+                if not cached.matches(arrays):
+                    self._first_frames.pop(key, None)
+                    raise RuntimeError(f"stream {motion_id}: the grasp frame differs from the cached one sent")
+                return
             chunk = encoder.lines(frames.add(t, *arrays))
             if t == 0:
+                if key is not None:
+                    self._first_frames[key] = FirstFrame.of(chunk, frames, encoder, arrays)
+                    while len(self._first_frames) > FIRST_FRAME_CACHE_SIZE:
+                        self._first_frames.popitem(last=False)
                 chunk = head + chunk
             if chunk:
                 emit(chunk)

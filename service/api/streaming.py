@@ -17,9 +17,55 @@ import asyncio
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
 
+from starlette.requests import ClientDisconnect
+from starlette.responses import StreamingResponse
+
 from service.api.admission import ClientGone
 from service.api.errors import ApiError
 from service.export.stream_json import line
+
+
+class EagerStreamingResponse(StreamingResponse):
+    """Starlette's StreamingResponse, but the headers and the first chunk are written before its
+    disconnect listener and task group start (they cost ~0.5 ms of the first frame's 3-4); the
+    rest streams as Starlette streams it, a client that leaves cancelling the body iterator.
+    on_first() is called once the first chunk's bytes were handed to the server's transport."""
+
+    def __init__(self, content, *, on_first: Callable[[], None] | None = None, **kwargs) -> None:
+        super().__init__(content, **kwargs)
+        self._on_first = on_first
+        self._started = False
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] != "http":
+            await super().__call__(scope, receive, send)
+            return
+        body = self.body_iterator.__aiter__()
+        await send({"type": "http.response.start", "status": self.status_code, "headers": self.raw_headers})
+        try:
+            first = await body.__anext__()
+        except StopAsyncIteration:
+            await send({"type": "http.response.body", "body": b"", "more_body": False})
+            return
+        try:
+            await send({"type": "http.response.body", "body": first, "more_body": True})
+        except OSError:
+            await body.aclose()
+            raise ClientDisconnect() from None
+        if self._on_first is not None:
+            self._on_first()
+        self.body_iterator, self._started = body, True
+        await super().__call__(scope, receive, send)
+
+    async def stream_response(self, send) -> None:
+        if not self._started:  # a WebSocket denial response: Starlette's own way
+            await super().stream_response(send)
+            return
+        async for chunk in self.body_iterator:
+            if not isinstance(chunk, bytes | memoryview):
+                chunk = chunk.encode(self.charset)
+            await send({"type": "http.response.body", "body": chunk, "more_body": True})
+        await send({"type": "http.response.body", "body": b"", "more_body": False})
 
 
 @dataclass

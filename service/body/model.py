@@ -12,6 +12,8 @@ and skinning uses T_c = W_c P_c^-1, P being the rest world transforms with the r
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -20,6 +22,8 @@ import numpy as np
 import torch
 
 from service.body.rotations import quat_to_matrix, rot6d_to_matrix
+
+SINGLE_REST_CACHE = 64  # single-shape rest bodies kept whole (a server sees few shapes)
 
 
 @dataclass
@@ -85,6 +89,8 @@ class BodyModel:
         order = [j for lvl in self.levels for j in lvl]
         self._inverse_order = torch.argsort(torch.tensor(order))
         self._parent_pos = [self._inverse_order[p] for p in self._parent_idx]
+        self._single_rests: OrderedDict[tuple[float, ...], RestBody] = OrderedDict()
+        self._rest_lock = threading.Lock()
 
     @property
     def num_joints(self) -> int:
@@ -99,13 +105,28 @@ class BodyModel:
 
     # ---- rest body -------------------------------------------------------------------------
     def rest(self, shape: torch.Tensor) -> RestBody:
-        """shape (S,) or (B, S) -> the rest body (cached per distinct shape, no grad)."""
+        """shape (S,) or (B, S) -> the rest body (cached per distinct shape, no grad). A single
+        shape's whole RestBody is kept too (by its exact values; callers treat it as read-only):
+        assembling one costs ~0.3 ms, a fifth of a stream's first frame."""
         shape = shape.reshape(-1, shape.shape[-1]).float()
+        if shape.shape[0] == 1:
+            key = tuple(shape[0].tolist())
+            with self._rest_lock:
+                hit = self._single_rests.get(key)
+                if hit is not None:
+                    self._single_rests.move_to_end(key)
+                    return hit
         parts = [self._rest_one(tuple(round(float(v), 6) for v in s)) for s in shape]
         poses = torch.stack([p for p, _ in parts])
         verts = torch.stack([v for _, v in parts])
         local = _rest_local(poses, self.parents)
-        return RestBody(shape=shape, bone_poses=poses, local=local, vertices=verts)
+        rest = RestBody(shape=shape, bone_poses=poses, local=local, vertices=verts)
+        if shape.shape[0] == 1:
+            with self._rest_lock:
+                self._single_rests[key] = rest
+                while len(self._single_rests) > SINGLE_REST_CACHE:
+                    self._single_rests.popitem(last=False)
+        return rest
 
     @lru_cache(maxsize=64)
     def _rest_one(self, shape: tuple[float, ...]) -> tuple[torch.Tensor, torch.Tensor]:

@@ -16,7 +16,10 @@ byte for byte. The encoder keeps the sign-continuity state from one batch of fra
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import roma
@@ -71,6 +74,11 @@ class SignContinuity:
         self._last, self._sign = q[-1].copy(), signs[-1].copy()
         return q * signs
 
+    def copy(self) -> "SignContinuity":
+        out = SignContinuity()
+        out._last, out._sign = (None if a is None else a.copy() for a in (self._last, self._sign))
+        return out
+
 
 class FrameEncoder:
     """Frame batches -> NDJSON frame lines, for one request (one body shape)."""
@@ -83,6 +91,12 @@ class FrameEncoder:
         self._bind = torch.as_tensor(bind_q, dtype=torch.float64)
         self._rot = [SignContinuity() for _ in range(num_samples)]
         self._obj = [SignContinuity() for _ in range(num_samples)]
+
+    def copy(self) -> "FrameEncoder":
+        """An independent copy of the sign-continuity state (body, rest and bind shared, read-only)."""
+        out = copy.copy(self)
+        out._rot, out._obj = [c.copy() for c in self._rot], [c.copy() for c in self._obj]
+        return out
 
     def lines(self, batch: FrameBatch | None) -> bytes:
         if batch is None or len(batch) == 0:
@@ -111,6 +125,24 @@ class FrameEncoder:
                           "rotation": _r(self._obj[i](batch.object_rotation[i]), DECIMALS)}
         cols["holding"] = [HOLD_NAMES[int(h)] for h in batch.holding[i]]
         return cols
+
+
+@dataclass
+class FirstFrame:
+    """A stream's grasp-frame line(s) and copies of its frame assembler and encoder just after
+    them: the same request with another seed sends these before generating (Engine.stream)."""
+
+    chunk: bytes
+    frames: Any  # service.runtime.stream.FrameAssembler
+    encoder: FrameEncoder
+    arrays: tuple[np.ndarray, ...]  # frame 0 as the generation gave it (rotations, root, object, holding)
+
+    @classmethod
+    def of(cls, chunk: bytes, frames, encoder: FrameEncoder, arrays) -> "FirstFrame":
+        return cls(chunk, frames.copy(), encoder.copy(), tuple(np.array(a) for a in arrays))
+
+    def matches(self, arrays) -> bool:
+        return all(np.array_equal(a, b) for a, b in zip(self.arrays, arrays))
 
 
 def header(*, motion_id: str, seed: int, model: dict, spec: dict, body, bind: tuple[np.ndarray, np.ndarray],

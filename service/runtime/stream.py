@@ -16,6 +16,7 @@ before any network runs.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +66,12 @@ class FrameAssembler:
     @property
     def done(self) -> bool:
         return self.sent == self.num_frames
+
+    def copy(self) -> "FrameAssembler":
+        """An independent copy of this assembler's state (the keyframes in, the frames sent)."""
+        out = copy.copy(self)
+        out._keys = {k: v.copy() for k, v in self._keys.items()}
+        return out
 
     def add(self, t: int, rotations, root, object_pose, holding) -> FrameBatch | None:
         """Keyframe t (they come in order, from 0); the output frames now ready, if any."""

@@ -29,7 +29,7 @@ from service.api.errors import ApiError, request_validation_error
 from service.api.gateway import Gateway, RenderOptions
 from service.api.routers.motions import _POST_ERRORS, _started
 from service.api.schemas import ErrorResponse, MotionCreate, StreamEndMessage, StreamFrameMessage, StreamHeaderMessage
-from service.api.streaming import MotionStream, StreamEnd, error_message
+from service.api.streaming import EagerStreamingResponse, MotionStream, StreamEnd, error_message
 from service.api.workers import STREAM
 from service.export.stream_json import MEDIA_TYPE, line
 
@@ -61,11 +61,12 @@ async def _open(engine: Gateway, body: MotionCreate, options: RenderOptions, sta
     return stream, first, {"X-Motion-Id": engine.motion_id(spec), "X-Motion-Seed": str(spec.seed)}
 
 
-async def _lines(engine: Gateway, stream: MotionStream, first: bytes, started: float):
-    """The response body: the first chunk, the frames as they come, the closing line."""
+async def _lines(engine: Gateway, stream: MotionStream, first: bytes, started: float, sent_at: list[float]):
+    """The response body: the first chunk, the frames as they come, the closing line. sent_at:
+    when the first chunk's bytes were handed to the socket (EagerStreamingResponse's on_first)."""
     try:
         yield first
-        first_ms = now_ms(started)  # resumed once the first chunk's bytes were handed to the socket
+        first_ms = round(1000.0 * ((sent_at[0] if sent_at else time.perf_counter()) - started), 3)
         engine.metrics.stage("stream_first_frame", first_ms)
         async for item in stream.rest():
             if isinstance(item, StreamEnd):
@@ -95,8 +96,10 @@ async def stream_motion(request: Request, body: MotionCreate = Body(...),
     if gone.is_set():
         stream.cancel()
         return Response(status_code=499)
-    return StreamingResponse(_lines(engine, stream, first, started), media_type=MEDIA_TYPE,
-                             headers={**headers, "Cache-Control": "no-store", "X-Accel-Buffering": "no"})
+    sent_at: list[float] = []
+    return EagerStreamingResponse(_lines(engine, stream, first, started, sent_at), media_type=MEDIA_TYPE,
+                                  headers={**headers, "Cache-Control": "no-store", "X-Accel-Buffering": "no"},
+                                  on_first=lambda: sent_at.append(time.perf_counter()))
 
 
 @router.get("/motions/stream", include_in_schema=False)
