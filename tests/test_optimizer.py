@@ -552,3 +552,20 @@ def test_two_handed_grasps_are_kept_within_reach(body, landmarks, rest, cube, tw
     kept = one.object_pose.clone()
     opt._keep_in_reach(one, far)
     assert bool((one.object_pose == kept).all())
+
+
+def test_an_offhand_switch_never_turns_a_stuck_finger_further_in():
+    """The benchmark's offhand scene: at the switch (frame 6) the receiving fingers are inside the
+    cube and no opening candidate frees every one of them. The fallback was the widest candidate,
+    which on this hand turned fingers 42 mm into the cube for the rest of the motion; it is now the
+    least deep (the hand as it is among equals)."""
+    scene = bench.make_scene("offhand")
+    state, results = bench.run_optimizer(scene)
+    fingers = torch.stack([r.fingers[0] for r in results])
+    poses = torch.stack([r.object_pose[0].double() for r in results])
+    hands = bench.hand_vertices(scene, scene.world[1:], fingers)
+    pen = quality.frame_quality(hands[:, 0], poses, scene.mesh_vertices, scene.mesh_faces)["penetration"]
+    switch = next(t for t, r in enumerate(results) if r.holding[0, 0])
+    assert switch > 0
+    before = float(pen[:switch].max())  # the scene puts the left hand ~15 mm into the cube at rest
+    assert float(pen[switch:].max()) <= before + 1e-3

@@ -74,8 +74,11 @@ def open_fingers(rig, query, hr, world: torch.Tensor, fingers: torch.Tensor, pos
     own = owner[keep]
     out = fingers.clone()
     for f in stuck:
-        free = sd[:, :, own == f].amin(-1) > -tol  # (B, C)
-        first = torch.where(free.any(1), free.float().argmax(1), c - 1)  # the least opening that frees it, or the most
+        depth = sd[:, :, own == f].amin(-1)  # (B, C) the finger's deepest vertex (clamped at -2 tol)
+        free = depth > -tol
+        # the least opening that frees it; failing that, the candidate least deep (the first of
+        # equals: the hand as it is), never the widest blindly (it can turn the finger further in)
+        first = torch.where(free.any(1), free.float().argmax(1), depth.argmax(1))
         out[:, 3 * f:3 * f + 3, :3, :3] = cand[torch.arange(b), first][:, 3 * f:3 * f + 3]
     return out
 
