@@ -45,7 +45,9 @@ def take_semantic_ok(body, landmarks, take: dict, shape, obj, intent: str, frame
 
 
 class RuntimeValidator:
-    """Serves the validation split's takes (at most `limit`, evenly spread) through the runtime."""
+    """Serves the validation split's takes (at most `limit`, evenly spread) through the runtime.
+    Chained takes (`lead` >= 0: they start where another intent left the body, not at a grasp a
+    request can ask for) are left out."""
 
     def __init__(self, data_dir: Path, body, landmarks, *, split: str = "val", limit: int | None = 240,
                  seed: int = 0, fps: float | None = None) -> None:
@@ -55,8 +57,9 @@ class RuntimeValidator:
         self.body, self.landmarks = body, landmarks
         self.meta = load_meta(data_dir)
         key = load_split(data_dir, split)
-        n = len(key["intent"])
-        idx = np.arange(n) if limit is None or limit >= n else np.unique(np.linspace(0, n - 1, limit).round().astype(int))
+        served = np.flatnonzero(key["lead"] < 0) if "lead" in key else np.arange(len(key["intent"]))
+        n = len(served)
+        idx = served if limit is None or limit >= n else served[np.unique(np.linspace(0, n - 1, limit).round().astype(int))]
         self.key = {name: v[idx] for name, v in key.items()}
         self.fps = float(fps or self.meta.get("full_fps", 30.0))
         self.cfg = EvalConfig(data=Path(data_dir), split=split, repeats=1, seed=seed)  # what `generate` reads

@@ -206,3 +206,19 @@ def test_intent_balancing_draws_rare_intents_more_often():
     picks = torch.cat([torch.cat(batches(100, 10, gen, w)) for _ in range(20)])
     rare = float((data["intent"][picks] == 1).float().mean())
     assert 0.4 < rare < 0.6  # balance 1: each intent half the draws, against 0.1 in the data
+
+
+def test_validation_leaves_out_chained_takes(tmp_path, body, landmarks):
+    """A chained take starts where another intent left the body: no request asks for that start,
+    so the runtime validation (and best-epoch selection) serves only the takes that start at a grasp."""
+    from model_export.validate import RuntimeValidator
+
+    folder = write_random_dataset(tmp_path, n=8, n_val=10, n_frames=6)
+    val = load_split(folder, "val")
+    val["lead"] = np.array([-1, 3, -1, -1, 7, -1, 2, -1, -1, -1], np.int64)
+    save_split(folder, "val", val)
+    every = RuntimeValidator(folder, body, landmarks, limit=None)
+    assert len(every) == 7 and (every.key["lead"] < 0).all()
+    assert np.array_equal(every.key["intent"], val["intent"][val["lead"] < 0])
+    some = RuntimeValidator(folder, body, landmarks, limit=3)
+    assert len(some) == 3 and (some.key["lead"] < 0).all()
