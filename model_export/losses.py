@@ -23,6 +23,9 @@ from service.body.skeleton import ARM_IDX, BODY_IDX, JOINT_INDEX, JOINT_NAMES, P
 CORE_IDX: list[int] = sorted([0] + ARM_IDX + BODY_IDX)  # 23 joints, skeleton order
 _POSE_ORDER = ARM_IDX + BODY_IDX  # the model's pose columns
 HAND_COLUMNS = [CORE_IDX.index(JOINT_INDEX[n]) for n in ("hand_l", "hand_r")]
+# The forearm and hand joints' columns of the model's pose: pronation and the wrist decide how a
+# carried object turns (a pour's 50-90 degrees) while moving the joint positions by millimetres.
+WRIST_POSE_COLUMNS = [_POSE_ORDER.index(JOINT_INDEX[n]) for n in ("lowerarm_l", "hand_l", "lowerarm_r", "hand_r")]
 
 
 @dataclass
@@ -35,6 +38,7 @@ class LossWeights:
     contact: float = 0.1
     free_bits: float = 8.0  # nats per frame over all latent dimensions (0: plain KL)
     object: float = 0.0  # metres: the object carried by the predicted hands against the data's
+    wrist: float = 0.0  # extra L1 on the forearm and hand rotations (6D), whose turn moves no core joint
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -90,6 +94,8 @@ def imos_loss(out: dict, batch: dict, weights: LossWeights, joints: JointPositio
         terms["joints"] = (pos - batch["joints"][:, 1:]).abs().mean()
     if joints is not None and weights.object > 0:
         terms["object"] = carried_object_error(out, batch, joints)
+    if weights.wrist > 0:
+        terms["wrist"] = (out["pose"][:, :, WRIST_POSE_COLUMNS] - gt_pose[:, :, WRIST_POSE_COLUMNS]).abs().mean()
     total = sum(getattr(weights, name) * value for name, value in terms.items())
     floats = {name: float(v.detach()) for name, v in terms.items()}
     floats["kl_nats"] = float(out["kl"].detach().sum(-1).mean())  # the KL itself, per frame

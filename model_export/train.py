@@ -495,6 +495,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
                         help="draw takes with weight count(intent)^-BALANCE (0: each take once an epoch)")
     parser.add_argument("--object-weight", type=float, default=LossWeights.object,
                         help="weight of the carried-object loss (metres, 0: off)")
+    parser.add_argument("--wrist-weight", type=float, default=LossWeights.wrist,
+                        help="extra weight of the forearm and hand rotations' pose loss (0: off)")
     parser.add_argument("--text-dropout", type=float, default=TrainConfig.text_dropout,
                         help="fraction of takes trained without their intent (for classifier-free guidance)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -519,11 +521,12 @@ def parse_overrides(items: list[str]) -> dict:
 
 
 def run_train(args: argparse.Namespace) -> int:
+    weights = LossWeights(free_bits=args.free_bits, object=args.object_weight, wrist=args.wrist_weight)
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, size=args.size,
                       ablation=args.ablation, text_encoder=args.text_encoder, max_minutes=args.max_minutes,
                       threads=args.threads, model_overrides=parse_overrides(getattr(args, "set", [])),
                       val_every=args.val_every, val_limit=args.val_limit, balance=args.balance,
-                      text_dropout=args.text_dropout, weights=LossWeights(free_bits=args.free_bits, object=args.object_weight))
+                      text_dropout=args.text_dropout, weights=weights)
     run = train(args.data, args.out, cfg, restart=args.restart, progress=not args.no_progress)
     print(json.dumps({k: run[k] for k in ("best_epoch", "best_val", "train_seconds", "parameters")}))
     return 0

@@ -222,3 +222,22 @@ def test_validation_leaves_out_chained_takes(tmp_path, body, landmarks):
     assert np.array_equal(every.key["intent"], val["intent"][val["lead"] < 0])
     some = RuntimeValidator(folder, body, landmarks, limit=3)
     assert len(some) == 3 and (some.key["lead"] < 0).all()
+
+
+def test_the_wrist_weight_adds_the_forearm_and_hand_rotations_only():
+    from model_export.losses import LossWeights, WRIST_POSE_COLUMNS, imos_loss
+    from service.body.skeleton import ARM_IDX, BODY_IDX, JOINT_INDEX
+
+    g = torch.Generator().manual_seed(0)
+    b, t = 3, 5
+    pose = torch.randn(b, t, 22, 6, generator=g)
+    batch = {"pose": pose, "root": torch.zeros(b, t, 3), "contact": torch.zeros(b, t, 2)}
+    out = {"pose": pose[:, 1:].clone(), "prev_pose": pose[:, :-1], "root": torch.zeros(b, t - 1, 3),
+           "contact": torch.zeros(b, t - 1, 2), "kl": torch.zeros(b, t - 1, 4)}
+    out["pose"][:, :, (ARM_IDX + BODY_IDX).index(JOINT_INDEX["upperarm_r"])] += 0.5  # not a wrist joint
+    _, plain = imos_loss(out, batch, LossWeights(wrist=1.0, free_bits=0.0), None)
+    assert plain["wrist"] == 0.0
+    out["pose"][:, :, WRIST_POSE_COLUMNS[3]] += 0.4  # hand_r
+    total, terms = imos_loss(out, batch, LossWeights(wrist=2.0, free_bits=0.0), None)
+    total0, _ = imos_loss(out, batch, LossWeights(wrist=0.0, free_bits=0.0), None)
+    assert abs(terms["wrist"] - 0.4 / 4) < 1e-6 and abs(float(total - total0) - 2.0 * terms["wrist"]) < 1e-5
