@@ -93,7 +93,9 @@ class Baselines:
                        else (np.full(n, full["rot6d"].shape[1]) if full is not None else None))
         self._by_pair: dict[tuple[int, int], list[int]] = defaultdict(list)
         self._by_intent: dict[int, list[int]] = defaultdict(list)
-        for j in range(n):
+        # Chained train takes (lead >= 0) start mid-hold, not at a grasp: never retrieved.
+        self._takes = [j for j in range(n) if "lead" not in key or key["lead"][j] < 0]
+        for j in self._takes:
             self._by_pair[(int(key["intent"][j]), int(key["object"][j]))].append(j)
             self._by_intent[int(key["intent"][j])].append(j)
         self._means: dict[tuple, dict] = {}
@@ -103,7 +105,7 @@ class Baselines:
                    hands: np.ndarray | None = None) -> list[int]:
         """Train takes ranked: same intent and object (else same intent), same grasping hands
         first, then by placement distance + SHAPE_WEIGHT * shape distance."""
-        cand = self._by_pair.get((int(intent), int(obj))) or self._by_intent.get(int(intent)) or list(range(self.n))
+        cand = self._by_pair.get((int(intent), int(obj))) or self._by_intent.get(int(intent)) or self._takes
         cand = np.asarray(cand)
         d = (np.linalg.norm(self.key["obj_transl"][cand, 0] - placement, axis=-1)
              + SHAPE_WEIGHT * np.linalg.norm(self.key["shape"][cand] - shape, axis=-1))
@@ -132,7 +134,7 @@ class Baselines:
         (all of the intent's takes when none does): rot6d (F, J, 6), root (F, 3), contact (F, 2)."""
         key = (int(intent), tuple(int(h) for h in np.asarray(hands) > 0.5), full)
         if key not in self._means:
-            group = self._by_intent.get(int(intent), list(range(self.n)))
+            group = self._by_intent.get(int(intent), self._takes)
             same = [j for j in group if tuple(int(h) for h in self.key["hands"][j] > 0.5) == key[1]]
             group = same or group
             srcs = [self._source(j, full) for j in group]

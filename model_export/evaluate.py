@@ -9,7 +9,10 @@ Every generated motion goes through the service's own pipeline: `service.runtime
 test sequence is generated on its own conditions: the subject's shape, its intent and object, the
 hands that grasp at frame 0 and its grasp placement (the object's frame-0 position in the data,
 which is the character frame the runtime takes `object_position` in: rest root at the origin,
-facing +Z). Sample r of every sequence (same seeds for every model) forms repeat r.
+facing +Z). Sample r of every sequence (same seeds for every model) forms repeat r. Chained takes
+(`lead` >= 0, `imos data synth --chained-fraction`) start where another intent left the body, which
+no request can ask for: they are left out (`config.chained_left_out`), and nearest-neighbour
+retrieval never returns a chained train take; `imos evaluate-chains` measures chains.
 
 Protocol (see model_export/metrics.py for the definitions):
 - joint metrics and the classifier use the keyframes (15 at 8 fps) of the 23 non-finger joints;
@@ -611,8 +614,12 @@ def evaluate(cfg: EvalConfig, bundles: dict[str, str], out: Path, *, classifier:
     if "gt" not in cfg.rows:
         cfg = replace(cfg, rows=("gt",) + tuple(cfg.rows))  # the reference of every metric
     meta = load_meta(cfg.data)
-    n_all = len(load_split(cfg.data, cfg.split)["intent"])
-    indices = list(range(n_all if cfg.limit is None else min(cfg.limit, n_all)))
+    split_key = load_split(cfg.data, cfg.split)
+    n_all = len(split_key["intent"])
+    # Chained takes (lead >= 0) start where another intent left the body: no request asks for
+    # that start, so they are left out (chains have `imos evaluate-chains`).
+    served = [i for i in range(n_all) if "lead" not in split_key or split_key["lead"][i] < 0]
+    indices = served if cfg.limit is None else served[:cfg.limit]
     bundles = {r: str(p) for r, p in bundles.items()}
     bundles = {r: p for r, p in bundles.items() if base_row(r) in cfg.rows}
     rows = [r for r in ROW_ORDER if r in cfg.rows and (r in DETERMINISTIC or r in bundles)]
@@ -641,7 +648,7 @@ def evaluate(cfg: EvalConfig, bundles: dict[str, str], out: Path, *, classifier:
         "sets": sets,
         "units": UNITS,
         "config": {**cfg.key(), "limit": cfg.limit, "rows": rows, "workers": workers, "sequences": len(indices),
-                   "split_sequences": n_all, "fps": float(cfg.fps or meta.get("full_fps", 30.0))},
+                   "split_sequences": n_all, "chained_left_out": n_all - len(served), "fps": float(cfg.fps or meta.get("full_fps", 30.0))},
         "data": {"path": str(cfg.data), "id": data_id(cfg.data), "counts": meta.get("counts"),
                  "heldout_pairs": meta.get("heldout_pairs"), "source": meta.get("source"),
                  "generator_version": meta.get("generator_version")},

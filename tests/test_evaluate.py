@@ -177,3 +177,30 @@ def test_generation_goes_through_the_runtime_on_the_sequence_conditions(dataset,
     r = results[0]["rows"]["ours"]
     assert r["joints"].shape == (2, 15, len(BODY_JOINTS), 3) and len(r["phys"]) == 1
     assert {"contact_frames", "penetration_mm", "skate", "jitter", "drift_m", "semantic_ok"} <= set(r["phys"][0])
+
+
+def test_chained_takes_are_left_out_of_the_evaluation_and_the_baselines(dataset, classifier, tmp_path, body):
+    """A chained take (lead >= 0) starts mid-hold: the evaluation does not request it and
+    nearest-neighbour retrieval never returns one."""
+    import shutil
+
+    from model_export.baselines import Baselines
+
+    folder = tmp_path / "chained"
+    shutil.copytree(dataset, folder)
+    for split, chained in (("test", [1, 3]), ("train", [5])):
+        d = load_split(folder, split)
+        d["lead"] = np.full(len(d["intent"]), -1, np.int64)
+        d["lead"][chained] = INTENTS.index("drink")
+        save_split(folder, split, d)
+    cfg = EvalConfig(data=folder, repeats=2, physical_repeats=1, frame_step=5, limit=4, rows=("gt", "nn-retrieval"))
+    res = evaluate(cfg, {}, tmp_path / "eval", classifier=classifier, workers=1, cache=tmp_path / "cache")
+    assert res["config"]["sequences"] == 4 and res["config"]["chained_left_out"] == 2
+    assert sum(s["n_sequences"] for s in res["sets"].values()) == 4
+    ran = cache_folder(tmp_path / "cache", cfg, data_id(folder)) / "gt"
+    assert sorted(int(p.stem) for p in ran.glob("*.pkl")) == [0, 2, 4, 5]  # the first 4 not chained
+    train = load_split(folder, "train")
+    b = Baselines(body, train, load_split(folder, "train", full=True))
+    ranked = b.neighbours(train["intent"][5], train["object"][5], train["obj_transl"][5, 0], train["shape"][5],
+                          train["hands"][5])
+    assert 5 not in ranked and len(ranked) > 0
