@@ -19,6 +19,7 @@ from collections import defaultdict
 import numpy as np
 import torch
 
+from model_export.dataset import grasp_start_takes
 from service.body.rotations import matrix_to_rot6d, rot6d_to_matrix
 from service.body.skeleton import JOINT_INDEX
 
@@ -93,8 +94,7 @@ class Baselines:
                        else (np.full(n, full["rot6d"].shape[1]) if full is not None else None))
         self._by_pair: dict[tuple[int, int], list[int]] = defaultdict(list)
         self._by_intent: dict[int, list[int]] = defaultdict(list)
-        # Chained train takes (lead >= 0) start mid-hold, not at a grasp: never retrieved.
-        self._takes = [j for j in range(n) if "lead" not in key or key["lead"][j] < 0]
+        self._takes = grasp_start_takes(key).tolist()  # a chained take starts mid-hold: never retrieved
         for j in self._takes:
             self._by_pair[(int(key["intent"][j]), int(key["object"][j]))].append(j)
             self._by_intent[int(key["intent"][j])].append(j)

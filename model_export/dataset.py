@@ -52,6 +52,14 @@ def load_split(folder: Path, split: str, full: bool = False) -> dict[str, np.nda
     return arrays
 
 
+def grasp_start_takes(key: dict[str, np.ndarray]) -> np.ndarray:
+    """The indices of a split's takes that start at a grasp: not the chained ones (`lead` >= 0,
+    `imos data synth --chained-fraction`), which start where another intent left the body, a start
+    no request can ask for. Validation, evaluation and retrieval use only these."""
+    n = len(key["intent"])
+    return np.flatnonzero(key["lead"] < 0) if "lead" in key else np.arange(n)
+
+
 def save_meta(folder: Path, meta: dict) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "meta.json").write_text(json.dumps(meta, indent=1))

@@ -606,7 +606,7 @@ def load_or_train_classifier(path: Path | None, data: Path, cache: Path | None,
 
 def evaluate(cfg: EvalConfig, bundles: dict[str, str], out: Path, *, classifier: Path | None = None,
              workers: int = 1, cache: Path | None = None, progress: bool = False, classifier_epochs: int = 80) -> dict:
-    from model_export.dataset import load_meta, load_split
+    from model_export.dataset import grasp_start_takes, load_meta, load_split
     from model_export.report import write_report
     from model_export.train import data_id
 
@@ -616,9 +616,7 @@ def evaluate(cfg: EvalConfig, bundles: dict[str, str], out: Path, *, classifier:
     meta = load_meta(cfg.data)
     split_key = load_split(cfg.data, cfg.split)
     n_all = len(split_key["intent"])
-    # Chained takes (lead >= 0) start where another intent left the body: no request asks for
-    # that start, so they are left out (chains have `imos evaluate-chains`).
-    served = [i for i in range(n_all) if "lead" not in split_key or split_key["lead"][i] < 0]
+    served = grasp_start_takes(split_key).tolist()  # chains have `imos evaluate-chains`
     indices = served if cfg.limit is None else served[:cfg.limit]
     bundles = {r: str(p) for r, p in bundles.items()}
     bundles = {r: p for r, p in bundles.items() if base_row(r) in cfg.rows}

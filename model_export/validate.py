@@ -51,13 +51,13 @@ class RuntimeValidator:
 
     def __init__(self, data_dir: Path, body, landmarks, *, split: str = "val", limit: int | None = 240,
                  seed: int = 0, fps: float | None = None) -> None:
-        from model_export.dataset import load_meta, load_split
+        from model_export.dataset import grasp_start_takes, load_meta, load_split
         from service.grasp import GraspInitialiser
 
         self.body, self.landmarks = body, landmarks
         self.meta = load_meta(data_dir)
         key = load_split(data_dir, split)
-        served = np.flatnonzero(key["lead"] < 0) if "lead" in key else np.arange(len(key["intent"]))
+        served = grasp_start_takes(key)
         n = len(served)
         idx = served if limit is None or limit >= n else served[np.unique(np.linspace(0, n - 1, limit).round().astype(int))]
         self.key = {name: v[idx] for name, v in key.items()}
