@@ -19,7 +19,8 @@ the right hand to the left, the switch driven by a contact-probability curve). O
   optimizer_ms_p50       one 15-keyframe sequence, object pose and fingers, one thread (wall clock)
   optimizer_cpu_ms_p50   the same in process CPU time (what a busy machine's wall clock hides)
   optimizer_ms_min       the fastest of the runs (the least disturbed, on a shared machine)
-  least_squares_ms_p50   the reference on the same sequence
+  least_squares_ms_p50   the reference on the same sequence (median of 5 runs: one run of it
+                         varied by 1.5x on a shared machine, and with it the speed-up)
   optimizer_speedup      their ratio, same run
   optimizer_Ed, least_squares_Ed   mean exact E_d over the generated frames (m^2, the sum over all
                          hand-vertex x object-vertex pairs of the squared change in distance)
@@ -501,7 +502,7 @@ def evaluate_scene(scene: Scene, repeats: int = 50, ref_repeats: int = 1, refere
     return out
 
 
-def run_benchmark(repeats: int = 50, ref_repeats: int = 1,
+def run_benchmark(repeats: int = 50, ref_repeats: int = 5,
                   scenes: tuple[str, ...] = ("single", "two_handed", "offhand")) -> dict:
     """The benchmark's keys (module docstring) for the first scene ('single', the timed one), and
     the same measures prefixed by the scene's name for the others (the least-squares reference is

@@ -38,11 +38,16 @@ SECTION = "## Chains"
 SEGMENTS_PER_CHAIN = (2, 3, 4)
 
 
-def step_degrees(rot: torch.Tensor) -> np.ndarray:
-    """rot (F, J, 3, 3) local rotations -> (F-1,) the largest joint turn of each frame step, degrees."""
+def joint_steps(rot: torch.Tensor) -> np.ndarray:
+    """rot (F, J, 3, 3) local rotations -> (F-1, J) each joint's turn at each frame step, degrees."""
     step = rot[:-1].transpose(-1, -2) @ rot[1:]
     cos = ((step.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1)
-    return np.degrees(torch.arccos(cos).amax(-1).numpy())
+    return np.degrees(torch.arccos(cos).numpy())
+
+
+def step_degrees(rot: torch.Tensor) -> np.ndarray:
+    """rot (F, J, 3, 3) local rotations -> (F-1,) the largest joint turn of each frame step, degrees."""
+    return joint_steps(rot).max(-1)
 
 
 def step_cm(world: torch.Tensor) -> np.ndarray:
@@ -132,13 +137,17 @@ def run_chain(synth, ctx, plan: dict, keyframes: int, fps: float, seed: int, bod
         rot = rot6d_to_matrix(torch.as_tensor(take["rot6d"]))
         rest = body.rest(torch.as_tensor(shape))
         world = body.forward_kinematics(rest, rot[None], torch.as_tensor(take["root_transl"])[None])[0]
-    deg, cm = step_degrees(rot), step_cm(world)
+    from service.body.skeleton import JOINT_NAMES
+
+    per_joint = joint_steps(rot)  # (F-1, J)
+    deg, cm = per_joint.max(-1), step_cm(world)
     seg_out, joins, place = [], [], None
     for r in res.segments:
         last = min(int(np.ceil(r["end_s"] * fps - 1e-6)), len(deg))  # the frame at (or just after) its end
         j = r["frame_start"]  # the first frame at or after the join: the steps into and out of it
-        join = {"deg": float(deg[max(j - 1, 0):min(j + 1, len(deg))].max()),
-                "cm": float(cm[max(j - 1, 0):min(j + 1, len(deg))].max())}
+        around = slice(max(j - 1, 0), min(j + 1, len(deg)))
+        join = {"deg": float(deg[around].max()), "cm": float(cm[around].max()),
+                "joint": JOINT_NAMES[int(per_joint[around].max(0).argmax())]}  # the joint that turned most
         if r["intent"] == "place":  # not a trained intent: its join and its own steps, apart
             place = {"join": join, "max_step_deg": float(deg[j:].max()), "max_step_cm": float(cm[j:].max()),
                      "end_held": bool(take["contact"][-1].any()), "end_height_m": float(take["obj_transl"][-1, 1])}
@@ -192,6 +201,8 @@ def summarise(results: list[dict], gt: dict) -> dict:
         "joins": len(joins),
         "join_step_deg": _quantiles(deg), "join_step_cm": _quantiles(cm),
         "joins_over_gt_p99_deg": int((deg > gt["p99_deg"]).sum()), "joins_over_gt_p99_cm": int((cm > gt["p99_cm"]).sum()),
+        "joins_over": [{"chain": r["chain"], "intents": r["intents"][n:n + 2], **j} for r in served
+                       for n, j in enumerate(r["joins"]) if j["deg"] > gt["p99_deg"]],  # which, to look at
         "generated_inner_step_p99_deg": _mean(r["inner_p99_deg"] for r in served),
         "gt": gt, "seconds_per_chain": _mean(r["seconds"] for r in served),
         **_place_summary(served, gt),
@@ -247,7 +258,9 @@ def markdown(summary: dict, args: dict) -> str:
                   f"{jd['max']:.1f} deg |",
                   f"| ground truth's p99 step at {args['fps']:g} fps (test split, {gt['frame_steps']} frame steps) | "
                   f"{gt['p99_deg']:.1f} deg |",
-                  f"| joins over the ground truth's p99 step | {s['joins_over_gt_p99_deg']} of {s['joins']} |",
+                  f"| joins over the ground truth's p99 step | {s['joins_over_gt_p99_deg']} of {s['joins']}"
+                  + "".join(f"; {' -> '.join(j['intents'])} ({j['joint']}, {j['deg']:.1f} deg)"
+                            for j in s.get("joins_over", [])) + " |",
                   f"| largest joint displacement at a join, p50 / p99 / max | {jc['p50']:.2f} / {jc['p99']:.2f} / "
                   f"{jc['max']:.2f} cm (ground truth p99 {gt['p99_cm']:.2f} cm; over it: "
                   f"{s['joins_over_gt_p99_cm']}) |",

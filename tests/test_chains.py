@@ -324,3 +324,23 @@ def test_a_chained_lift_rises_from_where_the_lead_left_the_object():
     y = out["full"]["obj_transl"][:, 1]
     assert y[0] > out["variation"]["table"][1] + 0.1  # it starts near the chest, after drinking
     assert y.max() - y[0] > 0.1  # and lifts it again (the semantic check's rise), not back to the table
+
+
+def test_the_chain_evaluation_names_the_joint_of_each_join_over_the_ground_truths_step():
+    from model_export.evaluate_chains import joint_steps, markdown, step_degrees, summarise
+
+    rot = torch.eye(3).repeat(4, 53, 1, 1)  # (F=4, J, 3, 3): one joint turns 20 degrees between frames 1 and 2
+    a = np.radians(20.0)
+    rot[2:, 7] = torch.tensor([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]], dtype=torch.float32)
+    assert joint_steps(rot).shape == (3, 53)
+    np.testing.assert_allclose(step_degrees(rot), [0.0, 20.0, 0.0], atol=1e-3)
+    seg = {"intent": "lift", "semantic_ok": True, "frames": [0, 1]}
+    chain = {"chain": 3, "intents": ["lift", "drink", "pass"], "served": True, "segments": [seg] * 3, "seconds": 1.0,
+             "inner_p99_deg": 2.0, "joins": [{"deg": 5.0, "cm": 1.0, "joint": "hand_r"},
+                                             {"deg": 25.0, "cm": 2.0, "joint": "lowerarm_l"}]}
+    gt = {"p99_deg": 19.0, "p99_cm": 3.0, "frame_steps": 100}
+    s = summarise([chain], gt)
+    assert s["joins_over_gt_p99_deg"] == 1
+    assert s["joins_over"] == [{"chain": 3, "intents": ["drink", "pass"], "deg": 25.0, "cm": 2.0, "joint": "lowerarm_l"}]
+    text = markdown(s, {"fps": 30, "command": "imos evaluate-chains", "keyframes": 15})
+    assert "drink -> pass (lowerarm_l, 25.0 deg)" in text
