@@ -274,7 +274,8 @@ def build_manifest(model: IMoS, meta: dict, specs: dict, *, name: str, keyframe_
     training = {
         "data_id": meta.get("train_data"),
         "data_source": {k: data_meta[k] for k in ("source", "generator_version", "seed", "limit", "counts",
-                                                   "heldout_pairs") if k in data_meta},
+                                                   "heldout_pairs", "takes_per_pair", "chained_fraction", "chained")
+                        if k in data_meta},
         "seed": meta.get("seed"), "ablation": meta.get("ablation", "none"),
         "settings": run.get("config", {}),
         "parameters": meta.get("parameters"), "flops_per_frame": meta.get("flops_per_frame"),

@@ -16,6 +16,7 @@ from model_export.export import (
     WEIGHTS_FILE,
     ExportError,
     add_export_arguments,
+    build_manifest,
     export_bundle,
     load_weights,
     parity,
@@ -94,6 +95,14 @@ def test_manifest_holds_the_contract(exported):
     for name, info in manifest["files"].items():
         assert info["sha256"] == file_sha256(out / name)
     assert verify_bundle(out) == json.loads((out / "manifest.json").read_text())
+
+
+def test_the_manifest_records_how_the_training_data_was_made(exported):
+    model, meta, _, _ = exported
+    data_meta = {"source": "synthetic", "generator_version": "1.5", "seed": 0, "limit": None, "counts": {"train": 8},
+                 "heldout_pairs": [], "takes_per_pair": 2, "chained_fraction": 0.3, "chained": 3, "joint_names": []}
+    manifest = build_manifest(model, meta, {}, name="m", keyframe_fps=8.0, data_meta=data_meta)
+    assert manifest["training"]["data_source"] == {k: v for k, v in data_meta.items() if k != "joint_names"}
 
 
 def test_parity_over_a_whole_rollout(exported):
