@@ -203,6 +203,8 @@ def summarise(results: list[dict], gt: dict) -> dict:
         "joins_over_gt_p99_deg": int((deg > gt["p99_deg"]).sum()), "joins_over_gt_p99_cm": int((cm > gt["p99_cm"]).sum()),
         "joins_over": [{"chain": r["chain"], "intents": r["intents"][n:n + 2], **j} for r in served
                        for n, j in enumerate(r["joins"]) if j["deg"] > gt["p99_deg"]],  # which, to look at
+        "failed_segments": [{"chain": r["chain"], "intents": r["intents"], "segment": n} for r in served
+                            for n, seg in enumerate(r["segments"]) if not seg["semantic_ok"]],
         "generated_inner_step_p99_deg": _mean(r["inner_p99_deg"] for r in served),
         "gt": gt, "seconds_per_chain": _mean(r["seconds"] for r in served),
         **_place_summary(served, gt),

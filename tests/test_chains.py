@@ -342,5 +342,8 @@ def test_the_chain_evaluation_names_the_joint_of_each_join_over_the_ground_truth
     s = summarise([chain], gt)
     assert s["joins_over_gt_p99_deg"] == 1
     assert s["joins_over"] == [{"chain": 3, "intents": ["drink", "pass"], "deg": 25.0, "cm": 2.0, "joint": "lowerarm_l"}]
+    assert s["failed_segments"] == [] and s["chain_all_ok_frac"] == 1.0
+    chain["segments"] = [seg, {**seg, "semantic_ok": False}, seg]
+    assert summarise([chain], gt)["failed_segments"] == [{"chain": 3, "intents": ["lift", "drink", "pass"], "segment": 1}]
     text = markdown(s, {"fps": 30, "command": "imos evaluate-chains", "keyframes": 15})
     assert "drink -> pass (lowerarm_l, 25.0 deg)" in text
