@@ -318,11 +318,13 @@ def build_manifest(model: IMoS, meta: dict, specs: dict, *, name: str, keyframe_
 
 def export_bundle(model: IMoS, meta: dict, out: Path, *, name: str | None = None, keyframe_fps: float = 8.0,
                   run: dict | None = None, data_meta: dict | None = None, tolerance: float = PARITY_TOLERANCE,
-                  version: str | None = None, description: str = "", guidance: float = 1.0) -> dict:
+                  version: str | None = None, description: str = "", guidance: float = 1.0,
+                  noise_scale: float = 1.0) -> dict:
     """Export graphs + weights + manifest into `out` (replaced atomically); returns the manifest.
     Raises ExportError (and leaves `out` untouched) if parity fails. guidance != 1: the bundle is
     served with classifier-free guidance of that scale (service/runtime/networks.py); parity is
-    checked on the graphs themselves, before it."""
+    checked on the graphs themselves, before it. noise_scale != 1: the runtime feeds that multiple of
+    the unit noise (service/runtime/networks.py); parity is checked on unit noise."""
     import onnx
 
     out = Path(out)
@@ -351,6 +353,9 @@ def export_bundle(model: IMoS, meta: dict, out: Path, *, name: str | None = None
         if guidance != 1.0:
             manifest["guidance"] = {"scale": float(guidance), "unconditional": "the zero intent embedding",
                                     "trained_text_dropout": (run or {}).get("config", {}).get("text_dropout")}
+        if noise_scale != 1.0:
+            manifest["noise_scale"] = {"scale": float(noise_scale),
+                                       "meaning": "the steps get scale x the unit noise (the truncation trick)"}
         manifest["exporter"]["onnx"] = onnx.__version__
         manifest["exporter"]["export_seconds"] = round(time.perf_counter() - t0, 2)
         manifest = write_manifest(tmp, manifest)
@@ -365,7 +370,8 @@ def export_bundle(model: IMoS, meta: dict, out: Path, *, name: str | None = None
 
 
 def export_checkpoint(checkpoint: Path, out: Path, *, name: str | None = None, keyframe_fps: float | None = None,
-                      tolerance: float = PARITY_TOLERANCE, description: str = "", guidance: float = 1.0) -> dict:
+                      tolerance: float = PARITY_TOLERANCE, description: str = "", guidance: float = 1.0,
+                      noise_scale: float = 1.0) -> dict:
     from model_export.train import load_trained
 
     checkpoint = Path(checkpoint)
@@ -376,7 +382,7 @@ def export_checkpoint(checkpoint: Path, out: Path, *, name: str | None = None, k
     if keyframe_fps is None:
         keyframe_fps = float(data_meta.get("keyframe_fps") or _default_fps())
     return export_bundle(model, meta, out, name=name, keyframe_fps=keyframe_fps, run=run, data_meta=data_meta,
-                         tolerance=tolerance, description=description, guidance=guidance)
+                         tolerance=tolerance, description=description, guidance=guidance, noise_scale=noise_scale)
 
 
 def _default_fps() -> float:
@@ -400,6 +406,9 @@ def add_export_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--guidance", type=float, default=1.0,
                         help="classifier-free guidance scale to serve with (1: none; for models trained "
                              "with --text-dropout; choose it on validation, `imos validate --guidance`)")
+    parser.add_argument("--noise-scale", type=float, default=1.0,
+                        help="serve with this multiple of the unit noise (1: as drawn; < 1 keeps samples nearer "
+                             "the prior's mean; choose it on validation)")
 
 
 def run_export(args: argparse.Namespace) -> int:
@@ -407,7 +416,7 @@ def run_export(args: argparse.Namespace) -> int:
     try:
         manifest = export_checkpoint(args.checkpoint, args.out, name=args.name, keyframe_fps=args.keyframe_fps,
                                      tolerance=args.tolerance, description=args.description,
-                                     guidance=args.guidance)
+                                     guidance=args.guidance, noise_scale=args.noise_scale)
     except ExportError as e:
         print(f"imos export: {e}", file=sys.stderr)
         return 1

@@ -17,6 +17,7 @@ from model_export.export import (
     ExportError,
     add_export_arguments,
     build_manifest,
+    onnx_rollout,
     export_bundle,
     load_weights,
     parity,
@@ -103,6 +104,36 @@ def test_the_manifest_records_how_the_training_data_was_made(exported):
                  "heldout_pairs": [], "takes_per_pair": 2, "chained_fraction": 0.3, "chained": 3, "joint_names": []}
     manifest = build_manifest(model, meta, {}, name="m", keyframe_fps=8.0, data_meta=data_meta)
     assert manifest["training"]["data_source"] == {k: v for k, v in data_meta.items() if k != "joint_names"}
+
+
+def test_a_noise_scale_feeds_that_multiple_of_the_noise(exported, tmp_path):
+    from service.runtime.networks import Networks
+
+    model, meta, out, _ = exported
+    scaled = tmp_path / "scaled"
+    manifest = export_bundle(model, meta, scaled, keyframe_fps=8.0, noise_scale=0.5)
+    assert manifest["noise_scale"]["scale"] == 0.5
+    x = parity_inputs(model.cfg, np.asarray(meta["intent_embeddings"], np.float32), T, batch=3)
+    half, unit = Networks(load_bundle(scaled)), Networks(load_bundle(out))
+    assert unit.noise_scale == 1.0
+    fed = []
+
+    class Recording:  # the body step session, recording the noise it is fed
+        def __init__(self, session):
+            self.session = session
+
+        def run(self, outputs, feeds):
+            fed.append(feeds["z"].copy())
+            return self.session.run(outputs, feeds)
+
+    half._body, unit._body = Recording(half._body), Recording(unit._body)
+    onnx_rollout(half, x)
+    fed_half, fed[:] = list(fed), []
+    onnx_rollout(unit, x)
+    assert len(fed_half) == len(fed) == T - 1
+    for a, b in zip(fed_half, fed):
+        np.testing.assert_array_equal(a, (b * np.float32(0.5)).astype(np.float32))
+    np.testing.assert_array_equal(onnx_rollout(half, x)["pose"], onnx_rollout(unit, {**x, "noise": x["noise"] * 0.5})["pose"])
 
 
 def test_parity_over_a_whole_rollout(exported):

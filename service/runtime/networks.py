@@ -14,7 +14,10 @@ from what the object and body alone would do, toward what the intent does.
 
 Noise: one numpy Generator (PCG64) per sample, spawned from the request's seed, draws that
 sample's unit noise for every frame; so a request and seed give the same output bit for bit, and
-sample i does not depend on how many samples were asked for.
+sample i does not depend on how many samples were asked for. Bundles whose manifest has
+`noise_scale.scale` s (`imos export --noise-scale`, chosen on validation) feed s x that noise to the
+steps: with s < 1 the samples stay nearer the prior's mean (the truncation trick), more typical of
+the intent and less spread.
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ class Networks:
         step_graph = m["graphs"]["arm_step" if self.decoupled else "whole_step"]
         self.phase_input = "progress" in step_graph["inputs"]
         self.guidance = float(m.get("guidance", {}).get("scale", 1.0))  # 1: the intent's output alone
+        self.noise_scale = float(m.get("noise_scale", {}).get("scale", 1.0))  # 1: the unit noise as drawn
         if self.decoupled:
             self._arm, self._body = s["arm_step"], s["body_step"]
         else:
@@ -134,7 +138,7 @@ class Networks:
         if contact0 is not None:
             contact[:, 0] = contact0
         phi = _f32(phi)
-        noise = _f32(noise)
+        noise = _f32(noise) if self.noise_scale == 1.0 else _f32(noise * np.float32(self.noise_scale))
         guided = phi.ndim == 3  # (B, 2, P): classifier-free guidance (encode)
         if guided:
             phi = np.ascontiguousarray(np.concatenate([phi[:, 0], phi[:, 1]]))  # (2B, P)
