@@ -244,8 +244,11 @@ def markdown(summary: dict, args: dict) -> str:
              f"{s['segments']} segments, {s['joins']} joins; the test subject's conditions (shape, object, hands, "
              f"placement of a test take, its intent first), then 1-3 more intents of the object; "
              f"{args['keyframes']} keyframes per segment, {args['fps']:g} fps, one sample per chain. "
-             f"The model was not trained on chained takes: later segments start mid-hold, out of its training "
-             f"distribution (frames before a take's frame 0 were always its grasp).", "",
+             + (f"The model was trained on data with {args['chained_fraction']:.0%} chained takes (`imos data synth "
+                f"--chained-fraction`): later segments start mid-hold, as those takes do."
+                if args.get("chained_fraction") else
+                "The model was not trained on chained takes: later segments start mid-hold, out of its training "
+                "distribution (frames before a take's frame 0 were always its grasp)."), "",
              "| measure | value |", "|---|---|",
              f"| segments passing their semantic check | {s['segment_semantic_ok_frac']:.2f} |",
              f"| first segments (from the grasp) | {s['first_segment_ok_frac']:.2f} |",
@@ -334,7 +337,9 @@ def run(args: argparse.Namespace) -> int:
     summary = summarise(results, gt)
     command = (f"imos evaluate-chains --model {args.model} --data {args.data} --split {args.split} "
                f"--limit {args.limit} --seed {args.seed}" + (" --place" if args.place else ""))
+    chained = synth.manifest.get("training", {}).get("data_source", {}).get("chained_fraction", 0.0)
     doc = {"command": command, "model": synth.name, "version": synth.version, "keyframes": keyframes, "fps": fps,
+           "chained_fraction": chained,
            "summary": summary, "chains": results, "wall_s": round(time.perf_counter() - t0, 1),
            "load_average": list(os.getloadavg())}
     text = json.dumps(doc, indent=1)

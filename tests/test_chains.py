@@ -347,3 +347,6 @@ def test_the_chain_evaluation_names_the_joint_of_each_join_over_the_ground_truth
     assert summarise([chain], gt)["failed_segments"] == [{"chain": 3, "intents": ["lift", "drink", "pass"], "segment": 1}]
     text = markdown(s, {"fps": 30, "command": "imos evaluate-chains", "keyframes": 15})
     assert "drink -> pass (lowerarm_l, 25.0 deg)" in text
+    assert "not trained on chained takes" in text
+    trained = markdown(s, {"fps": 30, "command": "imos evaluate-chains", "keyframes": 15, "chained_fraction": 0.3})
+    assert "trained on data with 30% chained takes" in trained
