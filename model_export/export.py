@@ -243,7 +243,9 @@ def parity(model: IMoS, bundle_dir: Path, n_frames: int, batch: int = 8, seed: i
     networks = Networks(bundle)
     table = bundle.intent_table
     x = parity_inputs(model.cfg, table, n_frames, batch, seed)
-    ref, got = torch_rollout(model, x), onnx_rollout(networks, x)
+    # torch gets the noise the graphs get: the bundle's noise scale (1 unless noise_scale) x the unit noise
+    ref = torch_rollout(model, {**x, "noise": (x["noise"] * np.float32(networks.noise_scale)).astype(np.float32)})
+    got = onnx_rollout(networks, x)
     diffs = {name: float(np.abs(ref[name] - got[name]).max()) for name in ref}
     one = {k: v[:1] for k, v in x.items()}
     got1 = onnx_rollout(networks, one)

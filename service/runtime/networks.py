@@ -101,8 +101,11 @@ class Networks:
         return {"progress": np.full((batch, 1), keyframe_progress(t, self.T), np.float32)}
 
     def step(self, phi, past_pose, past_obj, past_root, z, t: int):
-        """Frame t: past_pose (B,k,22,6) [arms | body] -> pose (B,22,6), root (B,3), contact logits (B,2)."""
+        """Frame t: past_pose (B,k,22,6) [arms | body] -> pose (B,22,6), root (B,3), contact logits (B,2).
+        z (B, latent): the unit noise (scaled by the bundle's noise scale, as in rollout)."""
         prog = self.progress(t, phi.shape[0])
+        if self.noise_scale != 1.0:
+            z = _f32(z * np.float32(self.noise_scale))
         if self.decoupled:
             arm = self._arm.run(["arm"], {"phi": phi, "past_arm": np.ascontiguousarray(past_pose[:, :, :N_ARM]),
                                           "past_obj": past_obj, "z": np.ascontiguousarray(z[:, :self.lat_arm]),
