@@ -112,8 +112,7 @@ def bench_networks(bundle_dir: Path, repeats: int = 50, threads: int = 1) -> dic
     out.update({f"{name}_cpu_ms_p50": _median_ms(v) for name, v in cpu.items()})
     if model is not None:
         out["ort_vs_torch_speedup"] = round(out["torch_rollout_ms_p50"] / out["rollout_ms_p50"], 3)
-        # the torch model gets the noise the graphs get (the bundle's noise scale times the unit noise)
-        ref = torch_rollout(model, {**x8, "noise": (x8["noise"] * np.float32(net.noise_scale)).astype(np.float32)})
+        ref = torch_rollout(model, {**x8, "noise": net.scaled_noise(x8["noise"])})  # the noise the graphs get
         got = onnx_rollout(net, x8)
         out["parity_max_abs"] = max(float(np.abs(ref[key] - got[key]).max()) for key in ref)
     out["recorded_parity_max_abs"] = bundle.manifest.get("metrics", {}).get("parity_max_abs")

@@ -243,8 +243,7 @@ def parity(model: IMoS, bundle_dir: Path, n_frames: int, batch: int = 8, seed: i
     networks = Networks(bundle)
     table = bundle.intent_table
     x = parity_inputs(model.cfg, table, n_frames, batch, seed)
-    # torch gets the noise the graphs get: the bundle's noise scale (1 unless noise_scale) x the unit noise
-    ref = torch_rollout(model, {**x, "noise": (x["noise"] * np.float32(networks.noise_scale)).astype(np.float32)})
+    ref = torch_rollout(model, {**x, "noise": networks.scaled_noise(x["noise"])})  # the noise the graphs get
     got = onnx_rollout(networks, x)
     diffs = {name: float(np.abs(ref[name] - got[name]).max()) for name in ref}
     one = {k: v[:1] for k, v in x.items()}

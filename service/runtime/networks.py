@@ -100,12 +100,15 @@ class Networks:
             return {}
         return {"progress": np.full((batch, 1), keyframe_progress(t, self.T), np.float32)}
 
+    def scaled_noise(self, noise) -> np.ndarray:
+        """The noise the step graphs get: the bundle's noise scale x the unit noise (float32)."""
+        return _f32(noise) if self.noise_scale == 1.0 else _f32(noise * np.float32(self.noise_scale))
+
     def step(self, phi, past_pose, past_obj, past_root, z, t: int):
         """Frame t: past_pose (B,k,22,6) [arms | body] -> pose (B,22,6), root (B,3), contact logits (B,2).
         z (B, latent): the unit noise (scaled by the bundle's noise scale, as in rollout)."""
         prog = self.progress(t, phi.shape[0])
-        if self.noise_scale != 1.0:
-            z = _f32(z * np.float32(self.noise_scale))
+        z = self.scaled_noise(z)
         if self.decoupled:
             arm = self._arm.run(["arm"], {"phi": phi, "past_arm": np.ascontiguousarray(past_pose[:, :, :N_ARM]),
                                           "past_obj": past_obj, "z": np.ascontiguousarray(z[:, :self.lat_arm]),
@@ -141,7 +144,7 @@ class Networks:
         if contact0 is not None:
             contact[:, 0] = contact0
         phi = _f32(phi)
-        noise = _f32(noise) if self.noise_scale == 1.0 else _f32(noise * np.float32(self.noise_scale))
+        noise = self.scaled_noise(noise)
         guided = phi.ndim == 3  # (B, 2, P): classifier-free guidance (encode)
         if guided:
             phi = np.ascontiguousarray(np.concatenate([phi[:, 0], phi[:, 1]]))  # (2B, P)
