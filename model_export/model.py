@@ -61,6 +61,10 @@ class ModelConfig:
     att_dim: int = 32  # per-joint token width of the self-attention
     att_heads: int = 4
     attention: bool = True  # False: the no-attention ablation (past body joints flattened)
+    # The attention's tokens go to the condition beside the raw past joints, not instead of them:
+    # attention alone (LayerNorm over each token) lost the exact past rotations the residual step
+    # continues, and the no-attention ablation beat it on MPJPE, FID and accuracy (docs/eval).
+    attention_skip: bool = True
     decoupled: bool = True  # False: the no-decoupling ablation (one module for the whole body)
     # Joints predicted as a residual on the previous frame (arms: as the authors). Body joints too:
     # the authors predict them absolute, but residual body joints gave a 20-25% lower validation
@@ -82,7 +86,8 @@ class ModelConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "ModelConfig":
         """A stored config; fields it predates take the value they had then."""
-        legacy = {"norm": "batch", "hands_input": False, "zero_init_out": False, "phase_input": False}
+        legacy = {"norm": "batch", "hands_input": False, "zero_init_out": False, "phase_input": False,
+                  "attention_skip": False}
         return cls(**{**legacy, **d})
 
 
@@ -232,19 +237,20 @@ class ArmCVAE(nn.Module):
 class JointAttention(nn.Module):
     """Sinusoidal joint-index encoding + multi-head self-attention over the joints of the past k frames.
 
-    Each joint is a token carrying its k past 6D rotations: (B, k, J, 6) -> (B, J * d).
+    Each joint is a token carrying its k past 6D rotations: (B, k, J, 6) -> (B, J * d), with `skip`
+    followed by the past itself flattened: (B, J * d + k * J * 6).
     """
 
-    def __init__(self, n_joints: int, k: int, d: int, heads: int) -> None:
+    def __init__(self, n_joints: int, k: int, d: int, heads: int, skip: bool = False) -> None:
         super().__init__()
         assert d % heads == 0, "att_dim must divide by att_heads"
-        self.heads = heads
+        self.heads, self.n_joints, self.skip = heads, n_joints, skip
         self.embed = nn.Linear(k * 6, d)
         self.register_buffer("pos", sinusoid_table(n_joints, d), persistent=False)
         self.qkv = nn.Linear(d, 3 * d)
         self.proj = nn.Linear(d, d)
         self.norm = nn.LayerNorm(d)
-        self.out_dim = n_joints * d
+        self.out_dim = n_joints * d + (k * n_joints * 6 if skip else 0)
 
     def forward(self, past: torch.Tensor) -> torch.Tensor:
         b, k, j, _ = past.shape
@@ -254,7 +260,8 @@ class JointAttention(nn.Module):
                     for t in self.qkv(x).split(d, -1))  # (B, h, J, dh)
         att = torch.softmax(q @ kk.transpose(-1, -2) / math.sqrt(d // self.heads), -1)
         y = (att @ v).transpose(1, 2).reshape(b, j, d)
-        return flat(self.norm(x + self.proj(y)))
+        tokens = flat(self.norm(x + self.proj(y)))
+        return torch.cat([tokens, flat(past)], -1) if self.skip else tokens
 
 
 class FlattenPast(nn.Module):
@@ -276,7 +283,7 @@ class BodyCVAE(nn.Module):
         k, h, lat = cfg.k, cfg.body_hidden, cfg.body_latent
         self.decoupled = cfg.decoupled
         self.n_joints = N_BODY if cfg.decoupled else N_POSE
-        self.past = (JointAttention(self.n_joints, k, cfg.att_dim, cfg.att_heads) if cfg.attention
+        self.past = (JointAttention(self.n_joints, k, cfg.att_dim, cfg.att_heads, cfg.attention_skip) if cfg.attention
                      else FlattenPast(self.n_joints, k))
         d_arm = N_ARM * 6 if cfg.decoupled else 0
         self.phase_input = cfg.phase_input

@@ -204,6 +204,19 @@ def test_ablation_no_attention_drops_the_self_attention():
     assert out[0].shape == (B, 16, 6)
 
 
+def test_attention_tokens_come_beside_the_raw_past():
+    """The body condition gets the attention's tokens and the exact past joints (attention_skip);
+    configs from before the skip load without it."""
+    att = tiny().body.past
+    assert att.skip and att.out_dim == 16 * tiny().cfg.att_dim + K * 16 * 6
+    past = torch.randn(B, K, 16, 6)
+    out = att(past)
+    assert out.shape == (B, att.out_dim)
+    assert torch.equal(out[:, -K * 16 * 6:], past.reshape(B, -1))
+    assert not tiny(attention_skip=False).body.past.skip
+    assert M.ModelConfig.from_dict({}).attention_skip is False
+
+
 def test_ablation_no_decoupling_has_one_module_for_the_whole_body():
     model = tiny("no-decoupling").eval()
     assert model.arm is None and model.body.n_joints == 22
