@@ -101,13 +101,13 @@ def _attention_forward(self, past: torch.Tensor) -> torch.Tensor:
     """JointAttention.forward with constant reshapes (the batch as -1), same arithmetic."""
     d = self.qkv.in_features
     j, k6 = self.n_joints, self.embed.in_features
-    x = self.embed(past.permute(0, 2, 1, 3).reshape(-1, j, k6)) + self.pos  # (B, J, d)
+    joints = past.permute(0, 2, 1, 3).reshape(-1, j, k6)
+    x = self.embed(joints) + self.pos  # (B, J, d)
     dh = d // self.heads
     q, kk, v = (t.reshape(-1, j, self.heads, dh).transpose(1, 2) for t in self.qkv(x).split(d, -1))
     att = torch.softmax(q @ kk.transpose(-1, -2) / math.sqrt(dh), -1)
     y = (att @ v).transpose(1, 2).reshape(-1, j, d)
-    tokens = torch.flatten(self.norm(x + self.proj(y)), 1)
-    return torch.cat([tokens, torch.flatten(past, 1)], -1) if self.skip else tokens
+    return self.read_out(self.norm(x + self.proj(y)), joints)  # M.flat is _flat here
 
 
 def fold_batchnorm(model: IMoS) -> IMoS:

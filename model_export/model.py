@@ -61,10 +61,13 @@ class ModelConfig:
     att_dim: int = 32  # per-joint token width of the self-attention
     att_heads: int = 4
     attention: bool = True  # False: the no-attention ablation (past body joints flattened)
-    # The attention's tokens go to the condition beside the raw past joints, not instead of them:
-    # attention alone (LayerNorm over each token) lost the exact past rotations the residual step
-    # continues, and the no-attention ablation beat it on MPJPE, FID and accuracy (docs/eval).
-    attention_skip: bool = True
+    # What the attention hands the body condition (JointAttention.read_out): "tokens", its
+    # LayerNormed tokens alone (bundles before v6); "residual", the raw past joints plus a
+    # zero-initialised projection of the tokens, so that a model starts as the no-attention
+    # ablation and uses attention as far as training finds it helps. With "tokens" the
+    # no-attention ablation beat the model on MPJPE, FID and accuracy; with the tokens beside the
+    # raw joints too (README "v6").
+    attention_out: str = "residual"
     decoupled: bool = True  # False: the no-decoupling ablation (one module for the whole body)
     # Joints predicted as a residual on the previous frame (arms: as the authors). Body joints too:
     # the authors predict them absolute, but residual body joints gave a 20-25% lower validation
@@ -87,7 +90,7 @@ class ModelConfig:
     def from_dict(cls, d: dict) -> "ModelConfig":
         """A stored config; fields it predates take the value they had then."""
         legacy = {"norm": "batch", "hands_input": False, "zero_init_out": False, "phase_input": False,
-                  "attention_skip": False}
+                  "attention_out": "tokens"}
         return cls(**{**legacy, **d})
 
 
@@ -237,31 +240,44 @@ class ArmCVAE(nn.Module):
 class JointAttention(nn.Module):
     """Sinusoidal joint-index encoding + multi-head self-attention over the joints of the past k frames.
 
-    Each joint is a token carrying its k past 6D rotations: (B, k, J, 6) -> (B, J * d), with `skip`
-    followed by the past itself flattened: (B, J * d + k * J * 6).
+    Each joint is a token carrying its k past 6D rotations, (B, k, J, 6) -> by `out` (ATTENTION_OUTS):
+    "tokens" (B, J * d); "residual" (B, J * k * 6).
     """
 
-    def __init__(self, n_joints: int, k: int, d: int, heads: int, skip: bool = False) -> None:
+    def __init__(self, n_joints: int, k: int, d: int, heads: int, out: str = "residual") -> None:
         super().__init__()
         assert d % heads == 0, "att_dim must divide by att_heads"
-        self.heads, self.n_joints, self.skip = heads, n_joints, skip
+        if out not in ATTENTION_OUTS:
+            raise ValueError(f"attention_out = {out!r}; accepted: {', '.join(ATTENTION_OUTS)}")
+        self.heads, self.n_joints, self.mode = heads, n_joints, out
         self.embed = nn.Linear(k * 6, d)
         self.register_buffer("pos", sinusoid_table(n_joints, d), persistent=False)
         self.qkv = nn.Linear(d, 3 * d)
         self.proj = nn.Linear(d, d)
         self.norm = nn.LayerNorm(d)
-        self.out_dim = n_joints * d + (k * n_joints * 6 if skip else 0)
+        if out == "residual":  # starts at zero: the raw past, as without attention
+            self.back = nn.Linear(d, k * 6)
+            nn.init.zeros_(self.back.weight)
+            nn.init.zeros_(self.back.bias)
+        self.out_dim = n_joints * (k * 6 if out == "residual" else d)
 
     def forward(self, past: torch.Tensor) -> torch.Tensor:
         b, k, j, _ = past.shape
-        x = self.embed(past.permute(0, 2, 1, 3).reshape(b, j, k * 6)) + self.pos  # (B, J, d)
+        joints = past.permute(0, 2, 1, 3).reshape(b, j, k * 6)  # (B, J, k*6) one token per joint
+        x = self.embed(joints) + self.pos  # (B, J, d)
         d = x.shape[-1]
         q, kk, v = (t.reshape(b, j, self.heads, d // self.heads).transpose(1, 2)
                     for t in self.qkv(x).split(d, -1))  # (B, h, J, dh)
         att = torch.softmax(q @ kk.transpose(-1, -2) / math.sqrt(d // self.heads), -1)
         y = (att @ v).transpose(1, 2).reshape(b, j, d)
-        tokens = flat(self.norm(x + self.proj(y)))
-        return torch.cat([tokens, flat(past)], -1) if self.skip else tokens
+        return self.read_out(self.norm(x + self.proj(y)), joints)
+
+    def read_out(self, h: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
+        """h (B, J, d) attended tokens, joints (B, J, k*6) the raw past -> (B, out_dim)."""
+        return flat(joints + self.back(h)) if self.mode == "residual" else flat(h)
+
+
+ATTENTION_OUTS = ("tokens", "residual")
 
 
 class FlattenPast(nn.Module):
@@ -283,7 +299,7 @@ class BodyCVAE(nn.Module):
         k, h, lat = cfg.k, cfg.body_hidden, cfg.body_latent
         self.decoupled = cfg.decoupled
         self.n_joints = N_BODY if cfg.decoupled else N_POSE
-        self.past = (JointAttention(self.n_joints, k, cfg.att_dim, cfg.att_heads, cfg.attention_skip) if cfg.attention
+        self.past = (JointAttention(self.n_joints, k, cfg.att_dim, cfg.att_heads, cfg.attention_out) if cfg.attention
                      else FlattenPast(self.n_joints, k))
         d_arm = N_ARM * 6 if cfg.decoupled else 0
         self.phase_input = cfg.phase_input

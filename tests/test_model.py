@@ -204,17 +204,25 @@ def test_ablation_no_attention_drops_the_self_attention():
     assert out[0].shape == (B, 16, 6)
 
 
-def test_attention_tokens_come_beside_the_raw_past():
-    """The body condition gets the attention's tokens and the exact past joints (attention_skip);
-    configs from before the skip load without it."""
-    att = tiny().body.past
-    assert att.skip and att.out_dim == 16 * tiny().cfg.att_dim + K * 16 * 6
+def test_attention_starts_as_the_raw_past_and_learns_a_residual():
+    """attention_out="residual": the body condition gets the raw past joints plus a projection of
+    the attention's tokens that starts at zero (a new model starts as the no-attention ablation)
+    and that training moves; configs from before it load with the tokens alone."""
+    model = tiny()
+    att = model.body.past
+    assert att.mode == "residual" and att.out_dim == 16 * K * 6
     past = torch.randn(B, K, 16, 6)
-    out = att(past)
-    assert out.shape == (B, att.out_dim)
-    assert torch.equal(out[:, -K * 16 * 6:], past.reshape(B, -1))
-    assert not tiny(attention_skip=False).body.past.skip
-    assert M.ModelConfig.from_dict({}).attention_skip is False
+    joints = past.permute(0, 2, 1, 3).reshape(B, -1)  # one token per joint
+    assert torch.equal(att(past), joints)
+    opt = torch.optim.SGD(att.parameters(), lr=0.1)
+    (att(past) ** 2).sum().backward()
+    assert att.back.weight.grad.abs().max() > 0  # the tokens reach the output once trained
+    opt.step()
+    assert not torch.equal(att(past), joints)
+    assert not tiny(attention_out="tokens").body.past.mode == "residual"
+    assert M.ModelConfig.from_dict({}).attention_out == "tokens"
+    with pytest.raises(ValueError, match="accepted: tokens, residual"):
+        tiny(attention_out="skip")
 
 
 def test_ablation_no_decoupling_has_one_module_for_the_whole_body():
