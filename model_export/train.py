@@ -516,7 +516,15 @@ def parse_overrides(items: list[str]) -> dict:
             accepted = ", ".join(f for f in fields if f not in fixed)
             raise SystemExit(f"--set {item}: unknown model option {key!r}; accepted: {accepted}")
         kind = fields[key] if isinstance(fields[key], str) else fields[key].__name__
-        out[key] = value.lower() in ("1", "true", "yes") if kind == "bool" else int(value)
+        if kind == "bool":
+            out[key] = value.lower() in ("1", "true", "yes")
+        elif kind == "str":  # a choice (norm, attention_out): the model's constructor checks it
+            out[key] = value
+        else:
+            try:
+                out[key] = int(value)
+            except ValueError:
+                raise SystemExit(f"--set {item}: {key} takes a whole number") from None
     return out
 
 

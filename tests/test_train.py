@@ -116,3 +116,14 @@ def test_text_dropout_trains_those_takes_without_their_intent():
     assert torch.allclose(got, torch.stack([none[0], full[1], none[2]]))
     assert not torch.allclose(none, full)
     assert TrainConfig().text_dropout == 0.0  # off unless asked (--text-dropout)
+
+
+def test_set_overrides_take_each_field_type():
+    from model_export.train import parse_overrides
+
+    assert parse_overrides(["attention_out=tokens", "residual_body=false", "body_hidden=128"]) == {
+        "attention_out": "tokens", "residual_body": False, "body_hidden": 128}
+    with pytest.raises(SystemExit, match="whole number"):
+        parse_overrides(["body_hidden=big"])
+    with pytest.raises(SystemExit, match="unknown model option"):
+        parse_overrides(["text_dim=5"])
