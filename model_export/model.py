@@ -2,7 +2,7 @@
 
     ConditionEncoder  [object one-hot 51, text embedding E, shape 6, holding hands 2] -> phi
     ArmCVAE           phi, past k arm rotations, past object pose -> arm joints (latent 32)
-    BodyCVAE          phi, joint self-attention over the past k frames' body joints, the arm pose,
+    BodyCVAE          phi, the past k frames' body joints refined by a joint self-attention, the arm pose,
                       past object pose, past root -> body joints, root translation, hand contact
                       (latent 100). With `decoupled=False` (the no-decoupling ablation) one BodyCVAE
                       predicts all 22 arm + body joints and there is no ArmCVAE.
