@@ -111,3 +111,22 @@ def test_make_store_names_the_backends(tmp_path):
     assert isinstance(make_store(settings), SharedDirStore)
     with pytest.raises(ValueError, match="disk, memory, shared"):
         make_store(settings.replace(store_backend="s3"))
+
+
+def test_atomic_write_in_flight_never_matches_the_target_suffix(tmp_path, monkeypatch):
+    """A reader globbing "*.prom" (cluster metrics) or "*.json" while a write is in flight must not
+    see the temporary file (Ray's shutdown test once counted one as a third replica)."""
+    import os
+
+    from service.api import store
+
+    names, replace = [], os.replace
+
+    def spy(src, dst):
+        names.append(os.path.basename(src))
+        replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", spy)
+    store._atomic_write(tmp_path / "r1.prom", b"metrics")
+    assert names and not names[0].endswith(".prom")
+    assert (tmp_path / "r1.prom").read_bytes() == b"metrics" and list(tmp_path.glob("*.prom")) == [tmp_path / "r1.prom"]

@@ -156,7 +156,9 @@ class MemoryStore:
 
 # ---- disk -----------------------------------------------------------------------------------
 def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+    # The temporary name never ends in the target's suffix: a reader that globs "*.prom" or "*.json"
+    # while a write is in flight must not see the half-written file.
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)

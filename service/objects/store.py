@@ -66,7 +66,7 @@ def from_bytes(data: bytes | Path) -> UploadedObject:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".tmp-{os.getpid()}-{threading.get_ident()}-{path.name}")
+    tmp = path.with_name(f".tmp-{os.getpid()}-{threading.get_ident()}-{path.name}.tmp")  # not a *.<suffix> match
     try:
         with open(tmp, "wb") as f:
             f.write(data)
