@@ -66,7 +66,7 @@ class ModelConfig:
     # zero-initialised projection of the tokens, so that a model starts as the no-attention
     # ablation and uses attention as far as training finds it helps. With "tokens" the
     # no-attention ablation beat the model on MPJPE, FID and accuracy; with the tokens beside the
-    # raw joints too (README "v6").
+    # raw joints too (README "Tried after v5, not bundled: v6").
     attention_out: str = "residual"
     decoupled: bool = True  # False: the no-decoupling ablation (one module for the whole body)
     # Joints predicted as a residual on the previous frame (arms: as the authors). Body joints too:
@@ -237,6 +237,9 @@ class ArmCVAE(nn.Module):
 # ---- body synthesis ----------------------------------------------------------------------------
 
 
+ATTENTION_OUTS = ("tokens", "residual")  # ModelConfig.attention_out
+
+
 class JointAttention(nn.Module):
     """Sinusoidal joint-index encoding + multi-head self-attention over the joints of the past k frames.
 
@@ -275,9 +278,6 @@ class JointAttention(nn.Module):
     def read_out(self, h: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
         """h (B, J, d) attended tokens, joints (B, J, k*6) the raw past -> (B, out_dim)."""
         return flat(joints + self.back(h)) if self.mode == "residual" else flat(h)
-
-
-ATTENTION_OUTS = ("tokens", "residual")
 
 
 class FlattenPast(nn.Module):
