@@ -143,9 +143,10 @@ def test_a_disconnect_stops_the_generation_and_nothing_is_stored(url):
 
 def test_streams_share_the_admission_of_post(url):
     """With the one worker busy and the queue full, a stream and a POST both get 503 + Retry-After.
-    The busy job is ~1 s of generation (4 samples x 60 keyframes, the work limit): on a fast, idle
-    machine it can end before the two probes, so the scenario is tried up to three times (fresh
-    seeds); an admission that let either through would fail every try."""
+    The busy job is ~1 s of generation (4 samples x 60 keyframes, the work limit). The two probes
+    go out together, and a try counts only if the worker was still busy and the queue still full
+    after both answered: on a loaded machine the busy job can end between them (a POST served then
+    is right). Up to three tries (fresh seeds); a counted try with either probe let through fails."""
     outcomes = []
     for attempt in range(3):
         seed = 41 + 10 * attempt
@@ -155,18 +156,31 @@ def test_streams_share_the_admission_of_post(url):
                                       daemon=True)
             queued.start()
             until(lambda: metric(url, "imos_queue_depth") == 1, "a second stream to queue")
-            probes = []
-            for path, body in (("/v1/motions/stream", {**LONG, "seed": seed + 2}),
-                               ("/v1/motions", {**LONG, "seed": seed + 3})):
+            probes: dict[str, tuple] = {}
+
+            def probe(path: str, body: dict) -> None:
                 r = httpx.post(url + path, json=body, timeout=WAIT_S)
-                probes.append((path, r.status_code, r.headers.get("Retry-After"),
-                               r.json().get("error") if r.status_code == 503 else None))
+                probes[path] = (r.status_code, r.headers.get("Retry-After"),
+                                r.json().get("error") if r.status_code == 503 else None)
+
+            threads = [threading.Thread(target=probe, args=(path, body), daemon=True)
+                       for path, body in (("/v1/motions/stream", {**LONG, "seed": seed + 2}),
+                                          ("/v1/motions", {**LONG, "seed": seed + 3}))]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join(WAIT_S)
+            still_full = metric(url, "imos_queue_depth") == 1 and metric(url, "imos_workers_busy") == 1
         finally:
             running.close()
         queued.join(WAIT_S)
         assert not queued.is_alive()
         until(lambda: metric(url, "imos_workers_busy") == 0, "the worker to be free")
-        outcomes.append(probes)
-        if all(code == 503 and err == "overloaded" and int(retry) >= 1 for _, code, retry, err in probes):
+        assert len(probes) == 2, probes
+        outcomes.append((still_full, probes))
+        if still_full:  # the probes came while the worker was busy and the queue full
+            for path, (code, retry, err) in probes.items():
+                assert code == 503 and err == "overloaded" and int(retry) >= 1, (path, probes)
             return
-    raise AssertionError(f"no try saw both probes refused while the worker was busy: {outcomes}")
+    raise AssertionError(f"no try found the worker still busy after the probes (the busy job ended first, "
+                         f"or a probe was let through and waited): {outcomes}")
