@@ -35,6 +35,8 @@ TRACK_RATE = math.radians(12.0) * 30.0  # radians per second
 # (upper arm, forearm), a step beyond the rate, past the wrist's limit (the hand turns less,
 # the object with it), any move. A jump costs more than turning the hand a little less.
 TRACK_W_LIMIT, TRACK_W_JUMP, TRACK_W_WRIST, TRACK_W_MOVE = 1000.0, 300.0, 10.0, 0.2
+# A gripping hand the wrist limit leaves turned off its grip: the elbow swings, smallest first.
+HOLD_SWINGS_DEG = (15.0, -15.0, 30.0, -30.0, 45.0, -45.0, 60.0, -60.0, 90.0, -90.0)
 
 
 def unit(v: torch.Tensor) -> torch.Tensor:
@@ -51,6 +53,12 @@ def frame_from_two(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def align(a_from: torch.Tensor, b_from: torch.Tensor, a_to: torch.Tensor, b_to: torch.Tensor) -> torch.Tensor:
     """The rotation taking the pair (a_from, b_from) onto (a_to, b_to): (..., 3, 3)."""
     return frame_from_two(a_to, b_to) @ frame_from_two(a_from, b_from).transpose(-1, -2)
+
+
+def _angle_between(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Angle (...,) in radians of the rotation between a and b (..., 3, 3)."""
+    cos = ((a.transpose(-1, -2) @ b).diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2
+    return torch.arccos(cos.clamp(-1.0, 1.0))
 
 
 def axis_rotation(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
@@ -163,11 +171,16 @@ class PoseBuilder:
 
     def solve_arm(
         self, side: str, wrist_target: torch.Tensor, hand_rot: torch.Tensor, pole: torch.Tensor,
-        forearm_twist_share: float = 0.75,
+        forearm_twist_share: float = 0.75, shortest_twist: bool = False,
     ) -> torch.Tensor:
         """Wrist to wrist_target (F, 3), hand world rotation hand_rot (F, 3, 3), within the joint
         limits: the shoulder girdle helps a short reach, forearm and wrist are clamped, so the hand
-        may end short of its target or turned less (the caller sees it in the achieved pose)."""
+        may end short of its target or turned less (the caller sees it in the achieved pose).
+        shortest_twist: share the twist about the forearm the short way round (within a half
+        turn). Off, the share follows the quaternion's sign, up to two turns, which the dataset's
+        arms were made with (and `test_solving_for_the_achieved_hand_gives_it_back` relies on);
+        on, for frames solved one by one (the two-hand grip), the forearm never spins when the
+        wanted twist passes the half turn between frames."""
         s = SIDE_SUFFIX[side]
         clav, up, lo, hand = (JOINT_INDEX[f"{n}_{s}"] for n in ("clavicle", "upperarm", "lowerarm", "hand"))
         self.reach_with_clavicle(clav, up, lo, hand, wrist_target)
@@ -186,6 +199,8 @@ class PoseBuilder:
         axis = unit(p_hand - p_lo)
         rel = hand_rot @ self.world_rotation(hand).transpose(-1, -2)  # world rotation still needed
         twist = _twist_angle(rel, axis)
+        if shortest_twist:
+            twist = torch.atan2(torch.sin(twist), torch.cos(twist))
         g_hand = hand_rot @ self.P[hand].T  # the hand's world offset rotation wanted
         # (a hair above the clamp value, so that a clamped hand counts as within when solved again)
         limits = (math.radians(joint_limit_deg(JOINT_NAMES[lo])) - LIMIT_MARGIN + 1e-4,
@@ -204,6 +219,35 @@ class PoseBuilder:
         chain = self.descendants(clav)
         self.G[:, chain] = roma.special_procrustes(self.G[:, chain])
         return err
+
+    def solve_arm_holding(self, side: str, wrist_target: torch.Tensor, hand_rot: torch.Tensor, pole: torch.Tensor,
+                          swings_deg=HOLD_SWINGS_DEG, tolerance: float = math.radians(1.0)) -> torch.Tensor:
+        """solve_arm (the twist the short way) for a hand that must keep its grip: where the wrist limit leaves the hand
+        turned off `hand_rot` by over `tolerance` (the forearm points so that the hand would bend
+        past its limit), the elbow swings about the shoulder-target line, the smallest swing in
+        `swings_deg` order that brings the hand within tolerance (else the one leaving it least
+        off). Frames whose hand lands are solved once, on `pole`. Returns the hand's angle off
+        hand_rot (F,) in radians."""
+        up, hand = JOINT_INDEX[f"upperarm_{SIDE_SUFFIX[side]}"], JOINT_INDEX[f"hand_{SIDE_SUFFIX[side]}"]
+        saved = self.G.clone()
+        axis = unit(wrist_target - self.positions_of(up)[0])
+        self.solve_arm(side, wrist_target, hand_rot, pole, shortest_twist=True)
+        best = _angle_between(self.world_rotation(hand), hand_rot)
+        off = best > tolerance
+        if not bool(off.any()):
+            return best
+        chosen = self.G.clone()
+        for deg in swings_deg:
+            self.G = saved.clone()
+            swung = axis_rotation(axis, torch.full(axis.shape[:-1], math.radians(deg))) @ pole[..., None]
+            self.solve_arm(side, wrist_target, hand_rot, swung[..., 0], shortest_twist=True)
+            err = _angle_between(self.world_rotation(hand), hand_rot)
+            better = (best > tolerance) & (err < best - 1e-4)
+            chosen[better], best[better] = self.G[better], err[better]
+            if not bool((best > tolerance).any()):
+                break
+        self.G = chosen
+        return best
 
     def pole_within_limit(self, up: int, lo: int, end: int, target: torch.Tensor, pole: torch.Tensor,
                           turns_deg=(-45.0, 45.0, -90.0, 90.0, -135.0, 135.0)) -> torch.Tensor:

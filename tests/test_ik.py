@@ -8,7 +8,7 @@ import torch
 from service.body.shape import shape_vector
 from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, joint_limit_deg
 from service.grasp import elbow_pole
-from service.ik import PoseBuilder, _angle
+from service.ik import PoseBuilder, _angle, _angle_between, axis_rotation
 
 ARM = ("clavicle", "upperarm", "lowerarm", "hand")
 
@@ -57,6 +57,36 @@ def test_solving_for_the_achieved_hand_gives_it_back(body):
     # and the rotations stay rotations however often the arm is solved again
     g = pb.G
     assert (g @ g.transpose(-1, -2) - torch.eye(3)).abs().max() < 1e-4
+
+
+def test_a_gripping_hand_swings_the_elbow_rather_than_turn_off_its_grip(body):
+    """The two-hand grip re-solves each arm onto its grasp: hand poses that some elbow direction
+    reaches within the limits (made here by solving on randomly swung poles), solved again on the
+    fixed pole, leave a fifth of the hands turned over a degree off (the wrist clamped: fingers
+    into the object); solve_arm_holding swings the elbow and lands all but a few of them, and
+    leaves the frames the fixed pole already lands exactly as solve_arm (the short twist) does."""
+    rest, n, side = body.rest(shape_vector({})), 256, "right"
+    hand, up = JOINT_INDEX["hand_r"], JOINT_INDEX["upperarm_r"]
+    made = PoseBuilder(body, rest, n)
+    wrist, rot = _targets(made, side, n, seed=3)
+    swing = torch.empty(n).uniform_(-math.pi / 2, math.pi / 2, generator=torch.Generator().manual_seed(4))
+    pole = elbow_pole(side).expand(n, 3)
+    swung = (axis_rotation(wrist - made.positions()[0, up], swing) @ pole[..., None])[..., 0]
+    made.solve_arm(side, wrist, rot, swung)
+    target = made.world()[:, hand]  # reachable within the limits, by construction
+    plain, holding = PoseBuilder(body, rest, n), PoseBuilder(body, rest, n)
+    plain.solve_arm(side, target[:, :3, 3], target[:, :3, :3], pole, shortest_twist=True)
+    off = holding.solve_arm_holding(side, target[:, :3, 3], target[:, :3, :3], pole)
+    tol = math.radians(1.0)
+    plain_off = _angle_between(plain.world_rotation(hand), target[:, :3, :3])
+    assert int((plain_off > tol).sum()) > n // 10  # the case exists
+    assert torch.allclose(off, _angle_between(holding.world_rotation(hand), target[:, :3, :3]), atol=1e-5)
+    assert int((off > tol).sum()) <= n // 50, int((off > tol).sum())
+    assert bool((off <= plain_off + 1e-4).all())  # never worse
+    reach = lambda pb: (pb.world()[:, hand, :3, 3] - target[:, :3, 3]).norm(dim=-1)  # noqa: E731
+    assert float((reach(holding) - reach(plain)).max()) < 1e-3  # the wrist lands as well as before
+    landed = plain_off <= tol
+    assert torch.equal(holding.G[landed], plain.G[landed])
 
 
 def test_shoulder_girdle_extends_the_reach(body):

@@ -4,7 +4,10 @@ within 1 cm on held frames, the deepest hand vertex inside the object per held f
 
 Two-handed holds used to lose their grasp: the grip's re-solved arms dropped the clavicle (hands
 cm off their grasp, into the object) and the optimizer curled the fingers into the object frame
-after frame; these requests then reached 10-17 mm penetration."""
+after frame; these requests then reached 10-17 mm penetration. Then the grip's fixed elbow pole
+left a hand past its wrist limit on some keyframes, turned up to 23 deg off its grasp (9-14 mm);
+the grip now takes the networks' elbow and swings it where the wrist would clamp, and every held
+keyframe stays within 5 mm (it was the 90th percentile before)."""
 
 from __future__ import annotations
 
@@ -51,4 +54,4 @@ def test_two_handed_motion_keeps_both_hands_on_the_object(served, intent, obj):
         r = _measure(synth, measurer, intent, obj)
     pen = np.asarray(r["penetration_mm"])
     assert r["contact_ok"] >= 0.9 * r["contact_frames"], r
-    assert float(np.percentile(pen, 90)) <= 5.0, pen.round(1).tolist()
+    assert float(pen.max()) <= 5.0, pen.round(1).tolist()

@@ -24,6 +24,8 @@ REACH_TOLERANCE = 0.02  # m: the grasp initialiser's hand may miss its target by
 REACH_X = (-0.35, 0.35)
 REACH_Z = (0.2, 0.6)
 REACH_Y = (0.55, 1.25)  # times the pelvis height
+# m: the two-hand grip's elbow pole leans this far toward the fixed pole (runs two_hand_grip)
+POLE_BLEND_M = 0.05
 
 
 def _rounded(v) -> tuple[float, ...]:
@@ -132,6 +134,25 @@ class GraspStage:
         arm_ids = {side: [self.body.joint(f"{n}_{side[0]}") for n in ("clavicle", "upperarm", "lowerarm", "hand")]
                    for side in ("left", "right")}
         rest_rot = rest.bone_poses[0, :, :3, :3]
+        elbow = {side: (self.body.joint(f"upperarm_{side[0]}"), self.body.joint(f"lowerarm_{side[0]}"))
+                 for side in ("left", "right")}
+
+        def pole(world, side, target):
+            """The elbow where the networks put it: its offset (B, 3) from the shoulder-to-target
+            line, plus 5 cm toward the fixed pole, which takes over where the networks' arm lies
+            along that line (straight, reaching: the bend plane would be noise). It moves smoothly
+            and keeps the forearm turned as the networks turned the hand, so the wrist stays within
+            its limit; the fixed pole alone left the hand up to 23 deg off its grasp, fingers in
+            the object."""
+            up, lo = elbow[side]
+            s, e = world[:, up, :3, 3].float(), world[:, lo, :3, 3].float()
+            u = target - s
+            u = u / u.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+            off = (e - s) - ((e - s) * u).sum(-1, keepdim=True) * u
+            fixed = elbow_pole(side).expand_as(off)
+            fixed = fixed - (fixed * u).sum(-1, keepdim=True) * u
+            p = off + POLE_BLEND_M * fixed / fixed.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+            return torch.where(torch.isfinite(p).all(-1, keepdim=True), p, elbow_pole(side).expand_as(p))
 
         def grip(world, object_pose, held, rot):
             both = held.all(-1)  # (B,) samples that hold with both hands
@@ -143,7 +164,7 @@ class GraspStage:
             pb.root = world[:, 0, :3, 3].clone()
             for side in ("left", "right"):
                 target = object_pose.float() @ attach[side]
-                pb.solve_arm(side, target[:, :3, 3], target[:, :3, :3], elbow_pole(side).expand(b, 3))
+                pb.solve_arm_holding(side, target[:, :3, 3], target[:, :3, :3], pole(world, side, target[:, :3, 3]))
             solved = pb.local_rotations().numpy()
             out = rot.copy()
             for side in ("left", "right"):
