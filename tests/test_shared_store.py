@@ -118,7 +118,7 @@ def test_atomic_write_in_flight_never_matches_the_target_suffix(tmp_path, monkey
     see the temporary file (Ray's shutdown test once counted one as a third replica)."""
     import os
 
-    from service.api import store
+    from service.files import atomic_write
 
     names, replace = [], os.replace
 
@@ -127,6 +127,6 @@ def test_atomic_write_in_flight_never_matches_the_target_suffix(tmp_path, monkey
         replace(src, dst)
 
     monkeypatch.setattr(os, "replace", spy)
-    store._atomic_write(tmp_path / "r1.prom", b"metrics")
+    atomic_write(tmp_path / "r1.prom", b"metrics")
     assert names and not names[0].endswith(".prom")
     assert (tmp_path / "r1.prom").read_bytes() == b"metrics" and list(tmp_path.glob("*.prom")) == [tmp_path / "r1.prom"]

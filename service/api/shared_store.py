@@ -33,12 +33,11 @@ from service.api.store import (
     RECORDS_PER_ITEM,
     StoredMotion,
     StoreFolder,
-    _atomic_write,
     _scan,
-    _unlink,
     motions_npz,
     read_item,
 )
+from service.files import atomic_write, unlink_if_there
 
 PRUNE_EVERY_PUTS = 16
 PRUNE_INTERVAL_S = 30.0
@@ -72,7 +71,7 @@ class SharedDirStore(StoreFolder):
         if record is None:
             return None
         if time.time() - float(record.get("created", 0.0)) > self.max_age_s:
-            _unlink(path)
+            unlink_if_there(path)
             return None
         item = read_item(record, path)
         if item is not None:
@@ -84,8 +83,8 @@ class SharedDirStore(StoreFolder):
 
     # ---- writes ---------------------------------------------------------------------------------
     def put(self, item: StoredMotion) -> None:
-        _atomic_write(self._motion_path(item.id), motions_npz(item))
-        _atomic_write(self._record_path(item.id), json.dumps(item.record()).encode())
+        atomic_write(self._motion_path(item.id), motions_npz(item))
+        atomic_write(self._record_path(item.id), json.dumps(item.record()).encode())
         with self._lock:
             self._puts_since_prune += 1
             due = (self._puts_since_prune >= PRUNE_EVERY_PUTS
@@ -95,7 +94,7 @@ class SharedDirStore(StoreFolder):
 
     def evict(self, motion_id: str) -> None:
         """Drop the motion (keep its record): the next fetch regenerates it."""
-        _unlink(self._motion_path(motion_id))
+        unlink_if_there(self._motion_path(motion_id))
 
     def prune(self) -> bool:
         """Enforce the bounds on the whole folder; False when another process is pruning."""
@@ -117,22 +116,22 @@ class SharedDirStore(StoreFolder):
         records = _scan(self.records_dir, ".json")  # (mtime, size, id), oldest first
         max_records = RECORDS_PER_ITEM * max(self.max_items, 1)
         for _, _, motion_id in records[: max(0, len(records) - max_records)]:
-            _unlink(self._motion_path(motion_id))
-            _unlink(self._record_path(motion_id))
+            unlink_if_there(self._motion_path(motion_id))
+            unlink_if_there(self._record_path(motion_id))
         written = {motion_id: mtime for mtime, _, motion_id in records[-max_records:]}
         motions = []  # (last used, bytes, id) of the motions kept by age and by record
         for used, size, motion_id in _scan(self.motions_dir, ".npz"):
             created = written.get(motion_id)
             orphan = created is None and now - used > ORPHAN_GRACE_S
             if orphan or (created is not None and now - created > self.max_age_s):
-                _unlink(self._motion_path(motion_id))
+                unlink_if_there(self._motion_path(motion_id))
             else:
                 motions.append((used, size, motion_id))
         count, total = len(motions), sum(size for _, size, _ in motions)
         for _, size, motion_id in motions:  # least recently used first
             if count <= self.max_items and total <= self.max_bytes:
                 break
-            _unlink(self._motion_path(motion_id))
+            unlink_if_there(self._motion_path(motion_id))
             count, total = count - 1, total - size
 
     def stats(self) -> dict:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import tempfile
 import threading
 import time
 from collections import OrderedDict
@@ -28,6 +27,7 @@ from typing import Protocol
 
 import numpy as np
 
+from service.files import atomic_write, unlink_if_there
 from service.motion import Motion
 
 RECORDS_PER_ITEM = 16
@@ -155,29 +155,6 @@ class MemoryStore:
 
 
 # ---- disk -----------------------------------------------------------------------------------
-def _atomic_write(path: Path, data: bytes) -> None:
-    # The temporary name never ends in the target's suffix: a reader that globs "*.prom" or "*.json"
-    # while a write is in flight must not see the half-written file.
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def _unlink(path: Path) -> None:
-    try:
-        path.unlink()
-    except FileNotFoundError:
-        pass
-
-
 def _scan(folder: Path, suffix: str) -> list[tuple[float, int, str]]:
     """(mtime, size, id) of the entries of one folder; only when a store opens."""
     out = []
@@ -238,7 +215,7 @@ class DiskStore(StoreFolder):
                 self._motions[motion_id] = size
                 self._bytes += size
             else:
-                _unlink(self._motion_path(motion_id))
+                unlink_if_there(self._motion_path(motion_id))
         with self._lock:
             self._prune_locked()
 
@@ -269,8 +246,8 @@ class DiskStore(StoreFolder):
 
     def put(self, item: StoredMotion) -> None:
         data = motions_npz(item)
-        _atomic_write(self._motion_path(item.id), data)
-        _atomic_write(self._record_path(item.id), json.dumps(item.record()).encode())
+        atomic_write(self._motion_path(item.id), data)
+        atomic_write(self._record_path(item.id), json.dumps(item.record()).encode())
         with self._lock:
             self._bytes -= self._motions.pop(item.id, 0)
             self._motions[item.id] = len(data)
@@ -288,7 +265,7 @@ class DiskStore(StoreFolder):
         size = self._motions.pop(motion_id, None)
         if size is not None:
             self._bytes -= size
-            _unlink(self._motion_path(motion_id))
+            unlink_if_there(self._motion_path(motion_id))
 
     def _prune_locked(self) -> None:
         """Least recently used motions out beyond max_items / max_bytes, oldest records beyond
@@ -299,7 +276,7 @@ class DiskStore(StoreFolder):
         while len(self._records) > max_records:
             motion_id, _ = self._records.popitem(last=False)
             self._drop_motion_locked(motion_id)
-            _unlink(self._record_path(motion_id))
+            unlink_if_there(self._record_path(motion_id))
 
     def stats(self) -> dict:
         with self._lock:

@@ -24,7 +24,7 @@ from prometheus_client.parser import text_string_to_metric_families
 from prometheus_client.samples import Sample
 
 from service.api.metrics import Metrics
-from service.api.store import _atomic_write, _unlink
+from service.files import atomic_write, unlink_if_there
 
 log = logging.getLogger("service.api")
 
@@ -77,7 +77,7 @@ class ClusterMetrics(Metrics):
         self._thread: threading.Thread | None = None
 
     def flush(self) -> None:
-        _atomic_write(self._path, generate_latest(self.registry))
+        atomic_write(self._path, generate_latest(self.registry))
 
     def start(self) -> None:
         self.flush()
@@ -95,7 +95,7 @@ class ClusterMetrics(Metrics):
         self._stop.set()
         if self._thread is not None:
             self._thread.join(FLUSH_S + 1)
-        _unlink(self._path)
+        unlink_if_there(self._path)
 
     def exposition(self) -> bytes:
         texts = {self.replica_id: generate_latest(self.registry).decode()}

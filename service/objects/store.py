@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 import trimesh
 
+from service.files import atomic_write
 from service.objects import library as L
 from service.objects.upload import UploadedObject, is_upload_id
 
@@ -63,17 +64,6 @@ def from_bytes(data: bytes | Path) -> UploadedObject:
     return UploadedObject(id=record["id"], name=record["name"], spec=spec, full_mesh=full, kind=record["kind"],
                           intents=tuple(record["intents"]), library_distances=dict(record["library_distances"]),
                           inferred=record["inferred"], source=record["source"])
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".tmp-{os.getpid()}-{threading.get_ident()}-{path.name}.tmp")  # not a *.<suffix> match
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 class DiskObjectStore:
@@ -122,7 +112,7 @@ class DiskObjectStore:
                 self._index.move_to_end(obj.id)
             return False
         data = to_bytes(obj)
-        _atomic_write(self.path(obj.id), data)
+        atomic_write(self.path(obj.id), data)
         with self._lock:
             self._index[obj.id] = len(data)
             self._bytes += len(data)
