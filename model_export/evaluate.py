@@ -34,6 +34,7 @@ measured motion, ~0.25 CPU-s per deterministic row; see the report's timing sect
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import os
@@ -379,9 +380,30 @@ def cache_folder(cache: Path, cfg: EvalConfig, data_id: str) -> Path:
     return Path(cache) / hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
+# The code a generated row runs besides the bundle (the service less its HTTP, deploy and file
+# export layers): a change to it (the two-hand grip, the optimizer) must not reuse cached rows.
+SERVING_CODE_SKIPS = ("api", "deploy", "export", "static")
+
+
+@functools.lru_cache(maxsize=4)
+def serving_code_digest(root: Path | None = None) -> str:
+    """sha256 over the serving code's Python sources (root: service/, less SERVING_CODE_SKIPS)."""
+    root = Path(__file__).resolve().parents[1] / "service" if root is None else Path(root)
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        rel = path.relative_to(root)
+        if rel.parts[0] in SERVING_CODE_SKIPS:
+            continue
+        h.update(str(rel).encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 def row_key(row: str, bundles: dict[str, str]) -> str:
-    """A row's cache name: generated rows also by their bundle's manifest digest."""
-    return f"{row}-{bundle_digest(Path(bundles[row]))[:12]}" if row in bundles else row
+    """A row's cache name: generated rows also by their bundle's manifest digest and the serving
+    code's (`serving_code_digest`)."""
+    if row not in bundles:
+        return row
+    return f"{row}-{bundle_digest(Path(bundles[row]))[:12]}-{serving_code_digest()[:8]}"
 
 
 def run_sequences(cfg: EvalConfig, bundles: dict[str, str], indices: list[int], workers: int = 1,

@@ -17,7 +17,7 @@ from model_export import metrics as M
 from model_export.classifier import BODY_JOINTS, RecognitionRNN, Recognizer, joint_positions, train_classifier
 from model_export.dataset import load_meta, load_split, save_meta, save_split
 from model_export.evaluate import (Context, EvalConfig, cache_folder, evaluate, find_bundles, generate,
-                                   request_fields, run_sequences)
+                                   request_fields, row_key, run_sequences, serving_code_digest)
 from model_export.train import data_id
 from service.vocabulary import INTENTS, OBJECTS
 
@@ -132,6 +132,29 @@ def test_report_from_ground_truth_and_baselines(dataset, classifier, tmp_path):
     assert np.array_equal(again[2]["rows"]["nn-retrieval"]["joints"],
                           pickle.loads((folder / "nn-retrieval" / "2.pkl").read_bytes())["row"]["joints"])
     assert report["rows"]["nn-retrieval"]["mpjpe"]["n"] == 3
+
+
+def test_generated_rows_are_cached_by_their_bundle_and_the_serving_code(tmp_path, monkeypatch):
+    """A cached generated row is reused only for the same bundle and the same serving code: a
+    change to the runtime (the two-hand grip) recomputes it; HTTP-only code does not count."""
+    tree = tmp_path / "service"
+    for rel in ("runtime/rollout.py", "api/app.py"):
+        (tree / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tree / rel).write_text("x = 1\n")
+    before = serving_code_digest(tree)
+    (tree / "api/app.py").write_text("x = 2\n")
+    assert serving_code_digest.__wrapped__(tree) == before
+    (tree / "runtime/rollout.py").write_text("x = 2\n")
+    assert serving_code_digest.__wrapped__(tree) != before
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "manifest.json").write_text(json.dumps({"manifest_sha256": "ab" * 32}))
+    bundles = {"ours": str(tmp_path / "b")}
+    key = row_key("ours", bundles)
+    assert key.startswith("ours-abababababab-") and row_key("gt", bundles) == "gt"
+    import model_export.evaluate as ev
+
+    monkeypatch.setattr(ev, "serving_code_digest", lambda: "0" * 64)
+    assert row_key("ours", bundles) != key
 
 
 def test_bundles_are_found_by_their_manifest(tmp_path):
