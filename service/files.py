@@ -18,10 +18,5 @@ def atomic_write(path: Path, data: bytes) -> None:
             f.write(data)
         os.replace(tmp, path)
     except BaseException:
-        unlink_if_there(Path(tmp))
+        Path(tmp).unlink(missing_ok=True)
         raise
-
-
-def unlink_if_there(path: Path) -> None:
-    """Remove a file another process may have removed first."""
-    path.unlink(missing_ok=True)

@@ -55,12 +55,6 @@ def align(a_from: torch.Tensor, b_from: torch.Tensor, a_to: torch.Tensor, b_to: 
     return frame_from_two(a_to, b_to) @ frame_from_two(a_from, b_from).transpose(-1, -2)
 
 
-def _angle_between(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Angle (...,) in radians of the rotation between a and b (..., 3, 3)."""
-    cos = ((a.transpose(-1, -2) @ b).diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2
-    return torch.arccos(cos.clamp(-1.0, 1.0))
-
-
 def axis_rotation(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
     """axis (..., 3) or (3,), angle (...,) -> (..., 3, 3)."""
     return roma.rotvec_to_rotmat(unit(axis) * angle[..., None])
@@ -232,16 +226,15 @@ class PoseBuilder:
         saved = self.G.clone()
         axis = unit(wrist_target - self.positions_of(up)[0])
         self.solve_arm(side, wrist_target, hand_rot, pole, shortest_twist=True)
-        best = _angle_between(self.world_rotation(hand), hand_rot)
-        off = best > tolerance
-        if not bool(off.any()):
+        best = _angle(self.world_rotation(hand).transpose(-1, -2) @ hand_rot)
+        if not bool((best > tolerance).any()):
             return best
         chosen = self.G.clone()
         for deg in swings_deg:
             self.G = saved.clone()
             swung = axis_rotation(axis, torch.full(axis.shape[:-1], math.radians(deg))) @ pole[..., None]
             self.solve_arm(side, wrist_target, hand_rot, swung[..., 0], shortest_twist=True)
-            err = _angle_between(self.world_rotation(hand), hand_rot)
+            err = _angle(self.world_rotation(hand).transpose(-1, -2) @ hand_rot)
             better = (best > tolerance) & (err < best - 1e-4)
             chosen[better], best[better] = self.G[better], err[better]
             if not bool((best > tolerance).any()):

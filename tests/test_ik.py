@@ -8,7 +8,7 @@ import torch
 from service.body.shape import shape_vector
 from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, joint_limit_deg
 from service.grasp import elbow_pole
-from service.ik import PoseBuilder, _angle, _angle_between, axis_rotation
+from service.ik import PoseBuilder, _angle, axis_rotation
 
 ARM = ("clavicle", "upperarm", "lowerarm", "hand")
 
@@ -78,9 +78,9 @@ def test_a_gripping_hand_swings_the_elbow_rather_than_turn_off_its_grip(body):
     plain.solve_arm(side, target[:, :3, 3], target[:, :3, :3], pole, shortest_twist=True)
     off = holding.solve_arm_holding(side, target[:, :3, 3], target[:, :3, :3], pole)
     tol = math.radians(1.0)
-    plain_off = _angle_between(plain.world_rotation(hand), target[:, :3, :3])
+    plain_off = _angle(plain.world_rotation(hand).transpose(-1, -2) @ target[:, :3, :3])
     assert int((plain_off > tol).sum()) > n // 10  # the case exists
-    assert torch.allclose(off, _angle_between(holding.world_rotation(hand), target[:, :3, :3]), atol=1e-5)
+    assert torch.allclose(off, _angle(holding.world_rotation(hand).transpose(-1, -2) @ target[:, :3, :3]), atol=1e-5)
     assert int((off > tol).sum()) <= n // 50, int((off > tol).sum())
     assert bool((off <= plain_off + 1e-4).all())  # never worse
     reach = lambda pb: (pb.world()[:, hand, :3, 3] - target[:, :3, 3]).norm(dim=-1)  # noqa: E731

@@ -37,7 +37,7 @@ from service.api.store import (
     motions_npz,
     read_item,
 )
-from service.files import atomic_write, unlink_if_there
+from service.files import atomic_write
 
 PRUNE_EVERY_PUTS = 16
 PRUNE_INTERVAL_S = 30.0
@@ -71,7 +71,7 @@ class SharedDirStore(StoreFolder):
         if record is None:
             return None
         if time.time() - float(record.get("created", 0.0)) > self.max_age_s:
-            unlink_if_there(path)
+            path.unlink(missing_ok=True)
             return None
         item = read_item(record, path)
         if item is not None:
@@ -94,7 +94,7 @@ class SharedDirStore(StoreFolder):
 
     def evict(self, motion_id: str) -> None:
         """Drop the motion (keep its record): the next fetch regenerates it."""
-        unlink_if_there(self._motion_path(motion_id))
+        self._motion_path(motion_id).unlink(missing_ok=True)
 
     def prune(self) -> bool:
         """Enforce the bounds on the whole folder; False when another process is pruning."""
@@ -116,22 +116,22 @@ class SharedDirStore(StoreFolder):
         records = _scan(self.records_dir, ".json")  # (mtime, size, id), oldest first
         max_records = RECORDS_PER_ITEM * max(self.max_items, 1)
         for _, _, motion_id in records[: max(0, len(records) - max_records)]:
-            unlink_if_there(self._motion_path(motion_id))
-            unlink_if_there(self._record_path(motion_id))
+            self._motion_path(motion_id).unlink(missing_ok=True)
+            self._record_path(motion_id).unlink(missing_ok=True)
         written = {motion_id: mtime for mtime, _, motion_id in records[-max_records:]}
         motions = []  # (last used, bytes, id) of the motions kept by age and by record
         for used, size, motion_id in _scan(self.motions_dir, ".npz"):
             created = written.get(motion_id)
             orphan = created is None and now - used > ORPHAN_GRACE_S
             if orphan or (created is not None and now - created > self.max_age_s):
-                unlink_if_there(self._motion_path(motion_id))
+                self._motion_path(motion_id).unlink(missing_ok=True)
             else:
                 motions.append((used, size, motion_id))
         count, total = len(motions), sum(size for _, size, _ in motions)
         for _, size, motion_id in motions:  # least recently used first
             if count <= self.max_items and total <= self.max_bytes:
                 break
-            unlink_if_there(self._motion_path(motion_id))
+            self._motion_path(motion_id).unlink(missing_ok=True)
             count, total = count - 1, total - size
 
     def stats(self) -> dict:

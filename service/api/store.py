@@ -27,7 +27,7 @@ from typing import Protocol
 
 import numpy as np
 
-from service.files import atomic_write, unlink_if_there
+from service.files import atomic_write
 from service.motion import Motion
 
 RECORDS_PER_ITEM = 16
@@ -215,7 +215,7 @@ class DiskStore(StoreFolder):
                 self._motions[motion_id] = size
                 self._bytes += size
             else:
-                unlink_if_there(self._motion_path(motion_id))
+                self._motion_path(motion_id).unlink(missing_ok=True)
         with self._lock:
             self._prune_locked()
 
@@ -265,7 +265,7 @@ class DiskStore(StoreFolder):
         size = self._motions.pop(motion_id, None)
         if size is not None:
             self._bytes -= size
-            unlink_if_there(self._motion_path(motion_id))
+            self._motion_path(motion_id).unlink(missing_ok=True)
 
     def _prune_locked(self) -> None:
         """Least recently used motions out beyond max_items / max_bytes, oldest records beyond
@@ -276,7 +276,7 @@ class DiskStore(StoreFolder):
         while len(self._records) > max_records:
             motion_id, _ = self._records.popitem(last=False)
             self._drop_motion_locked(motion_id)
-            unlink_if_there(self._record_path(motion_id))
+            self._record_path(motion_id).unlink(missing_ok=True)
 
     def stats(self) -> dict:
         with self._lock:

@@ -24,7 +24,7 @@ from prometheus_client.parser import text_string_to_metric_families
 from prometheus_client.samples import Sample
 
 from service.api.metrics import Metrics
-from service.files import atomic_write, unlink_if_there
+from service.files import atomic_write
 
 log = logging.getLogger("service.api")
 
@@ -95,7 +95,7 @@ class ClusterMetrics(Metrics):
         self._stop.set()
         if self._thread is not None:
             self._thread.join(FLUSH_S + 1)
-        unlink_if_there(self._path)
+        self._path.unlink(missing_ok=True)
 
     def exposition(self) -> bytes:
         texts = {self.replica_id: generate_latest(self.registry).decode()}

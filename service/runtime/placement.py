@@ -126,7 +126,7 @@ class GraspStage:
         """The networks move the two arms independently; with both hands on the object, each arm
         is re-solved (closed-form IK) so its hand keeps its grasp on the object as fitted."""
         from service.grasp import elbow_pole
-        from service.ik import PoseBuilder
+        from service.ik import PoseBuilder, unit
 
         attach = {side: g.hands[side].hand_in_object for side in ("left", "right")}
         # the clavicle too: solve_arm lets the shoulder girdle help a short reach (without it the
@@ -146,12 +146,13 @@ class GraspStage:
             the object."""
             up, lo = elbow[side]
             s, e = world[:, up, :3, 3].float(), world[:, lo, :3, 3].float()
-            u = target - s
-            u = u / u.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-            off = (e - s) - ((e - s) * u).sum(-1, keepdim=True) * u
-            fixed = elbow_pole(side).expand_as(off)
-            fixed = fixed - (fixed * u).sum(-1, keepdim=True) * u
-            p = off + POLE_BLEND_M * fixed / fixed.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+            u = unit(target - s)
+
+            def across(v):  # v less its part along the shoulder-to-target line
+                return v - (v * u).sum(-1, keepdim=True) * u
+
+            fixed = across(elbow_pole(side).expand_as(e))
+            p = across(e - s) + POLE_BLEND_M * fixed / fixed.norm(dim=-1, keepdim=True).clamp_min(1e-9)
             return torch.where(torch.isfinite(p).all(-1, keepdim=True), p, elbow_pole(side).expand_as(p))
 
         def grip(world, object_pose, held, rot):
