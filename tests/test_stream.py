@@ -24,6 +24,9 @@ CASES = [
     {"intent": "offhand", "object": "mug", "seed": 5, "fps": 120, "keyframes": 8, "include_positions": True},
     {"intent": "pass", "object": "camera", "seed": 7, "fps": 10, "keyframes": 20, "num_samples": 3,
      "hands": "left", "shape": {"height": 0.9, "gender": 0.1}},
+    # two hands: the frames between keyframes are gripped (service/runtime/grip.py), in the chain's place too
+    {"object": "gamecontroller", "seed": 2, "num_samples": 2, "in_place": True,
+     "segments": [{"intent": "play", "keyframes": 6}, {"intent": "pass", "keyframes": 5}, {"intent": "place", "keyframes": 4}]},
 ]
 
 
@@ -48,7 +51,7 @@ def _messages(chunks: list[bytes]) -> list[dict]:
     return [orjson.loads(x) for x in b"".join(chunks).splitlines()]
 
 
-@pytest.mark.parametrize("body", CASES, ids=lambda b: f"{b['intent']}-{b.get('fps', 30)}fps-{b.get('num_samples', 1)}")
+@pytest.mark.parametrize("body", CASES, ids=lambda b: f"{b.get('intent', 'chain')}-{b.get('fps', 30)}fps-{b.get('num_samples', 1)}")
 def test_the_assembled_stream_equals_the_json_document_byte_for_byte(engine, body):
     req = MotionCreate.model_validate(body)
     spec = engine.spec_for(req)

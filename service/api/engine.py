@@ -236,7 +236,9 @@ class Engine(BackgroundLoaded):
             _, _, head = self._stream_header(spec, motion_id, frames.num_frames, prefix)
             emit(head + cached.chunk)
         else:
-            frames = FrameAssembler(spec.keyframes, self.identity.keyframe_fps, spec.fps, spec.in_place)
+            rest, _ = self._rest_bind(spec)
+            frames = FrameAssembler(spec.keyframes, self.identity.keyframe_fps, spec.fps, spec.in_place,
+                                    body=self.body, rest=rest)
             rest, bind, head = self._stream_header(spec, motion_id, frames.num_frames, prefix)
             encoder = FrameEncoder(self.body, rest, spec.num_samples, spec.fps, include_positions=include_positions,
                                    bind=bind)
@@ -275,20 +277,27 @@ class Engine(BackgroundLoaded):
         for batch in stored_batches(item.motions):
             emit(encoder.lines(batch))
 
-    def _stream_header(self, spec: MotionSpec, motion_id: str, num_frames: int, prefix: str, *,
-                       seed: int | None = None, model: dict | None = None) -> tuple[Any, tuple, bytes]:
-        """The rest body of the spec's shape, its bind transforms and the header line."""
+    def _rest_bind(self, spec: MotionSpec) -> tuple[Any, tuple]:
+        """The rest body of the spec's shape and its bind transforms, kept per shape (read-only)."""
         from service.body.shape import body_shape_vector
         from service.export.motion_json import bind_local
-        from service.export.stream_json import header, line
 
         key = tuple(spec.shape.items())
-        if key not in self._rests:  # the rest body and its bind transforms, kept per shape (read-only)
+        if key not in self._rests:
             rest = self.body.rest(body_shape_vector(spec.shape, self.body.shape_params))
             self._rests[key] = (rest, bind_local(rest))
             while len(self._rests) > REST_CACHE_SIZE:
                 self._rests.popitem(last=False)
-        rest, bind = self._rests[key]
+        else:
+            self._rests.move_to_end(key)
+        return self._rests[key]
+
+    def _stream_header(self, spec: MotionSpec, motion_id: str, num_frames: int, prefix: str, *,
+                       seed: int | None = None, model: dict | None = None) -> tuple[Any, tuple, bytes]:
+        """The rest body of the spec's shape, its bind transforms and the header line."""
+        from service.export.stream_json import header, line
+
+        rest, bind = self._rest_bind(spec)
         dump = spec.model_dump()
         doc = header(motion_id=motion_id, seed=spec.seed if seed is None else seed,
                      model=model or self.identity.as_dict(), spec=dump, body=self.body, bind=bind,

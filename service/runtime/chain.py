@@ -47,6 +47,7 @@ from service.limits import (
 )
 from service.motion import Motion
 from service.runtime.errors import RequestError, UnknownIntentError
+from service.runtime.grip import TwoHandGrip
 from service.runtime.interpolate import sample_times
 from service.runtime.networks import unit_noise
 from service.runtime.placement import REACH_TOLERANCE
@@ -188,8 +189,6 @@ def _continue(synth, req: MotionRequest, s: int, keys: list[Frame], record) -> t
     join, g0, b, n = keys[-1], len(keys) - 1, req.num_samples, req.keyframes
     with torch.no_grad():
         rest = synth.body.rest(cond.shape)
-        placement, _ = synth.placement(req, rest, cond.hands)
-        g = synth.cached_grasp(cond.shape, rest, cond.obj, placement, cond.hands)  # the attachments (two-hand grip)
     # The segment's frame 0 is the join; its past, the chain's keyframes before it (the first standing in
     # for frames before the chain began, as in a single take).
     history = [keys[max(i, 0)] for i in range(g0 - synth.networks.k + 1, g0)]
@@ -198,7 +197,8 @@ def _continue(synth, req: MotionRequest, s: int, keys: list[Frame], record) -> t
     noise = segment_noise(req.seed, s, b, n - 1, synth.networks.latent)
     encode_ms = 1000 * (time.perf_counter() - t0)
     tracker = synth._tracker(cond.obj)
-    grip = synth.two_hand_grip(rest, g) if len(cond.hands) == 2 else None
+    # the two-hand grip keeps the hands where the chain's grasp (frame 0) put them
+    grip = TwoHandGrip(synth.body, rest, keys[0].rot[0], keys[0].root[0], keys[0].obj[0]) if len(cond.hands) == 2 else None
     flags: list[list[str]] = [list(cond.flags) for _ in range(b)]
     with torch.no_grad():
         t0 = time.perf_counter()
@@ -237,6 +237,9 @@ def _place(synth, req: MotionRequest, s: int, keys: list[Frame], record) -> tupl
     def hand_world(rot, root):  # (B, 4, 4): each sample's holding hand
         return body.forward_kinematics_chain(rest, rot, root, chain)[rows, hand].astype(np.float64)
 
+    # the object follows one hand; with both on it, the two-hand grip keeps the other there
+    two_hands = TwoHandGrip(body, rest, keys[0].rot[0], keys[0].root[0], keys[0].obj[0]) \
+        if keys[0].holding[0].all() else None
     grip0 = np.linalg.inv(hand_world(join.rot, join.root)) @ join.obj  # the object in the hand at the join
     grip1 = np.linalg.inv(hand_world(rot_t, root_t)) @ obj_t  # ... and in the grasp on the table
     q0, q1 = matrix_to_quat_np(join.rot), matrix_to_quat_np(rot_t)  # (B, J, 4)
@@ -252,6 +255,9 @@ def _place(synth, req: MotionRequest, s: int, keys: list[Frame], record) -> tupl
         pose = (hand_world(rot, root) @ grip).astype(np.float32)
         if t == n - 1:  # exactly the grasp on the table, and the hand lets go
             rot, root, pose = rot_t, root_t, obj_t
+        elif two_hands is not None:  # the other hand stays on the object as well
+            world = torch.from_numpy(body.forward_kinematics_chain(rest, rot, root, two_hands.chain))
+            rot = two_hands(world, torch.from_numpy(pose), torch.from_numpy(join.holding), rot)
         holding = join.holding if t < n - 1 else np.zeros_like(join.holding)
         record(g0 + t, rot, root, pose, holding)
     return [[] for _ in range(b)], {"place_ms": 1000 * (time.perf_counter() - t0)}
@@ -275,4 +281,6 @@ def _motions(synth, keys: list[Frame], req: MotionRequest, flags, template: Moti
     """The chain's keyframes as Motions (keyframe rate and req.fps), as Synthesizer.generate makes them."""
     stacked = Frame(np.stack([k.rot for k in keys], 1), np.stack([k.root for k in keys], 1).astype(np.float32),
                     np.stack([k.obj for k in keys], 1), np.stack([k.holding for k in keys], 1))  # (B, F, ...)
-    return to_motions(stacked, synth.keyframe_fps, req, template.object_name, template.shape, flags)
+    with torch.no_grad():
+        rest = synth.body.rest(torch.from_numpy(template.shape))
+    return to_motions(stacked, synth.keyframe_fps, req, template.object_name, template.shape, flags, synth.body, rest)

@@ -1,6 +1,6 @@
 """Frame 0 of a request: which hands grasp, where the object stands, the grasp (the grasp
-initialiser, service/grasp.py) with the free hand's relaxed fingers, and the two-hand grip that
-keeps both hands on the object during the roll-out. The grasp and the relaxed fingers are
+initialiser, service/grasp.py) with the free hand's relaxed fingers (the two-hand grip that keeps
+both hands there afterwards: service/runtime/grip.py). The grasp and the relaxed fingers are
 deterministic and costly, so the recent ones are kept (read-only).
 
 `GraspStage` is a part of `Synthesizer` (service/runtime/synthesizer.py): it reads the
@@ -24,8 +24,6 @@ REACH_TOLERANCE = 0.02  # m: the grasp initialiser's hand may miss its target by
 REACH_X = (-0.35, 0.35)
 REACH_Z = (0.2, 0.6)
 REACH_Y = (0.55, 1.25)  # times the pelvis height
-# m: the two-hand grip's elbow pole leans this far toward the fixed pole (runs two_hand_grip)
-POLE_BLEND_M = 0.05
 
 
 def _rounded(v) -> tuple[float, ...]:
@@ -121,56 +119,3 @@ class GraspStage:
         rot[0] = torch.eye(3)
         return (rot.numpy().astype(np.float32), g.root.detach().numpy().astype(np.float32),
                 g.object_pose.detach().numpy().astype(np.float32))
-
-    def two_hand_grip(self, rest, g):
-        """The networks move the two arms independently; with both hands on the object, each arm
-        is re-solved (closed-form IK) so its hand keeps its grasp on the object as fitted."""
-        from service.grasp import elbow_pole
-        from service.ik import PoseBuilder, unit
-
-        attach = {side: g.hands[side].hand_in_object for side in ("left", "right")}
-        # the clavicle too: solve_arm lets the shoulder girdle help a short reach (without it the
-        # hand lands up to several cm off its grasp, into the object)
-        arm_ids = {side: [self.body.joint(f"{n}_{side[0]}") for n in ("clavicle", "upperarm", "lowerarm", "hand")]
-                   for side in ("left", "right")}
-        rest_rot = rest.bone_poses[0, :, :3, :3]
-        elbow = {side: (self.body.joint(f"upperarm_{side[0]}"), self.body.joint(f"lowerarm_{side[0]}"))
-                 for side in ("left", "right")}
-
-        def pole(world, side, target):
-            """The elbow where the networks put it: its offset (B, 3) from the shoulder-to-target
-            line, plus 5 cm toward the fixed pole, which takes over where the networks' arm lies
-            along that line (straight, reaching: the bend plane would be noise). It moves smoothly
-            and keeps the forearm turned as the networks turned the hand, so the wrist stays within
-            its limit; the fixed pole alone left the hand up to 23 deg off its grasp, fingers in
-            the object."""
-            up, lo = elbow[side]
-            s, e = world[:, up, :3, 3].float(), world[:, lo, :3, 3].float()
-            u = unit(target - s)
-
-            def across(v):  # v less its part along the shoulder-to-target line
-                return v - (v * u).sum(-1, keepdim=True) * u
-
-            fixed = across(elbow_pole(side).expand_as(e))
-            p = across(e - s) + POLE_BLEND_M * fixed / fixed.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-            return torch.where(torch.isfinite(p).all(-1, keepdim=True), p, elbow_pole(side).expand_as(p))
-
-        def grip(world, object_pose, held, rot):
-            both = held.all(-1)  # (B,) samples that hold with both hands
-            if not bool(both.any()):
-                return rot
-            b = world.shape[0]
-            pb = PoseBuilder(self.body, rest, b)  # frames = samples
-            pb.G = world[..., :3, :3] @ rest_rot.transpose(-1, -2)
-            pb.root = world[:, 0, :3, 3].clone()
-            for side in ("left", "right"):
-                target = object_pose.float() @ attach[side]
-                pb.solve_arm_holding(side, target[:, :3, 3], target[:, :3, :3], pole(world, side, target[:, :3, 3]))
-            solved = pb.local_rotations().numpy()
-            out = rot.copy()
-            for side in ("left", "right"):
-                idx = arm_ids[side]
-                out[:, idx] = np.where(both.numpy()[:, None, None, None], solved[:, idx], rot[:, idx])
-            return out
-
-        return grip

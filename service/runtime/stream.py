@@ -6,7 +6,9 @@ output-rate frames out, each as soon as the keyframes it is computed from exist.
 
 The values are those of the finished motion bit for bit: the same functions as `generate` (the
 quaternions, in_place) and `interpolate_motion` (slerp, lerp, the nearest keyframe's holding
-hand), applied to the frames that are ready. Output frame j interpolates keyframes i0 and i0 + 1
+hand), applied to the frames that are ready; a two-handed motion's stored frames are made by this
+assembler itself (`to_motions`), which grips the frames between two-handed keyframes
+(service/runtime/grip.py). Output frame j interpolates keyframes i0 and i0 + 1
 with weight w; it is ready once keyframe i0 + 1 exists, or keyframe i0 alone when w is exactly 0
 (slerp and lerp then return keyframe i0's values whatever the next keyframe holds, but for the
 sign of a zero: 1.0 * -0.0 + 0.0 * q1 is -0.0 or +0.0 as q1 is negative or not; the JSON writers
@@ -22,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.body.rotations import matrix_to_quat_np, slerp_np
-from service.motion import HOLD_LEFT, HOLD_RIGHT
+from service.motion import HOLD_BOTH, HOLD_LEFT, HOLD_RIGHT
 from service.runtime.interpolate import sample_times
 
 
@@ -44,13 +46,27 @@ class FrameBatch:
     def __len__(self) -> int:
         return len(self.index)
 
+    @classmethod
+    def concatenate(cls, batches: list["FrameBatch"]) -> "FrameBatch":
+        """Consecutive batches as one."""
+        return cls(np.concatenate([b.index for b in batches]),
+                   *(np.concatenate([getattr(b, f) for b in batches], 1)
+                     for f in ("rotations", "root", "object_translation", "object_rotation", "holding")))
+
 
 _FIELDS = ("quats", "root", "obj_t", "obj_q", "code")
 
 
 class FrameAssembler:
-    def __init__(self, keyframes: int, keyframe_fps: float, fps: float, in_place: bool = False) -> None:
+    """body, rest (the request's body at rest): a motion whose frame 0 holds with both hands has
+    its frames between two keyframes that hold with both hands gripped (service/runtime/grip.py);
+    without them the frames are interpolated only."""
+
+    def __init__(self, keyframes: int, keyframe_fps: float, fps: float, in_place: bool = False, *,
+                 body=None, rest=None) -> None:
         self.keyframes, self.in_place = int(keyframes), bool(in_place)
+        self.body, self.rest = body, rest
+        self.grip = None  # TwoHandGrip, from frame 0 when it holds with both hands
         # interpolate_motion's own test: the keyframes are the frames
         self.direct = self.keyframes < 2 or abs(float(fps) - float(keyframe_fps)) < 1e-9
         if self.direct:
@@ -77,6 +93,11 @@ class FrameAssembler:
         """Keyframe t (they come in order, from 0); the output frames now ready, if any."""
         if t != self._have:
             raise ValueError(f"keyframe {t} came after {self._have} keyframes")
+        if t == 0 and self.body is not None and not self.direct and np.asarray(holding)[0].all():
+            from service.runtime.grip import TwoHandGrip
+
+            self.grip = TwoHandGrip(self.body, self.rest, np.asarray(rotations)[0], np.asarray(root)[0],
+                                    np.asarray(object_pose)[0])
         root = np.asarray(root, np.float32)
         obj_t = np.asarray(object_pose)[..., :3, 3].copy()
         if self.in_place:  # as generate: the root over the origin (x = z = 0), the object moved with it
@@ -131,5 +152,9 @@ class FrameAssembler:
         rot = slerp_np(stack["quats"][:, i0], stack["quats"][:, i1], w_joint).astype(np.float32)
         obj_q = slerp_np(stack["obj_q"][:, i0], stack["obj_q"][:, i1], np.broadcast_to(w[None], (b, n)))
         nearest = np.where(w < 0.5, i0, self._i1[frames])
-        return FrameBatch(frames, rot, lerp(stack["root"]), lerp(stack["obj_t"]), obj_q.astype(np.float32),
-                          stack["code"][:, nearest].copy())
+        root, obj_t, obj_q = lerp(stack["root"]), lerp(stack["obj_t"]), obj_q.astype(np.float32)
+        if self.grip is not None:  # between two keyframes that hold with both hands
+            code = stack["code"]
+            rot = self.grip.frames(rot, root, obj_t, obj_q,
+                                   (w > 0)[None] & (code[:, i0] == HOLD_BOTH) & (code[:, i1] == HOLD_BOTH))
+        return FrameBatch(frames, rot, root, obj_t, obj_q, stack["code"][:, nearest].copy())

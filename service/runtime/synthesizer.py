@@ -6,6 +6,7 @@
                  arm step -> body step (+ root and contact heads) (networks.py) -> forward
                  kinematics (torch) -> object tracker (tracking.py): object pose and fingers at t
             -> to motions: a public-frame Motion per sample -> interpolation to the requested fps
+               (two-handed: the frames between keyframes gripped as well, grip.py)
 
 The networks work in the canonical frame of training (`manifest['canonical_frame']`): the grasp
 frame's root at the horizontal origin, y absolute. The service works in the character frame of the
@@ -19,7 +20,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,11 +37,13 @@ from service.runtime.errors import (  # noqa: F401 (re-exported: the synthesiser
     UnknownUploadError,
     UnreachableError,
 )
+from service.runtime.grip import TwoHandGrip
 from service.runtime.interpolate import interpolate_motion
 from service.runtime.networks import Networks, sample_noise
 from service.runtime.placement import REACH_TOLERANCE, GraspStage
 from service.runtime.request import GenerationResult, MotionRequest, check_request
 from service.runtime.rollout import Frame, roll_out
+from service.runtime.stream import FrameAssembler, FrameBatch
 from service.runtime.tracking import RigidCarry, make_object_tracker  # noqa: F401 (re-exported)
 from service.vocabulary import is_known_pair
 
@@ -75,16 +78,26 @@ def motion_arrays(rotations, root_w, obj_pose, holding, in_place: bool):
 
 
 def to_motions(keys: Frame, keyframe_fps: float, req: MotionRequest, object_name: str, shape: np.ndarray,
-               flags: list[list[str]]) -> tuple[list[Motion], list[Motion]]:
-    """Keyframes (B, F, ...) -> a Motion per sample at the keyframe rate, and each at req.fps."""
+               flags: list[list[str]], body=None, rest=None) -> tuple[list[Motion], list[Motion]]:
+    """Keyframes (B, F, ...) -> a Motion per sample at the keyframe rate, and each at req.fps.
+    A motion that grasps with both hands (body and rest given) is resampled by the stream's frame
+    assembler, which grips the frames between two-handed keyframes: the stored motion is then the
+    streamed one by construction."""
     quats, root_w, obj_t, obj_quat, code = motion_arrays(keys.rot, keys.root, keys.obj, keys.holding, req.in_place)
     keyframes, motions = [], []
     for i in range(quats.shape[0]):
-        m = Motion(fps=keyframe_fps, rotations=quats[i], root_translation=root_w[i].astype(np.float32),
-                   object_name=object_name, object_translation=obj_t[i].astype(np.float32),
-                   object_rotation=obj_quat[i], holding=code[i], shape=shape.copy(), flags=flags[i])
-        keyframes.append(m)
-        motions.append(interpolate_motion(m, float(req.fps)))
+        keyframes.append(Motion(fps=keyframe_fps, rotations=quats[i], root_translation=root_w[i].astype(np.float32),
+                                object_name=object_name, object_translation=obj_t[i].astype(np.float32),
+                                object_rotation=obj_quat[i], holding=code[i], shape=shape.copy(), flags=flags[i]))
+    if body is None or not keys.holding[:, 0].all():
+        return keyframes, [interpolate_motion(m, float(req.fps)) for m in keyframes]
+    frames = FrameAssembler(quats.shape[1], keyframe_fps, float(req.fps), req.in_place, body=body, rest=rest)
+    batches = [frames.add(t, keys.rot[:, t], keys.root[:, t], keys.obj[:, t], keys.holding[:, t])
+               for t in range(quats.shape[1])]
+    out = FrameBatch.concatenate([b for b in batches if b is not None])
+    motions = [replace(k, fps=float(req.fps), rotations=out.rotations[i], root_translation=out.root[i],
+                       object_translation=out.object_translation[i], object_rotation=out.object_rotation[i],
+                       holding=out.holding[i]) for i, k in enumerate(keyframes)]
     return keyframes, motions
 
 
@@ -229,7 +242,7 @@ class Synthesizer(GraspStage):
         noise = sample_noise(req.seed, b, n - 1, self.networks.latent)
         timings["encode_ms"] = 1000 * (time.perf_counter() - t0)
         tracker = self._tracker(cond.obj)
-        grip = self.two_hand_grip(rest, g) if len(cond.hands) == 2 else None
+        grip = TwoHandGrip(self.body, rest, rot0, root0, obj0) if len(cond.hands) == 2 else None
         flags = [list(cond.flags) for _ in range(b)]
         with torch.no_grad():
             t0 = time.perf_counter()
@@ -246,7 +259,8 @@ class Synthesizer(GraspStage):
 
         # To motions.
         t0 = time.perf_counter()
-        keyframes, motions = to_motions(keys, self.keyframe_fps, req, cond.obj.name, cond.shape.numpy(), flags)
+        keyframes, motions = to_motions(keys, self.keyframe_fps, req, cond.obj.name, cond.shape.numpy(), flags,
+                                        self.body, rest)
         timings["interpolate_ms"] = 1000 * (time.perf_counter() - t0)
         timings["total_ms"] = 1000 * (time.perf_counter() - t_start)
         return GenerationResult(motions=motions, seed=req.seed, timings=timings, keyframe_fps=self.keyframe_fps,
