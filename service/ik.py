@@ -27,6 +27,7 @@ from service.body.skeleton import JOINT_INDEX, JOINT_NAMES, SIDE_SUFFIX, joint_l
 LIMIT_MARGIN = math.radians(2.0)  # clamp a little inside the limits the dataset check counts
 CLAVICLE_REACH_MAX = math.radians(20.0)  # how far the shoulder girdle helps an arm that falls short
 ELBOW_FLEX_MAX = math.radians(150.0)  # elbow bend from straight
+FOREARM_TWIST_SHARE = 0.75  # the forearm's part of a hand's twist about it by preference (the wrist: the rest)
 # Tracked (time-ordered) choices: a grid of candidates and how fast the choice may move. 12 degrees
 # per 1/30 s keeps the arm's joints far below the data check's 30 degrees per frame.
 TRACK_GRID = math.radians(4.0)
@@ -58,6 +59,12 @@ def align(a_from: torch.Tensor, b_from: torch.Tensor, a_to: torch.Tensor, b_to: 
 def axis_rotation(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
     """axis (..., 3) or (3,), angle (...,) -> (..., 3, 3)."""
     return roma.rotvec_to_rotmat(unit(axis) * angle[..., None])
+
+
+def swing_rotation(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """The least rotation (..., 3, 3) taking direction a (..., 3) onto direction b."""
+    cross = torch.linalg.cross(a, b)
+    return axis_rotation(cross, torch.atan2(cross.norm(dim=-1), (a * b).sum(-1)))
 
 
 class PoseBuilder:
@@ -165,7 +172,7 @@ class PoseBuilder:
 
     def solve_arm(
         self, side: str, wrist_target: torch.Tensor, hand_rot: torch.Tensor, pole: torch.Tensor,
-        forearm_twist_share: float = 0.75, shortest_twist: bool = False,
+        forearm_twist_share: float = FOREARM_TWIST_SHARE, shortest_twist: bool = False,
     ) -> torch.Tensor:
         """Wrist to wrist_target (F, 3), hand world rotation hand_rot (F, 3, 3), within the joint
         limits: the shoulder girdle helps a short reach, forearm and wrist are clamped, so the hand
@@ -241,6 +248,30 @@ class PoseBuilder:
                 break
         self.G = chosen
         return best
+
+    def touch_up_arm(self, side: str, wrist_target: torch.Tensor, hand_rot: torch.Tensor, pole: torch.Tensor,
+                     forearm_twist_share: float = FOREARM_TWIST_SHARE) -> None:
+        """An arm whose hand is already near wrist_target (F, 3) and hand_rot (F, 3, 3): the upper
+        arm and the forearm swing (the least rotation, each keeping its roll) onto the two-bone
+        solution's elbow (toward `pole`) and wrist, the forearm takes its share of the hand's
+        remaining twist about it, the wrist the rest, both clamped to their limits. Every step is
+        continuous in its inputs, so consecutive frames stay as smooth as their inputs (a fresh
+        `solve_arm` per frame may pick another elbow side or twist share)."""
+        s = SIDE_SUFFIX[side]
+        up, lo, hand = (JOINT_INDEX[f"{n}_{s}"] for n in ("upperarm", "lowerarm", "hand"))
+        (shoulder,) = self.positions_of(up)
+        elbow, wrist = self._bend(up, lo, hand, shoulder, wrist_target, pole, ELBOW_FLEX_MAX)
+        (e,) = self.positions_of(lo)
+        self.rotate_subtree(up, swing_rotation(e - shoulder, elbow - shoulder))
+        e, w = self.positions_of(lo, hand)
+        self.rotate_subtree(lo, swing_rotation(w - e, wrist - e))
+        e, w = self.positions_of(lo, hand)
+        axis = unit(w - e)
+        twist = _twist_angle(hand_rot @ self.world_rotation(hand).transpose(-1, -2), axis)
+        self.rotate_subtree(lo, axis_rotation(axis, forearm_twist_share * torch.atan2(twist.sin(), twist.cos())))
+        self.clamp_joint(lo)
+        self.rotate_subtree(hand, hand_rot @ self.world_rotation(hand).transpose(-1, -2))
+        self.clamp_joint(hand)
 
     def pole_within_limit(self, up: int, lo: int, end: int, target: torch.Tensor, pole: torch.Tensor,
                           turns_deg=(-45.0, 45.0, -90.0, 90.0, -135.0, 135.0)) -> torch.Tensor:

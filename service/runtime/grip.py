@@ -24,8 +24,6 @@ from service.body.skeleton import JOINT_INDEX
 
 # m: the elbow pole leans this far toward the fixed pole (see TwoHandGrip._pole)
 POLE_BLEND_M = 0.05
-# the forearm's part of a hand's twist about it (the rest is the wrist's), as service/ik.py solve_arm
-FOREARM_TWIST_SHARE = 0.75
 SIDES = ("left", "right")
 
 
@@ -99,7 +97,7 @@ class TwoHandGrip:
         quaternions with both arms re-solved on those frames (float32; the other joints as given)."""
         if not mask.any():
             return quats
-        from service.ik import ELBOW_FLEX_MAX, PoseBuilder, _twist_angle, axis_rotation, unit
+        from service.ik import PoseBuilder
 
         sel = np.nonzero(mask)
         with torch.no_grad():
@@ -109,41 +107,16 @@ class TwoHandGrip:
             pose[:, :3, :3] = quat_to_matrix(torch.from_numpy(obj_q[sel]))
             pose[:, :3, 3] = torch.from_numpy(obj_t[sel])
             # Between two gripped keyframes the hands are a few mm off (the joints interpolated one
-            # by one). The upper arm and the forearm swing (the least rotation, their roll kept as
-            # interpolated) onto the elbow and wrist of the two-bone solution on the interpolated
-            # elbow's side, the forearm takes its share of the hand's remaining twist, the wrist the
-            # rest: every step is continuous in the frame, so the gripped frames move as smoothly
-            # as the keyframes around them (a fresh solve per frame may pick another elbow or twist).
+            # by one): a touch-up that keeps the arms as smooth as the keyframes around them.
             pb = PoseBuilder(self.body, self.rest, len(rot))
             pb.G = world[..., :3, :3] @ self.rest_rot.transpose(-1, -2)
             pb.root = world[:, 0, :3, 3].clone()
             for side in SIDES:
                 target = pose @ self.attach[side]
-                (up, lo), hand = self.elbow[side], self.hands[side]
-                (shoulder,) = pb.positions_of(up)
-                elbow, wrist = pb._bend(up, lo, hand, shoulder, target[:, :3, 3],
-                                        self._pole(world, side, target[:, :3, 3]), ELBOW_FLEX_MAX)
-                (e,) = pb.positions_of(lo)
-                pb.rotate_subtree(up, _swing(e - shoulder, elbow - shoulder))
-                e, w = pb.positions_of(lo, hand)
-                pb.rotate_subtree(lo, _swing(w - e, wrist - e))
-                e, w = pb.positions_of(lo, hand)
-                axis = unit(w - e)
-                twist = _twist_angle(target[:, :3, :3] @ pb.world_rotation(hand).transpose(-1, -2), axis)
-                pb.rotate_subtree(lo, axis_rotation(axis, FOREARM_TWIST_SHARE * torch.atan2(twist.sin(), twist.cos())))
-                pb.clamp_joint(lo)
-                pb.rotate_subtree(hand, target[:, :3, :3] @ pb.world_rotation(hand).transpose(-1, -2))
-                pb.clamp_joint(hand)
+                pb.touch_up_arm(side, target[:, :3, 3], target[:, :3, :3], self._pole(world, side, target[:, :3, 3]))
             gripped = pb.local_rotations().numpy()
         arms = np.array(self.arm_ids["left"] + self.arm_ids["right"])
         out = quats.copy()
         out[sel[0][:, None], sel[1][:, None], arms[None]] = matrix_to_quat_np(gripped[:, arms]).astype(np.float32)
         return out
 
-
-def _swing(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """The least rotation (..., 3, 3) taking direction a (..., 3) onto b."""
-    from service.ik import axis_rotation
-
-    cross = torch.linalg.cross(a, b)
-    return axis_rotation(cross, torch.atan2(cross.norm(dim=-1), (a * b).sum(-1)))
