@@ -286,25 +286,9 @@ def test_chain_takes_put_the_main_intent_after_the_lead():
         chain_takes(make_take("lift", "mug", rng, 1.0, "left", False), make_take("drink", "mug", rng, 1.0, "right", False))
 
 
-def test_an_offhand_lead_gives_the_object_to_the_hand_of_the_main_intent():
-    from model_export.synth.choreography import chain_takes, make_take
-
-    rng = np.random.default_rng(0)
-    lead, main = make_take("offhand", "mug", rng, 1.0, "left", False), make_take("drink", "mug", rng, 1.0, "right", False)
-    take = chain_takes(lead, main)
-    assert take.hands == ("left", "right") and take.switch == lead.switch  # the switch is in the lead's part
-    with pytest.raises(ValueError, match="leaves the object in the right hand"):
-        chain_takes(lead, make_take("drink", "mug", rng, 1.0, "left", False))
-    with pytest.raises(ValueError, match="switches hands too"):
-        chain_takes(lead, make_take("offhand", "mug", rng, 1.0, "right", False))
-    pass_lead = make_take("pass", "mug", rng, 1.0, "right", False)
-    assert chain_takes(pass_lead, main).lead_lean == pass_lead.trunk_lean > 0  # the pass's lean, given back
-
-
 def test_the_plan_chains_a_fraction_of_takes_with_compatible_leads():
     from model_export.synth.generator import HELDOUT_PAIRS, plan
-    from service.objects import get_object
-    from service.vocabulary import ASSISTED_PAIRS, PAIRS, grasps_with_both_hands
+    from service.vocabulary import PAIRS
 
     assert all(it["lead"] is None for it in plan(0)[:200])
     half = plan(0, 0.5)
@@ -312,14 +296,8 @@ def test_the_plan_chains_a_fraction_of_takes_with_compatible_leads():
     assert 0.4 < len(leads) / len(half) < 0.6
     assert [it["lead"] for it in plan(0, 0.5)[:50]] == [it["lead"] for it in half[:50]]  # by index: prefixes agree
     for it in leads:
-        assert (it["lead"], it["object"]) in PAIRS
+        assert (it["lead"], it["object"]) in PAIRS and it["lead"] not in ("pass", "offhand")
         assert (it["lead"], it["object"]) not in HELDOUT_PAIRS or it["subject"] == 10
-    # since generator 1.6 every intent may lead; offhand only before a one-handed intent that can follow it
-    assert {"pass", "offhand"} <= {it["lead"] for it in leads}
-    for it in leads:
-        if it["lead"] == "offhand":
-            assert it["intent"] not in ("offhand", "call") and (it["intent"], it["object"]) not in ASSISTED_PAIRS
-            assert not grasps_with_both_hands(it["intent"], it["object"], get_object(it["object"]).two_handed)
 
 
 def test_a_tiny_chained_generation_starts_mid_hold_and_does_its_intent(tmp_path):

@@ -59,54 +59,36 @@ class Take:
     trunk_lean: float = 0.0  # extra forward lean at the peak, degrees
     lean_from: float = 0.2  # when that lean starts, in take durations from the grasp
     parts: int = 1  # 2 for a chained take: the lead intent, then the main one (`chain_takes`)
-    lead_lean: float = 0.0  # a chained take: the lead's forward lean (degrees), gone over the main part's start
-    lead_lean_from: float = 0.2  # when the lead's lean starts, in take durations from the grasp
 
 
 # Chained takes (`imos data synth --chained-fraction F`): a take of the main intent that starts where a
-# lead intent left the body. Any intent of the object may lead (a chained request may follow any
-# intent with any other), pass and offhand included since generator 1.6:
-# - after pass the object is held out at arm's length by a leaning trunk: the lean is the lead's and
-#   comes back over the main part's start (`Take.lead_lean`);
-# - after offhand it is in the other hand: the main intent is performed by the hand that took it,
-#   so an offhand lead comes only before a one-handed main intent that is not itself a switch, does
-#   not need the free hand (ASSISTED_PAIRS) and does not turn the object by the holding wrist
-#   (`Beat.wrist_dir`, known only once the receiving hand's grip is chosen at the handover).
-WRIST_DIR_INTENTS = frozenset({"call"})
+# lead intent left the body. Leads end somewhere a next intent can start from: not pass (held out at
+# arm's length by a leaning trunk) nor offhand (in the other hand).
+NOT_LEADS = frozenset({"pass", "offhand"})
 
 
 def chain_takes(lead: Take, main: Take) -> Take:
     """The lead take, then the main take from where the lead left the object (part 1, one take
     duration later); the main intent's grasp beat is dropped and its beats anchored at the grasp
     are anchored where the lead left the object (model_export/synth/sequence.py). The hands must
-    agree: the main take grasps with the hands that hold at the lead's end (after an offhand
-    lead: its receiving hand)."""
+    agree: the main take's grasp hands are the lead's."""
     grasp_hands = main.hands if main.switch is None else main.hands[:1]
-    if lead.switch is not None:  # an offhand lead: the main intent in the hand that took the object
-        if main.switch is not None or tuple(grasp_hands) != tuple(lead.hands[1:]):
-            raise ValueError(f"an offhand lead leaves the object in the {lead.hands[1]} hand; the main take grasps "
-                             f"with {grasp_hands}{' and switches hands too' if main.switch else ''}")
-        hands, switch = lead.hands, lead.switch
-    elif tuple(grasp_hands) != tuple(lead.hands):
-        raise ValueError(f"a chain holds the object in {lead.hands} from the lead; the main take grasps "
-                         f"with {grasp_hands}")
-    else:
-        hands, switch = main.hands, None if main.switch is None else (1 + main.switch[0], 1 + main.switch[1])
+    if tuple(grasp_hands) != tuple(lead.hands) or lead.switch is not None:
+        raise ValueError(f"a chain holds the object in {lead.hands} from the lead; the main take grasps with "
+                         f"{grasp_hands}")
+    switch = None if main.switch is None else (1 + main.switch[0], 1 + main.switch[1])
     return Take(beats=[*lead.beats, *(replace(b, part=1) for b in main.beats[1:])],
-                wiggles=[*lead.wiggles, *(replace(w, part=1) for w in main.wiggles)], hands=hands,
+                wiggles=[*lead.wiggles, *(replace(w, part=1) for w in main.wiggles)], hands=main.hands,
                 switch=switch, assisting=main.assisting, trunk_lean=main.trunk_lean,
-                lean_from=1 + main.lean_from, parts=2, lead_lean=lead.trunk_lean, lead_lean_from=lead.lean_from)
+                lean_from=1 + main.lean_from, parts=2)
 
 
 def lead_intents(intent: str, obj: str, two_handed_object: bool, pairs, excluded=frozenset()) -> list[str]:
     """The intents a chained take of (intent, obj) may start from: pairs of the object (not in
-    `excluded`) holding it with the hands the main intent grasps with; offhand only before a
-    one-handed main intent that can follow it (see WRIST_DIR_INTENTS)."""
+    `excluded`), not NOT_LEADS, holding it with the hands the main intent grasps with."""
     main_two = intent != "offhand" and grasps_with_both_hands(intent, obj, two_handed_object)
-    after_offhand = (not main_two and intent != "offhand" and intent not in WRIST_DIR_INTENTS
-                     and (intent, obj) not in ASSISTED_PAIRS)
-    return [i for i, o in pairs if o == obj and (i, o) not in excluded
-            and (after_offhand if i == "offhand" else grasps_with_both_hands(i, obj, two_handed_object) == main_two)]
+    return [i for i, o in pairs if o == obj and i not in NOT_LEADS and (i, o) not in excluded
+            and grasps_with_both_hands(i, obj, two_handed_object) == main_two]
 
 
 def _u(rng: np.random.Generator, lo: float, hi: float) -> float:

@@ -33,7 +33,7 @@ from service.body.rotations import matrix_to_rot6d
 from service.body.shape import PHENOTYPES
 from service.vocabulary import INTENTS, OBJECTS, PAIRS
 
-GENERATOR_VERSION = "1.6"  # 1.6: pass and offhand may lead a chained take
+GENERATOR_VERSION = "1.5"
 TAKES_PER_PAIR = 2  # (3 would not fit the 30 min a full run may take on two workers)
 # Per take, around the subject's style: tempo and amplitude factors, table offsets (m; the table
 # height and distance are drawn per take as before), idle-arm hang offset (m) and sway.
@@ -153,9 +153,7 @@ def generate_one(item: dict, base_seed: int) -> dict:
     hand = dominant if obj.two_handed or item.get("take", 0) % 2 == 0 else other
     take = make_take(item["intent"], item["object"], rng, style.amplitude, hand, obj.two_handed, style.speed)
     if item.get("lead"):
-        # an offhand lead starts in the other hand and gives the object to the main take's
-        lead_hand = ("right" if hand == "left" else "left") if item["lead"] == "offhand" else hand
-        lead = make_take(item["lead"], item["object"], rng, style.amplitude, lead_hand, obj.two_handed, style.speed)
+        lead = make_take(item["lead"], item["object"], rng, style.amplitude, hand, obj.two_handed, style.speed)
         take = chain_takes(lead, take)
     shape = torch.tensor(SUBJECT_SHAPES[subject], dtype=torch.float32)
     rest = body.rest(shape)

@@ -133,10 +133,6 @@ class TakeBuilder:
     def _trunk(self, pb: PoseBuilder, g: GraspPose, take: Take, t: torch.Tensor, rng) -> None:
         rise = min_jerk(t / (0.35 * DURATION))
         peak = math.radians(take.trunk_lean) * min_jerk((t - take.lean_from * DURATION) / (0.35 * DURATION))
-        if take.lead_lean:  # a chained take's lead leaned (pass): back upright over the main part's start
-            peak = peak + math.radians(take.lead_lean) * (
-                min_jerk((t - take.lead_lean_from * DURATION) / (0.35 * DURATION))
-                - min_jerk((t - DURATION) / (0.35 * DURATION)))
         lean = g.lean * (1 - rise) + peak + math.radians(3.0) * rise  # at t = 0 exactly the grasp posture
         drop = g.knee_drop * (1 - rise)
         shift_side = LATERAL[take.hands[0]] * 0.015 * min_jerk(t / DURATION)
