@@ -47,7 +47,7 @@ from service.limits import (
 )
 from service.motion import Motion
 from service.runtime.errors import RequestError, UnknownIntentError
-from service.runtime.grip import TwoHandGrip
+from service.runtime.grip import TwoHandGrip, grips
 from service.runtime.interpolate import sample_times
 from service.runtime.networks import unit_noise
 from service.runtime.placement import REACH_TOLERANCE
@@ -239,7 +239,7 @@ def _place(synth, req: MotionRequest, s: int, keys: list[Frame], record) -> tupl
 
     # the object follows one hand; with both on it, the two-hand grip keeps the other there
     two_hands = TwoHandGrip(body, rest, keys[0].rot[0], keys[0].root[0], keys[0].obj[0]) \
-        if keys[0].holding[0].all() else None
+        if grips(keys[0].holding) else None
     grip0 = np.linalg.inv(hand_world(join.rot, join.root)) @ join.obj  # the object in the hand at the join
     grip1 = np.linalg.inv(hand_world(rot_t, root_t)) @ obj_t  # ... and in the grasp on the table
     q0, q1 = matrix_to_quat_np(join.rot), matrix_to_quat_np(rot_t)  # (B, J, 4)

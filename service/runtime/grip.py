@@ -27,6 +27,12 @@ POLE_BLEND_M = 0.05
 SIDES = ("left", "right")
 
 
+def grips(holding0) -> bool:
+    """Whether a motion gets the two-hand grip: its frame 0 (the grasp) holds with both hands,
+    holding0 (B, 2) [left, right] (every sample's frame 0 is the same grasp)."""
+    return bool(np.asarray(holding0).all())
+
+
 class TwoHandGrip:
     """rest: the body at rest (one shape); rot0 (J, 3, 3) local rotations, root0 (3,), obj0 (4, 4):
     frame 0, both hands on the object (the world frame, or any frame shared with the later calls)."""

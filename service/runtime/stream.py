@@ -25,6 +25,7 @@ import numpy as np
 
 from service.body.rotations import matrix_to_quat_np, slerp_np
 from service.motion import HOLD_BOTH, HOLD_LEFT, HOLD_RIGHT
+from service.runtime.grip import TwoHandGrip, grips
 from service.runtime.interpolate import sample_times
 
 
@@ -93,8 +94,7 @@ class FrameAssembler:
         """Keyframe t (they come in order, from 0); the output frames now ready, if any."""
         if t != self._have:
             raise ValueError(f"keyframe {t} came after {self._have} keyframes")
-        if t == 0 and self.body is not None and not self.direct and np.asarray(holding)[0].all():
-            from service.runtime.grip import TwoHandGrip
+        if t == 0 and self.body is not None and not self.direct and grips(holding):
 
             self.grip = TwoHandGrip(self.body, self.rest, np.asarray(rotations)[0], np.asarray(root)[0],
                                     np.asarray(object_pose)[0])

@@ -37,7 +37,7 @@ from service.runtime.errors import (  # noqa: F401 (re-exported: the synthesiser
     UnknownUploadError,
     UnreachableError,
 )
-from service.runtime.grip import TwoHandGrip
+from service.runtime.grip import TwoHandGrip, grips
 from service.runtime.interpolate import interpolate_motion
 from service.runtime.networks import Networks, sample_noise
 from service.runtime.placement import REACH_TOLERANCE, GraspStage
@@ -89,7 +89,7 @@ def to_motions(keys: Frame, keyframe_fps: float, req: MotionRequest, object_name
         keyframes.append(Motion(fps=keyframe_fps, rotations=quats[i], root_translation=root_w[i].astype(np.float32),
                                 object_name=object_name, object_translation=obj_t[i].astype(np.float32),
                                 object_rotation=obj_quat[i], holding=code[i], shape=shape.copy(), flags=flags[i]))
-    if body is None or not keys.holding[:, 0].all():
+    if body is None or not grips(keys.holding[:, 0]):
         return keyframes, [interpolate_motion(m, float(req.fps)) for m in keyframes]
     frames = FrameAssembler(quats.shape[1], keyframe_fps, float(req.fps), req.in_place, body=body, rest=rest)
     batches = [frames.add(t, keys.rot[:, t], keys.root[:, t], keys.obj[:, t], keys.holding[:, t])
